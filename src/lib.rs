@@ -1,1 +1,12 @@
-//! cornerplan
+//! cornerplan: offline corner-rounding trajectory planner by input shaping
+//! (Cho, Song, Lee & Kim 2018). See README.md and DESIGN.md.
+
+pub mod compensate;
+pub mod machine;
+pub mod parse;
+pub mod pipeline;
+pub mod plan;
+pub mod profile;
+pub mod shape;
+pub mod trajectory;
+pub mod write;

@@ -1,0 +1,356 @@
+//! Distortion compensation (section 4.2): p_out = p̃ + LP(p(t − τ) − p̃(t)), with LP a
+//! Butterworth low-pass applied forward then backward (zero phase) on the zero-padded
+//! distortion (DESIGN.md, "Distortion compensation").
+
+use crate::plan::Block;
+use crate::profile::{Cursor, Run};
+use crate::shape::{AxisShaping, ShapedRun};
+use std::f64::consts::PI;
+
+/// Outputs below this (mm) count as settled when the filter runs on into the padding;
+/// four orders below the 1e-9 mm at which lead-in and tail are cut.
+const SETTLED_MM: f64 = 1e-13;
+
+/// A digital filter as second-order sections [b0 b1 b2 a0 a1 a2] (a0 = 1), scipy's layout.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Butterworth {
+    pub sections: Vec<[f64; 6]>,
+    /// Cutoff and sample rate it was designed for, Hz.
+    pub cutoff_hz: f64,
+    pub sample_rate_hz: f64,
+}
+
+type C = (f64, f64);
+
+#[cfg(test)]
+fn cmul(a: C, b: C) -> C {
+    (a.0 * b.0 - a.1 * b.1, a.0 * b.1 + a.1 * b.0)
+}
+fn cdiv(a: C, b: C) -> C {
+    let d = b.0 * b.0 + b.1 * b.1;
+    ((a.0 * b.0 + a.1 * b.1) / d, (a.1 * b.0 - a.0 * b.1) / d)
+}
+
+impl Butterworth {
+    /// Low-pass of `order` at `cutoff_hz` for sample rate `fs_hz`: analog prototype poles,
+    /// prewarped cutoff ω = 2·fs·tan(π·fc/fs), bilinear transform, the gain in the first
+    /// section and the poles nearest the unit circle last (as scipy.signal.butter(...,
+    /// output='sos') lays them out).
+    pub fn lowpass(order: usize, cutoff_hz: f64, fs_hz: f64) -> Self {
+        assert!(order >= 1 && cutoff_hz > 0.0 && cutoff_hz < fs_hz / 2.0);
+        let fs2 = 2.0 * fs_hz;
+        let wc = fs2 * (PI * cutoff_hz / fs_hz).tan();
+        let n = order as f64;
+        let mut gain = 1.0;
+        // z = (2fs + s) / (2fs − s); the gain picks up wc / (2fs − s) per pole.
+        let mut bilinear = |s: C| {
+            let den = (fs2 - s.0, -s.1);
+            let g = cdiv((wc, 0.0), den);
+            gain *= if s.1 == 0.0 {
+                g.0
+            } else {
+                g.0 * g.0 + g.1 * g.1
+            };
+            cdiv((fs2 + s.0, s.1), den)
+        };
+        // Upper-half-plane poles of the conjugate pairs, then the real pole of an odd order.
+        let mut pairs: Vec<C> = (1..=order / 2)
+            .map(|k| {
+                let theta = PI * (2.0 * k as f64 + n - 1.0) / (2.0 * n);
+                bilinear((wc * theta.cos(), wc * theta.sin()))
+            })
+            .collect();
+        let real = (order % 2 == 1).then(|| bilinear((-wc, 0.0)).0);
+        // Farthest from the unit circle first, so the nearest come last.
+        pairs.sort_by(|a, b| {
+            (1.0 - a.0.hypot(a.1))
+                .abs()
+                .total_cmp(&(1.0 - b.0.hypot(b.1)).abs())
+                .reverse()
+        });
+        let mut sections = Vec::new();
+        if let Some(p) = real {
+            sections.push([1.0, 2.0, 1.0, 1.0, -p, 0.0]);
+        }
+        for p in pairs {
+            sections.push([1.0, 2.0, 1.0, 1.0, -2.0 * p.0, p.0 * p.0 + p.1 * p.1]);
+        }
+        // N zeros at z = −1: an odd order leaves the last section with one (scipy's layout).
+        if order % 2 == 1 {
+            let last = sections.len() - 1;
+            sections[last][..3].copy_from_slice(&[1.0, 1.0, 0.0]);
+        }
+        for c in &mut sections[0][..3] {
+            *c *= gain;
+        }
+        Butterworth {
+            sections,
+            cutoff_hz,
+            sample_rate_hz: fs_hz,
+        }
+    }
+
+    /// Samples over which the impulse response rings at most one cutoff period: the run of
+    /// settled outputs that proves the filter has decayed.
+    fn settle_run(&self) -> usize {
+        (2.0 * self.sample_rate_hz / self.cutoff_hz).ceil() as usize + 1
+    }
+
+    /// Filters forward then backward from zero state, running on into zero padding at both
+    /// ends until the output has settled. Returns `(lead, y)`: `y[i]` belongs to input
+    /// index `i − lead`, so `y` starts `lead` samples before `x` and runs past its end.
+    pub fn zero_phase(&self, x: &[f64]) -> (usize, Vec<f64>) {
+        let forward = self.run_padded(x.iter().copied());
+        let mut backward = self.run_padded(forward.iter().rev().copied());
+        backward.reverse();
+        let lead = backward.len() - forward.len();
+        (lead, backward)
+    }
+
+    /// Runs the cascade over `input`, then over zeros until `settle_run` outputs in a row
+    /// are below [`SETTLED_MM`].
+    fn run_padded(&self, input: impl Iterator<Item = f64>) -> Vec<f64> {
+        let mut state = vec![[0.0f64; 2]; self.sections.len()];
+        let mut out = Vec::new();
+        let step = |x: f64, state: &mut [[f64; 2]]| {
+            let mut v = x;
+            for (s, c) in state.iter_mut().zip(&self.sections) {
+                let y = c[0] * v + s[0];
+                s[0] = c[1] * v - c[4] * y + s[1];
+                s[1] = c[2] * v - c[5] * y;
+                v = y;
+            }
+            v
+        };
+        for x in input {
+            out.push(step(x, &mut state));
+        }
+        let need = self.settle_run();
+        let limit = out.len() + 10_000 * need;
+        let mut quiet = 0;
+        while quiet < need && out.len() < limit {
+            let y = step(0.0, &mut state);
+            quiet = if y.abs() < SETTLED_MM { quiet + 1 } else { 0 };
+            out.push(y);
+        }
+        out
+    }
+}
+
+/// Below this (mm) the filtered distortion is cut: lead-in and tail end there (DESIGN.md).
+pub const CUT_MM: f64 = 1e-9;
+
+/// The compensated command of one run: rows for local sample indices
+/// `first ..= first + rows.len() − 1`; the first and last rows are the run's exact rest
+/// points.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CompensatedRun {
+    pub first: i64,
+    pub rows: Vec<[f64; 3]>,
+}
+
+/// p_out = p̃ + LP(d), d(t) = p(t − τ) − p̃(t), on every shaped axis of one run.
+pub fn compensate_run(
+    run: &Run,
+    blocks: &[Block],
+    shaping: &AxisShaping,
+    filter: &Butterworth,
+    shaped: &ShapedRun,
+    period_s: f64,
+) -> CompensatedRun {
+    let n_end = shaped.n_end();
+    let mut lo = 0i64;
+    let mut hi = n_end as i64;
+    let mut filtered: [Option<(usize, Vec<f64>)>; 3] = [None, None, None];
+    for a in (0..3).filter(|&a| shaping.shaped[a]) {
+        let mut cursor = Cursor::default();
+        let d: Vec<f64> = (0..=n_end)
+            .map(|n| {
+                run.coordinate(blocks, a, n as f64 * period_s - shaping.tau_s, &mut cursor)
+                    - shaped.rows[n][a]
+            })
+            .collect();
+        let (lead, y) = filter.zero_phase(&d);
+        if let Some(first) = y.iter().position(|v| v.abs() >= CUT_MM) {
+            let last = y.iter().rposition(|v| v.abs() >= CUT_MM).unwrap();
+            lo = lo.min(first as i64 - lead as i64);
+            hi = hi.max(last as i64 - lead as i64);
+        }
+        filtered[a] = Some((lead, y));
+    }
+    let first = lo - 1;
+    let last = hi + 1;
+    let mut rows = Vec::with_capacity((last - first + 1) as usize);
+    for n in first..=last {
+        let mut row = shaped.at(run, n);
+        for (a, f) in filtered.iter().enumerate() {
+            if let Some((lead, y)) = f {
+                let k = n + *lead as i64;
+                if k >= 0 && (k as usize) < y.len() {
+                    row[a] += y[k as usize];
+                }
+            }
+        }
+        rows.push(row);
+    }
+    rows[0] = run.start_mm;
+    *rows.last_mut().unwrap() = run.end_mm;
+    CompensatedRun { first, rows }
+}
+
+#[cfg(test)]
+#[allow(clippy::excessive_precision)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+
+    fn assert_sections(got: &Butterworth, want: &[[f64; 6]]) {
+        assert_eq!(got.sections.len(), want.len());
+        for (g, w) in got.sections.iter().zip(want) {
+            for (a, b) in g.iter().zip(w) {
+                assert_relative_eq!(*a, *b, max_relative = 1e-9, epsilon = 1e-300);
+            }
+        }
+    }
+
+    /// DESIGN.md's scipy reference sections, relatively to 1e-9.
+    #[test]
+    fn design_reference_sections() {
+        assert_sections(
+            &Butterworth::lowpass(4, 23.9 / 5.0, 1000.0),
+            &[
+                [
+                    4.89101327142090970e-08,
+                    9.78202654284181939e-08,
+                    4.89101327142090970e-08,
+                    1.0,
+                    -1.94513365967571095,
+                    0.946011262957073162,
+                ],
+                [
+                    1.0,
+                    2.0,
+                    1.0,
+                    1.0,
+                    -1.97638612494944721,
+                    0.977277828683978167,
+                ],
+            ],
+        );
+        assert_sections(
+            &Butterworth::lowpass(4, 39.74 / 5.0, 1000.0),
+            &[
+                [
+                    3.64461492739459215e-07,
+                    7.28922985478918431e-07,
+                    3.64461492739459215e-07,
+                    1.0,
+                    -1.90944636944799062,
+                    0.911829810573524080,
+                ],
+                [
+                    1.0,
+                    2.0,
+                    1.0,
+                    1.0,
+                    -1.96006394390997807,
+                    0.962510567752019264,
+                ],
+            ],
+        );
+    }
+
+    fn reference() -> serde_json::Value {
+        serde_json::from_str(include_str!("../tests/data/butterworth.json")).unwrap()
+    }
+
+    fn floats(v: &serde_json::Value) -> Vec<f64> {
+        v.as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect()
+    }
+
+    /// Every order and rate in tests/data/butterworth.json (scipy.signal.butter).
+    #[test]
+    fn scipy_reference_sections() {
+        let r = reference();
+        let designs = r["filters"].as_array().unwrap();
+        assert!(designs.len() >= 7);
+        for d in designs {
+            let f = Butterworth::lowpass(
+                d["order"].as_u64().unwrap() as usize,
+                d["fc_hz"].as_f64().unwrap(),
+                d["fs_hz"].as_f64().unwrap(),
+            );
+            let want: Vec<[f64; 6]> = d["sos"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|s| floats(s).try_into().unwrap())
+                .collect();
+            assert_sections(&f, &want);
+        }
+    }
+
+    /// Zero-phase filtering of a padded signal against scipy's sosfilt forward, reversed,
+    /// sosfilt, reversed, from zero state.
+    #[test]
+    fn zero_phase_matches_scipy() {
+        let r = reference();
+        let zp = &r["zero_phase"];
+        let x = floats(&zp["x"]);
+        let pad = zp["pad"].as_u64().unwrap() as usize;
+        let want = floats(&zp["y"]);
+        let f = Butterworth::lowpass(4, 4.78, 1000.0);
+        let (lead, y) = f.zero_phase(&x);
+        for (i, w) in want.iter().enumerate() {
+            // want[i] is at input index i − pad.
+            let k = i as isize - pad as isize + lead as isize;
+            let got = if k >= 0 && (k as usize) < y.len() {
+                y[k as usize]
+            } else {
+                0.0
+            };
+            assert!((got - w).abs() < 1e-12, "sample {i}: {got} vs {w}");
+        }
+    }
+
+    /// A constant in gives the constant out (DC gain 1), away from the ends.
+    #[test]
+    fn dc_gain_is_one() {
+        for (order, fc) in [(1, 3.0), (2, 10.0), (4, 4.78), (5, 50.0), (8, 20.0)] {
+            let f = Butterworth::lowpass(order, fc, 1000.0);
+            let x = vec![2.5; 20_000];
+            let (lead, y) = f.zero_phase(&x);
+            assert_relative_eq!(y[lead + 10_000], 2.5, max_relative = 1e-10);
+        }
+    }
+
+    /// |H| at the cutoff is 1/√2 and deep in the stop band it falls as f^−N: checked on the
+    /// sections' frequency response.
+    #[test]
+    fn magnitude_response() {
+        let f = Butterworth::lowpass(4, 4.78, 1000.0);
+        let h = |hz: f64| {
+            let w = 2.0 * PI * hz / 1000.0;
+            let z1 = (w.cos(), -w.sin());
+            let z2 = cmul(z1, z1);
+            f.sections.iter().fold(1.0, |acc, c| {
+                let num = (c[0] + c[1] * z1.0 + c[2] * z2.0, c[1] * z1.1 + c[2] * z2.1);
+                let den = (1.0 + c[4] * z1.0 + c[5] * z2.0, c[4] * z1.1 + c[5] * z2.1);
+                acc * num.0.hypot(num.1) / den.0.hypot(den.1)
+            })
+        };
+        assert_relative_eq!(h(4.78), 0.5f64.sqrt(), max_relative = 1e-9);
+        assert_relative_eq!(h(0.0), 1.0, max_relative = 1e-12);
+        // prewarped: the digital response at 23.9 Hz is the analog at 2fs·tan(πf/fs).
+        let wa = 2000.0 * (PI * 23.9 / 1000.0).tan() / (2000.0 * (PI * 4.78 / 1000.0).tan());
+        assert_relative_eq!(
+            h(23.9),
+            1.0 / (1.0 + wa.powi(8)).sqrt(),
+            max_relative = 1e-9
+        );
+    }
+}

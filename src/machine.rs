@@ -1,0 +1,356 @@
+//! The machine model: axis dynamics and the planner's limits and knobs.
+//!
+//! The embedded default is the paper's 2-axis Cartesian machine (DESIGN.md, "Units and
+//! conventions"); `--machine FILE.json` replaces it with a file of the same shape
+//! (`data/machines/paper-2dof.json`). Every value is validated before the planner sees it.
+
+use serde::{Deserialize, Serialize};
+
+/// Dynamics of one axis: the unity-gain second-order plant the shaper is tuned to.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AxisDynamics {
+    /// Undamped natural frequency f0 in Hz (ω0 = 2π f0).
+    pub f0_hz: f64,
+    /// Damping ratio ζ, 0 ≤ ζ < 1.
+    pub zeta: f64,
+}
+
+/// The machine's axes. An axis without dynamics is not shaped (Z by default).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Axes {
+    pub x: Option<AxisDynamics>,
+    pub y: Option<AxisDynamics>,
+    #[serde(default)]
+    pub z: Option<AxisDynamics>,
+}
+
+impl Axes {
+    /// The axes in X, Y, Z order.
+    pub fn as_array(&self) -> [Option<AxisDynamics>; 3] {
+        [self.x, self.y, self.z]
+    }
+}
+
+/// Which shaper the shaped axes get.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ShaperKind {
+    /// Zero-vibration-derivative shaper, three impulses (the paper's, section 2).
+    Zvd,
+    /// No shaping at all: the unshaped baseline (DESIGN.md: no δ̂, no alignment, no
+    /// compensation, no lead-in).
+    None,
+}
+
+/// How the shapers are laid on the axes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ShaperMode {
+    /// Each shaped axis its own shaper, delays aligned (default).
+    PerAxis,
+    /// The convolution of the shaped axes' shapers on every shaped axis (the paper's
+    /// simulation setting).
+    Common,
+}
+
+/// Distortion compensation (section 4.2): zero-phase Butterworth low-pass.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Compensation {
+    /// Whether to compensate at all.
+    #[serde(default = "default_true")]
+    pub enabled: bool,
+    /// Butterworth order.
+    #[serde(default = "default_order")]
+    pub order: usize,
+    /// Cutoff in Hz; `None` means the lowest shaped f0 divided by 5 (the paper's fifth).
+    #[serde(default)]
+    pub cutoff_hz: Option<f64>,
+}
+
+fn default_true() -> bool {
+    true
+}
+fn default_order() -> usize {
+    4
+}
+
+impl Default for Compensation {
+    fn default() -> Self {
+        Compensation {
+            enabled: true,
+            order: 4,
+            cutoff_hz: None,
+        }
+    }
+}
+
+/// The whole machine description (the JSON file's shape).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Machine {
+    /// Free text naming the machine.
+    #[serde(default)]
+    pub name: String,
+    pub axes: Axes,
+    /// Path (tangential) acceleration A, mm/s².
+    pub accel_mm_s2: f64,
+    /// Normal acceleration limit for the curvature cap, mm/s² (default: A).
+    #[serde(default)]
+    pub normal_accel_mm_s2: Option<f64>,
+    /// Maximum path speed Vmax, mm/s. Programmed feeds above it are clamped.
+    pub max_feed_mm_s: f64,
+    /// Speed of G0 moves, mm/s (default: Vmax; never above Vmax).
+    #[serde(default)]
+    pub rapid_mm_s: Option<f64>,
+    /// Output sample period T, s.
+    pub sample_period_s: f64,
+    /// c of η(q) = tanh(c·(1 − |q|/π)) (Eq. 20 with the sign settled in DESIGN.md).
+    pub eta_c: f64,
+    /// Step by which k is lowered in the regulation loop (section 4.1).
+    pub k_step: f64,
+    /// Tolerance on δ̂ = Σₐ δ̂ₐ², mm² (the paper's unit and numbers).
+    pub tolerance_mm2: f64,
+    #[serde(default = "default_shaper")]
+    pub shaper: ShaperKind,
+    #[serde(default = "default_mode")]
+    pub shaper_mode: ShaperMode,
+    #[serde(default)]
+    pub compensation: Compensation,
+}
+
+fn default_shaper() -> ShaperKind {
+    ShaperKind::Zvd
+}
+fn default_mode() -> ShaperMode {
+    ShaperMode::PerAxis
+}
+
+/// A machine description that failed validation.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("machine: {field} = {value}: {problem}")]
+pub struct MachineError {
+    pub field: String,
+    pub value: String,
+    pub problem: String,
+}
+
+impl Default for Machine {
+    fn default() -> Self {
+        Machine::paper()
+    }
+}
+
+impl Machine {
+    /// The paper's machine (Cho et al. 2018, section 5–6), with T = 1 ms.
+    pub fn paper() -> Self {
+        Machine {
+            name: "paper 2-DOF Cartesian machine (Cho et al. 2018)".into(),
+            axes: Axes {
+                x: Some(AxisDynamics {
+                    f0_hz: 23.9,
+                    zeta: 0.0641,
+                }),
+                y: Some(AxisDynamics {
+                    f0_hz: 39.74,
+                    zeta: 0.081,
+                }),
+                z: None,
+            },
+            accel_mm_s2: 300.0,
+            normal_accel_mm_s2: None,
+            max_feed_mm_s: 100.0,
+            rapid_mm_s: None,
+            sample_period_s: 0.001,
+            eta_c: 3.0,
+            k_step: 0.05,
+            tolerance_mm2: 10.0,
+            shaper: ShaperKind::Zvd,
+            shaper_mode: ShaperMode::PerAxis,
+            compensation: Compensation::default(),
+        }
+    }
+
+    /// Parses a machine JSON document and validates it.
+    pub fn from_json(text: &str) -> Result<Self, MachineError> {
+        let m: Machine = serde_json::from_str(text).map_err(|e| MachineError {
+            field: "(file)".into(),
+            value: format!("line {} column {}", e.line(), e.column()),
+            problem: e.to_string(),
+        })?;
+        m.validate()?;
+        Ok(m)
+    }
+
+    /// The normal acceleration limit A_n of the curvature cap.
+    pub fn normal_accel(&self) -> f64 {
+        self.normal_accel_mm_s2.unwrap_or(self.accel_mm_s2)
+    }
+
+    /// The G0 speed, never above Vmax.
+    pub fn rapid_speed(&self) -> f64 {
+        self.rapid_mm_s
+            .unwrap_or(self.max_feed_mm_s)
+            .min(self.max_feed_mm_s)
+    }
+
+    /// Checks every value; the error names the field, its value and the rule.
+    pub fn validate(&self) -> Result<(), MachineError> {
+        fn bad(field: &str, value: f64, problem: &str) -> MachineError {
+            MachineError {
+                field: field.into(),
+                value: format!("{value}"),
+                problem: problem.into(),
+            }
+        }
+        let positive = |field: &str, v: f64| -> Result<(), MachineError> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(bad(field, v, "must be a finite number greater than 0"))
+            }
+        };
+        for (name, axis) in ["x", "y", "z"].iter().zip(self.axes.as_array()) {
+            if let Some(a) = axis {
+                positive(&format!("axes.{name}.f0_hz"), a.f0_hz)?;
+                if !(a.zeta.is_finite() && (0.0..1.0).contains(&a.zeta)) {
+                    return Err(bad(
+                        &format!("axes.{name}.zeta"),
+                        a.zeta,
+                        "must satisfy 0 <= zeta < 1",
+                    ));
+                }
+                // The sampled command cannot carry content near Nyquist.
+                if a.f0_hz * self.sample_period_s >= 0.25 && self.sample_period_s > 0.0 {
+                    return Err(bad(
+                        &format!("axes.{name}.f0_hz"),
+                        a.f0_hz,
+                        "must be below a quarter of the sample rate (1/sample_period_s/4)",
+                    ));
+                }
+            }
+        }
+        positive("accel_mm_s2", self.accel_mm_s2)?;
+        if let Some(v) = self.normal_accel_mm_s2 {
+            positive("normal_accel_mm_s2", v)?;
+        }
+        positive("max_feed_mm_s", self.max_feed_mm_s)?;
+        if let Some(v) = self.rapid_mm_s {
+            positive("rapid_mm_s", v)?;
+        }
+        positive("sample_period_s", self.sample_period_s)?;
+        if self.sample_period_s > 0.1 {
+            return Err(bad(
+                "sample_period_s",
+                self.sample_period_s,
+                "must be at most 0.1 s",
+            ));
+        }
+        positive("eta_c", self.eta_c)?;
+        positive("k_step", self.k_step)?;
+        if self.k_step > 1.0 {
+            return Err(bad("k_step", self.k_step, "must be at most 1"));
+        }
+        positive("tolerance_mm2", self.tolerance_mm2)?;
+        let c = &self.compensation;
+        if !(1..=12).contains(&c.order) {
+            return Err(bad(
+                "compensation.order",
+                c.order as f64,
+                "must be between 1 and 12",
+            ));
+        }
+        if let Some(fc) = c.cutoff_hz {
+            positive("compensation.cutoff_hz", fc)?;
+            if fc * self.sample_period_s >= 0.5 {
+                return Err(bad(
+                    "compensation.cutoff_hz",
+                    fc,
+                    "must be below the Nyquist frequency",
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The compensation cutoff: the configured one, or the lowest shaped f0 / 5.
+    pub fn compensation_cutoff_hz(&self) -> Option<f64> {
+        self.compensation.cutoff_hz.or_else(|| {
+            self.axes
+                .as_array()
+                .iter()
+                .flatten()
+                .map(|a| a.f0_hz / 5.0)
+                .min_by(|a, b| a.total_cmp(b))
+        })
+    }
+
+    /// The embedded default as pretty JSON (what `data/machines/paper-2dof.json` holds).
+    pub fn to_json_pretty(&self) -> String {
+        serde_json::to_string_pretty(self).expect("a machine always serializes")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_json_is_the_embedded_default() {
+        let text = include_str!("../data/machines/paper-2dof.json");
+        assert_eq!(Machine::from_json(text).unwrap(), Machine::paper());
+    }
+
+    #[test]
+    fn unknown_fields_are_rejected() {
+        let mut v: serde_json::Value =
+            serde_json::from_str(&Machine::paper().to_json_pretty()).unwrap();
+        v["acel_mm_s2"] = 1.0.into();
+        let err = Machine::from_json(&v.to_string()).unwrap_err();
+        assert!(err.problem.contains("unknown field"), "{err}");
+    }
+
+    #[test]
+    fn every_bad_value_is_named() {
+        type Change = Box<dyn Fn(&mut Machine)>;
+        let cases: Vec<(&str, Change)> = vec![
+            (
+                "axes.x.f0_hz",
+                Box::new(|m| m.axes.x.as_mut().unwrap().f0_hz = 0.0),
+            ),
+            (
+                "axes.y.zeta",
+                Box::new(|m| m.axes.y.as_mut().unwrap().zeta = 1.0),
+            ),
+            (
+                "axes.x.zeta",
+                Box::new(|m| m.axes.x.as_mut().unwrap().zeta = -0.1),
+            ),
+            ("accel_mm_s2", Box::new(|m| m.accel_mm_s2 = -3.0)),
+            ("max_feed_mm_s", Box::new(|m| m.max_feed_mm_s = f64::NAN)),
+            ("sample_period_s", Box::new(|m| m.sample_period_s = 0.0)),
+            ("tolerance_mm2", Box::new(|m| m.tolerance_mm2 = 0.0)),
+            ("k_step", Box::new(|m| m.k_step = 0.0)),
+            ("eta_c", Box::new(|m| m.eta_c = f64::INFINITY)),
+            ("compensation.order", Box::new(|m| m.compensation.order = 0)),
+            (
+                "compensation.cutoff_hz",
+                Box::new(|m| m.compensation.cutoff_hz = Some(600.0)),
+            ),
+        ];
+        for (field, change) in cases {
+            let mut m = Machine::paper();
+            change(&mut m);
+            let err = m.validate().unwrap_err();
+            assert_eq!(err.field, field, "{err}");
+        }
+    }
+
+    #[test]
+    fn default_cutoff_is_lowest_f0_over_five() {
+        let fc = Machine::paper().compensation_cutoff_hz().unwrap();
+        assert!((fc - 23.9 / 5.0).abs() < 1e-12);
+    }
+}

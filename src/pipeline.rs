@@ -1,0 +1,118 @@
+//! The whole pipeline on one program held in memory: parse → plan → profile → shape →
+//! compensate. Each stage is its own module; this one only chains them.
+
+use crate::compensate::Butterworth;
+use crate::machine::{Machine, ShaperKind, ShaperMode};
+use crate::parse::{parse, Command, ParseError, ParseOptions};
+use crate::plan::{build_path, Plan, PlanWarning, Planner};
+use crate::shape::AxisShaping;
+use crate::trajectory::{render, Trajectory};
+use crate::write::Report;
+
+/// Why a program could not be planned.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum Error {
+    #[error("{0}")]
+    Parse(#[from] ParseError),
+    #[error(
+        "{file}: the program has no motion (no move that changes the position); nothing to plan"
+    )]
+    NoMotion { file: String },
+}
+
+/// A planned and rendered program.
+#[derive(Debug, Clone)]
+pub struct Output {
+    pub plan: Plan,
+    pub shaping: AxisShaping,
+    pub trajectory: Trajectory,
+    /// Parser and planner warnings, in line order.
+    pub warnings: Vec<PlanWarning>,
+}
+
+/// Plans commands on a machine: blocks, caps, look-ahead and regulation.
+pub fn plan_commands(
+    commands: &[Command],
+    start_mm: [f64; 3],
+    machine: &Machine,
+) -> (Plan, AxisShaping) {
+    let shaping = AxisShaping::for_machine(machine);
+    let path = build_path(commands, start_mm, machine, shaping.safety_pause_s());
+    let plan = Planner::new(machine, &shaping).plan(path);
+    (plan, shaping)
+}
+
+/// The compensation filter the machine asks for with this shaping, if any.
+pub fn compensation_filter(machine: &Machine, shaping: &AxisShaping) -> Option<Butterworth> {
+    if !machine.compensation.enabled || !shaping.is_shaped() {
+        return None;
+    }
+    let fc = machine.compensation_cutoff_hz()?;
+    Some(Butterworth::lowpass(
+        machine.compensation.order,
+        fc,
+        1.0 / machine.sample_period_s,
+    ))
+}
+
+/// Samples a plan with a shaping (and compensation as the machine says).
+pub fn render_plan(plan: &Plan, machine: &Machine, shaping: &AxisShaping) -> Trajectory {
+    let filter = compensation_filter(machine, shaping);
+    render(plan, shaping, filter.as_ref(), machine.sample_period_s)
+}
+
+/// Parses, plans and renders one program.
+pub fn run(
+    src: &[u8],
+    file: &str,
+    machine: &Machine,
+    opts: &ParseOptions,
+) -> Result<Output, Error> {
+    let program = parse(src, file, opts)?;
+    let (plan, shaping) = plan_commands(&program.commands, opts.start_mm, machine);
+    if plan.path.blocks.is_empty() {
+        return Err(Error::NoMotion {
+            file: file.to_string(),
+        });
+    }
+    let trajectory = render_plan(&plan, machine, &shaping);
+    let mut warnings: Vec<PlanWarning> = program
+        .warnings
+        .iter()
+        .map(|w| PlanWarning {
+            line: w.line,
+            message: w.message.clone(),
+        })
+        .collect();
+    warnings.extend(plan.warnings.iter().cloned());
+    warnings.sort_by_key(|w| w.line);
+    Ok(Output {
+        plan,
+        shaping,
+        trajectory,
+        warnings,
+    })
+}
+
+/// A short name of the shaping in use.
+pub fn shaper_name(machine: &Machine) -> &'static str {
+    match (machine.shaper, machine.shaper_mode) {
+        (ShaperKind::None, _) => "none",
+        (ShaperKind::Zvd, ShaperMode::PerAxis) => "zvd per-axis",
+        (ShaperKind::Zvd, ShaperMode::Common) => "zvd common",
+    }
+}
+
+/// The report of one output.
+pub fn report(out: &Output, file: &str, machine: &Machine) -> Report {
+    Report::new(
+        file,
+        &machine.name,
+        shaper_name(machine),
+        compensation_filter(machine, &out.shaping).is_some(),
+        out.shaping.tau_s,
+        &out.plan,
+        &out.trajectory,
+        out.warnings.clone(),
+    )
+}
