@@ -1,1 +1,3 @@
-mod placeholder {}
+//! One integration-test binary; topics in modules.
+
+mod suite;

@@ -1,0 +1,240 @@
+//! Physical and geometric invariants of the planned command (issue 2, item 10).
+
+use super::common::{paper_with, plan_text, random_path, read, shipped_path};
+use cornerplan::machine::{Machine, ShaperKind, ShaperMode};
+use cornerplan::pipeline::{plan_commands, render_plan};
+use cornerplan::profile::Phases;
+
+/// Distance of point (x, y) from the line through the origin with direction (c, s).
+fn off_line(p: &[f64; 3], c: f64, s: f64) -> f64 {
+    (p[0] * s - p[1] * c).abs()
+}
+
+/// A straight line of collinear pieces of uneven length, at angle `deg`, 300 mm long.
+fn collinear_line(deg: f64) -> (String, f64, f64) {
+    let (c, s) = (deg.to_radians().cos(), deg.to_radians().sin());
+    let mut text = String::from("G21 G90\nG1 F6000\n");
+    let mut d = 0.0;
+    for i in 0..40 {
+        d += 3.0 + 12.0 * ((i * 7) % 5) as f64 / 4.0;
+        let d = d.min(300.0);
+        text.push_str(&format!("X{:.6} Y{:.6}\n", d * c, d * s));
+    }
+    (text, c, s)
+}
+
+/// DESIGN.md: in common mode every axis is filtered the same way, so a straight line made
+/// of collinear pieces stays exactly on its line (to 1e-6 mm, compensated or not).
+#[test]
+fn diagonal_stays_on_its_line_in_common_mode() {
+    for deg in [45.0, 30.0, -63.0] {
+        let (text, c, s) = collinear_line(deg);
+        for comp in [true, false] {
+            let mut m = paper_with(ShaperMode::Common, 10.0);
+            m.compensation.enabled = comp;
+            let out = plan_text(&text, &m);
+            let worst = out.trajectory.rows.iter().map(|p| off_line(p, c, s)).fold(0.0, f64::max);
+            assert!(worst < 1e-6, "{deg}° comp={comp}: {worst} mm off the line");
+        }
+    }
+}
+
+/// DESIGN.md: with per-axis shapers a diagonal leaves its line by about A·Δvar/4 ≈ 10 µm
+/// while accelerating (bounded here by 15 µm everywhere, compensated or not), and at
+/// cruise the uncompensated command is exactly on it (1e-6 mm).
+#[test]
+fn diagonal_stays_in_step_with_per_axis_shapers() {
+    let (text, c, s) = collinear_line(45.0);
+    let m = Machine::paper();
+    let out = plan_text(&text, &m);
+    let worst = out.trajectory.rows.iter().map(|p| off_line(p, c, s)).fold(0.0, f64::max);
+    assert!(worst < 15e-3, "compensated: {worst} mm off the line");
+    assert!(worst > 1e-4, "per-axis shapers must leave the line a little: {worst} (the test could not fail)");
+
+    let mut m = Machine::paper();
+    m.compensation.enabled = false;
+    let out = plan_text(&text, &m);
+    let traj = &out.trajectory;
+    let worst = traj.rows.iter().map(|p| off_line(p, c, s)).fold(0.0, f64::max);
+    assert!(worst < 15e-3, "uncompensated: {worst} mm off the line");
+    // Cruise: one block chain from rest to rest at 100 mm/s; accelerating takes 1/3 s.
+    // A sample is at cruise when every shifted time t − tᵢ − Δₐ lies in the cruise.
+    let settle = out.shaping.settle_s();
+    let end = out.trajectory.runs[0].motion_s;
+    let mut checked = 0;
+    for (i, p) in traj.rows.iter().enumerate() {
+        let t = traj.time(traj.first_index + i as i64);
+        if t > 1.0 / 3.0 + settle + 1e-6 && t < end - 1.0 / 3.0 - 1e-6 {
+            assert!(off_line(p, c, s) < 1e-6, "at cruise, t = {t}: {} mm", off_line(p, c, s));
+            checked += 1;
+        }
+    }
+    assert!(checked > 2000, "only {checked} cruise samples");
+}
+
+/// The written command starts and ends exactly on the programmed points, in every mode.
+#[test]
+fn end_point_is_exact() {
+    let text = random_path(7, 500, 60.0);
+    let end: Vec<f64> = text
+        .lines()
+        .rev()
+        .find(|l| l.starts_with("G1 X"))
+        .unwrap()
+        .split_whitespace()
+        .skip(1)
+        .map(|w| w[1..].parse().unwrap())
+        .collect();
+    for (mode, shaper, comp) in [
+        (ShaperMode::PerAxis, ShaperKind::Zvd, true),
+        (ShaperMode::Common, ShaperKind::Zvd, true),
+        (ShaperMode::PerAxis, ShaperKind::Zvd, false),
+        (ShaperMode::PerAxis, ShaperKind::None, false),
+    ] {
+        let mut m = paper_with(mode, 3.0);
+        m.shaper = shaper;
+        m.compensation.enabled = comp;
+        let out = plan_text(&text, &m);
+        let rows = &out.trajectory.rows;
+        assert_eq!(rows[0], [0.0, 0.0, 0.0]);
+        let last = rows.last().unwrap();
+        assert_eq!([last[0], last[1]], [end[0], end[1]], "{mode:?} {shaper:?} comp={comp}");
+    }
+}
+
+/// Every junction's δ̂ is within the tolerance (none of these paths warns).
+#[test]
+fn every_junction_holds_the_tolerance() {
+    let paths = [read(&shipped_path("star.nc")), random_path(11, 3000, 90.0), random_path(12, 2000, 20.0)];
+    for text in &paths {
+        for mode in [ShaperMode::PerAxis, ShaperMode::Common] {
+            for tol in [10.0, 3.0, 1.5] {
+                let out = plan_text(text, &paper_with(mode, tol));
+                assert!(out.warnings.is_empty(), "{:?}", out.warnings);
+                for (j, jp) in out.plan.junctions.iter().enumerate() {
+                    assert!(jp.delta_mm2 <= tol, "junction {j}: δ̂ {} > {tol} ({mode:?})", jp.delta_mm2);
+                }
+            }
+        }
+    }
+}
+
+/// The unshaped profile never exceeds Vmax in path speed nor A in tangential
+/// acceleration: every block's trapezoid is feasible between its junction speeds, and the
+/// sampled `--shaper none` command never moves faster than Vmax.
+#[test]
+fn unshaped_profile_respects_vmax_and_accel() {
+    for seed in 1..6 {
+        let text = random_path(seed, 800, 120.0);
+        let mut m = Machine::paper();
+        m.shaper = ShaperKind::None;
+        let out = plan_text(&text, &m);
+        let plan = &out.plan;
+        for (b, block) in plan.path.blocks.iter().enumerate() {
+            let (vi, vo) = (plan.speeds[b], plan.speeds[b + 1]);
+            assert!(vi <= m.max_feed_mm_s + 1e-12 && vo <= m.max_feed_mm_s + 1e-12);
+            assert!((vo * vo - vi * vi).abs() <= 2.0 * m.accel_mm_s2 * block.length_mm * (1.0 + 1e-12) + 1e-12);
+            let ph = Phases::new(block.length_mm, vi, vo, block.feed_mm_s, m.accel_mm_s2);
+            assert!(ph.v_peak <= m.max_feed_mm_s + 1e-12);
+            assert!((ph.distance_at(ph.duration()) - block.length_mm).abs() < 1e-9);
+            // the distance covered by the phases equals the length: A is never exceeded
+            let covered = ph.t_acc * (vi + ph.v_peak) / 2.0 + ph.t_cruise * ph.v_peak + ph.t_dec * (ph.v_peak + vo) / 2.0;
+            assert!((covered - block.length_mm).abs() < 1e-9 * block.length_mm.max(1.0), "block {b}");
+        }
+        let t = &out.trajectory;
+        for w in t.rows.windows(2) {
+            let d = ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt();
+            assert!(d / t.period_s <= m.max_feed_mm_s * (1.0 + 1e-9), "speed {}", d / t.period_s);
+        }
+    }
+}
+
+/// A chain of 0.2 mm chords of an R = 5 mm circle: the curvature cap keeps the normal
+/// acceleration V²/R within A, i.e. V ≤ √(A·R) ≈ 38.7 mm/s (without it Eq. 21 would
+/// allow 99.96 mm/s, DESIGN.md).
+#[test]
+fn curvature_cap_holds_on_small_circle_chords() {
+    let r = 5.0;
+    let n = (2.0 * std::f64::consts::PI * r / 0.2).round() as usize;
+    let mut text = format!("G21 G90\nG0 X{r} Y0\nG1 F6000\n");
+    for i in 1..=2 * n {
+        let a = 2.0 * std::f64::consts::PI * i as f64 / n as f64;
+        text.push_str(&format!("X{:.9} Y{:.9}\n", r * a.cos(), r * a.sin()));
+    }
+    let m = Machine::paper();
+    let out = plan_text(&text, &m);
+    let limit = (m.accel_mm_s2 * r).sqrt();
+    let mut fastest: f64 = 0.0;
+    for (j, jp) in out.plan.junctions.iter().enumerate() {
+        assert!(jp.speed <= limit * (1.0 + 1e-6), "junction {j}: {} > {limit}", jp.speed);
+        fastest = fastest.max(jp.speed);
+    }
+    // the cap is what binds, not something else far below it
+    assert!(fastest > 0.95 * limit, "fastest {fastest} vs {limit}");
+}
+
+/// Nothing moves during a G4 dwell: the command holds the programmed point, exactly, for
+/// at least the dwell's time, and compensation does not cross it.
+#[test]
+fn nothing_moves_during_a_dwell() {
+    let text = "G21 G90\nG1 F6000 X40 Y10\nX60 Y30\nG4 P0.5\nX20 Y50\nX0 Y0\n";
+    for mode in [ShaperMode::PerAxis, ShaperMode::Common] {
+        let out = plan_text(text, &paper_with(mode, 10.0));
+        let rows = &out.trajectory.rows;
+        let at = [60.0, 30.0, 0.0];
+        let mut longest = 0;
+        let mut run = 0;
+        for r in rows {
+            if *r == at {
+                run += 1;
+                longest = longest.max(run);
+            } else {
+                run = 0;
+            }
+        }
+        // 0.5 s at 1 ms: 500 intervals, so 501 rows at the point.
+        assert!(longest > 500, "{mode:?}: held for {longest} rows");
+        assert_eq!(out.trajectory.runs.len(), 2);
+    }
+}
+
+/// η(π) = 0 makes a reversal a stop; the report marks it.
+#[test]
+fn reversal_is_a_stop() {
+    let out = plan_text("G1 F6000 X10\nX0\n", &Machine::paper());
+    assert_eq!(out.plan.speeds, vec![0.0, 0.0, 0.0]);
+    assert_eq!(out.plan.path.junctions[1].stop, Some(cornerplan::plan::StopReason::Reversal));
+}
+
+/// At a tolerance that binds nowhere, the shaped and unshaped runs share every junction
+/// speed: regulation is the only thing the shaper changes in the plan.
+#[test]
+fn loose_tolerance_gives_the_unshaped_speeds() {
+    for text in [random_path(3, 1500, 45.0), read(&shipped_path("star.nc"))] {
+        let loose = paper_with(ShaperMode::Common, 1e9);
+        let mut none = loose.clone();
+        none.shaper = ShaperKind::None;
+        let a = plan_text(&text, &loose);
+        let b = plan_text(&text, &none);
+        assert!(a.plan.speeds == b.plan.speeds, "speeds differ");
+    }
+    // On the star the paper's tolerance does bind, so the comparison can fail.
+    let star = read(&shipped_path("star.nc"));
+    let a = plan_text(&star, &paper_with(ShaperMode::Common, 1e9));
+    let c = plan_text(&star, &paper_with(ShaperMode::Common, 10.0));
+    assert!(a.plan.speeds != c.plan.speeds);
+}
+
+/// The in-memory render is a pure function of the plan: rendering twice gives the same
+/// rows, and rendering the plan of `plan_commands` equals the pipeline's output.
+#[test]
+fn render_is_deterministic() {
+    let text = random_path(5, 300, 60.0);
+    let m = Machine::paper();
+    let out = plan_text(&text, &m);
+    let program = cornerplan::parse::parse(text.as_bytes(), "t", &Default::default()).unwrap();
+    let (plan, shaping) = plan_commands(&program.commands, [0.0; 3], &m);
+    let again = render_plan(&plan, &m, &shaping);
+    assert_eq!(again.rows, out.trajectory.rows);
+    assert_eq!(again.first_index, out.trajectory.first_index);
+}

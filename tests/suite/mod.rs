@@ -1,0 +1,3 @@
+pub mod cli;
+pub mod common;
+pub mod invariants;
