@@ -1,0 +1,643 @@
+//! The machine model: one axis as a unity-gain second-order system driven by the sampled
+//! position command, and the measures used to judge a command on it (residual vibration,
+//! magnitude spectrum).
+//!
+//! The axis obeys y'' + 2ζω0·y' + ω0²·y = ω0²·u with ω0 = 2π·f0 (f0 the undamped natural
+//! frequency). The drive interpolates the position command u *linearly* between samples of
+//! period T (a first-order hold), so the model is discretized exactly for that input: the
+//! smearing of a kink within one sample is what sets the sampling floor of DESIGN.md.
+
+use nalgebra::{Matrix2, Matrix4, Vector2};
+use rustfft::{num_complex::Complex, FftPlanner};
+
+/// One axis of the machine, discretized exactly for a linearly interpolated command.
+///
+/// With state x = (y, y'), x_{n+1} = Φ·x_n + Γ0·u_n + Γ1·u_{n+1}.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AxisModel {
+    f0_hz: f64,
+    zeta: f64,
+    period_s: f64,
+    phi: Matrix2<f64>,
+    gamma0: Vector2<f64>,
+    gamma1: Vector2<f64>,
+}
+
+/// The axis's motion at every sample of a simulation.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Response {
+    /// y at t = n·T, in the command's length unit (mm).
+    pub position: Vec<f64>,
+    /// y' at t = n·T (mm/s).
+    pub velocity: Vec<f64>,
+    /// y'' = ω0²(u − y) − 2ζω0·y' at t = n·T (mm/s²).
+    pub acceleration: Vec<f64>,
+}
+
+impl Response {
+    /// Number of samples.
+    pub fn len(&self) -> usize {
+        self.position.len()
+    }
+
+    /// True when there are no samples.
+    pub fn is_empty(&self) -> bool {
+        self.position.is_empty()
+    }
+}
+
+impl AxisModel {
+    /// Exact discretization for a first-order-hold input.
+    ///
+    /// Over one sample, in normalized time s = t/T, the state (x, u, Δu) with
+    /// Δu = u_{n+1} − u_n obeys d/ds (x, u, Δu) = M·(x, u, Δu) with
+    /// M = [[A·T, B·T, 0], [0, 0, 1], [0, 0, 0]] (A, B the continuous state-space matrices).
+    /// The top row of exp(M) is [Φ, Γa, Γb] and x_{n+1} = Φ·x_n + Γa·u_n + Γb·(u_{n+1} − u_n),
+    /// so Γ0 = Γa − Γb and Γ1 = Γb. The exponential is nalgebra's (Padé with scaling and
+    /// squaring).
+    ///
+    /// # Panics
+    /// If `f0_hz` or `period_s` is not finite and positive, or `zeta` is not finite and ≥ 0.
+    pub fn new(f0_hz: f64, zeta: f64, period_s: f64) -> Self {
+        assert!(
+            f0_hz.is_finite() && f0_hz > 0.0,
+            "natural frequency must be positive, got {f0_hz} Hz"
+        );
+        assert!(
+            zeta.is_finite() && zeta >= 0.0,
+            "damping ratio must be ≥ 0, got {zeta}"
+        );
+        assert!(
+            period_s.is_finite() && period_s > 0.0,
+            "sample period must be positive, got {period_s} s"
+        );
+        let w0 = 2.0 * std::f64::consts::PI * f0_hz;
+        let a = Matrix2::new(0.0, 1.0, -w0 * w0, -2.0 * zeta * w0);
+        let b = Vector2::new(0.0, w0 * w0);
+        let mut m = Matrix4::<f64>::zeros();
+        m.fixed_view_mut::<2, 2>(0, 0).copy_from(&(a * period_s));
+        m.fixed_view_mut::<2, 1>(0, 2).copy_from(&(b * period_s));
+        m[(2, 3)] = 1.0;
+        let e = m.exp();
+        let phi: Matrix2<f64> = e.fixed_view::<2, 2>(0, 0).into_owned();
+        let gamma_a: Vector2<f64> = e.fixed_view::<2, 1>(0, 2).into_owned();
+        let gamma_b: Vector2<f64> = e.fixed_view::<2, 1>(0, 3).into_owned();
+        AxisModel {
+            f0_hz,
+            zeta,
+            period_s,
+            phi,
+            gamma0: gamma_a - gamma_b,
+            gamma1: gamma_b,
+        }
+    }
+
+    /// Undamped natural frequency f0 (Hz).
+    pub fn f0_hz(&self) -> f64 {
+        self.f0_hz
+    }
+
+    /// Damping ratio ζ.
+    pub fn zeta(&self) -> f64 {
+        self.zeta
+    }
+
+    /// Sample period T (s).
+    pub fn period_s(&self) -> f64 {
+        self.period_s
+    }
+
+    /// Φ, the state transition over one sample.
+    pub fn phi(&self) -> Matrix2<f64> {
+        self.phi
+    }
+
+    /// Γ0, the weight of the sample at the start of the interval.
+    pub fn gamma0(&self) -> Vector2<f64> {
+        self.gamma0
+    }
+
+    /// Γ1, the weight of the sample at the end of the interval.
+    pub fn gamma1(&self) -> Vector2<f64> {
+        self.gamma1
+    }
+
+    fn omega0(&self) -> f64 {
+        2.0 * std::f64::consts::PI * self.f0_hz
+    }
+
+    /// Runs the model from rest at the first command value (y = u[0], y' = 0) over the
+    /// command, then `extra` more samples holding the last value. The result has
+    /// `u.len() + extra` samples; an empty command gives an empty response.
+    pub fn simulate(&self, u: &[f64], extra: usize) -> Response {
+        let Some(&u0) = u.first() else {
+            return Response::default();
+        };
+        self.simulate_from(u0, 0.0, u, extra)
+    }
+
+    /// Runs the model from the state (y0, v0) at the first command sample, over the command
+    /// and `extra` held samples. `simulate` is this with (u[0], 0); a free decay is this with
+    /// a constant command.
+    pub fn simulate_from(&self, y0: f64, v0: f64, u: &[f64], extra: usize) -> Response {
+        let Some(&u_ref) = u.first() else {
+            return Response::default();
+        };
+        let n = u.len() + extra;
+        let last = u[u.len() - 1];
+        let command = |i: usize| if i < u.len() { u[i] } else { last };
+        let w0 = self.omega0();
+        let (w0_sq, damp) = (w0 * w0, 2.0 * self.zeta * w0);
+        // Work relative to the first command value: the model is linear, a constant
+        // command then stays exactly at rest (no rounding from large absolute positions),
+        // and micrometre vibrations keep their precision far from the origin.
+        let mut x = Vector2::new(y0 - u_ref, v0);
+        let mut out = Response {
+            position: Vec::with_capacity(n),
+            velocity: Vec::with_capacity(n),
+            acceleration: Vec::with_capacity(n),
+        };
+        for i in 0..n {
+            let du = command(i) - u_ref;
+            out.position.push(u_ref + x[0]);
+            out.velocity.push(x[1]);
+            out.acceleration.push(w0_sq * (du - x[0]) - damp * x[1]);
+            if i + 1 < n {
+                let du_next = command(i + 1) - u_ref;
+                x = self.phi * x + self.gamma0 * du + self.gamma1 * du_next;
+            }
+        }
+        out
+    }
+}
+
+/// Residual vibration after the command comes to rest: the largest |y − u_final| over the
+/// samples from `from` to the end (0 if there are none).
+pub fn residual_amplitude(resp: &Response, u_final: f64, from: usize) -> f64 {
+    resp.position
+        .iter()
+        .skip(from)
+        .map(|y| (y - u_final).abs())
+        .fold(0.0, f64::max)
+}
+
+/// RMS of y − u_final over the samples from `from` to the end (0 if there are none).
+pub fn residual_rms(resp: &Response, u_final: f64, from: usize) -> f64 {
+    let tail = resp.position.get(from..).unwrap_or(&[]);
+    if tail.is_empty() {
+        return 0.0;
+    }
+    let sum_sq: f64 = tail.iter().map(|y| (y - u_final).powi(2)).sum();
+    (sum_sq / tail.len() as f64).sqrt()
+}
+
+/// A one-sided magnitude spectrum: bin frequencies and amplitudes.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Spectrum {
+    /// Bin frequencies k/(N·T), k = 0 … N/2 (Hz).
+    pub freq_hz: Vec<f64>,
+    /// Amplitude-corrected magnitude at each bin (the signal's unit).
+    pub magnitude: Vec<f64>,
+}
+
+impl Spectrum {
+    /// The largest magnitude among bins with lo_hz ≤ f ≤ hi_hz (0 if the band holds no bin).
+    pub fn band_peak(&self, lo_hz: f64, hi_hz: f64) -> f64 {
+        self.freq_hz
+            .iter()
+            .zip(&self.magnitude)
+            .filter(|(f, _)| (lo_hz..=hi_hz).contains(*f))
+            .map(|(_, m)| *m)
+            .fold(0.0, f64::max)
+    }
+
+    /// The bin with the largest magnitude as (frequency, magnitude); None if empty.
+    pub fn peak(&self) -> Option<(f64, f64)> {
+        self.freq_hz
+            .iter()
+            .zip(&self.magnitude)
+            .map(|(f, m)| (*f, *m))
+            .fold(None, |best: Option<(f64, f64)>, (f, m)| match best {
+                Some((_, bm)) if bm >= m => best,
+                _ => Some((f, m)),
+            })
+    }
+}
+
+/// Magnitude spectrum of a real signal sampled with period `period_s`.
+///
+/// - Window: periodic Hann over the L samples, w[n] = 0.5 − 0.5·cos(2πn/L). The mean is not
+///   removed.
+/// - Zero-padded to N = the smallest power of two ≥ L; bins k = 0 … N/2 at k/(N·T) Hz.
+/// - Amplitude-corrected: |X_k| is divided by Σw and doubled for 0 < k < N/2, so a sinusoid
+///   of amplitude a at a bin frequency reads a (exactly when L = N and the sinusoid is at
+///   least two bins from DC and Nyquist; off-bin it reads down to 0.85·a, Hann's scalloping
+///   loss of 1.42 dB), and a constant c reads c at DC.
+///
+/// An empty signal gives an empty spectrum; a single sample reads |x| at DC.
+pub fn spectrum(signal: &[f64], period_s: f64) -> Spectrum {
+    let len = signal.len();
+    if len == 0 {
+        return Spectrum::default();
+    }
+    if len == 1 {
+        return Spectrum {
+            freq_hz: vec![0.0],
+            magnitude: vec![signal[0].abs()],
+        };
+    }
+    let n = len.next_power_of_two();
+    let window = |i: usize| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / len as f64).cos();
+    let mut buf: Vec<Complex<f64>> = (0..n)
+        .map(|i| {
+            let x = if i < len { signal[i] * window(i) } else { 0.0 };
+            Complex::new(x, 0.0)
+        })
+        .collect();
+    let window_sum: f64 = (0..len).map(window).sum();
+    FftPlanner::new().plan_fft_forward(n).process(&mut buf);
+    let half = n / 2;
+    let mut out = Spectrum {
+        freq_hz: Vec::with_capacity(half + 1),
+        magnitude: Vec::with_capacity(half + 1),
+    };
+    for (k, x) in buf.iter().take(half + 1).enumerate() {
+        let one_sided = if k == 0 || k == half { 1.0 } else { 2.0 };
+        out.freq_hz.push(k as f64 / (n as f64 * period_s));
+        out.magnitude.push(one_sided * x.norm() / window_sum);
+    }
+    out
+}
+
+/// Ratio in dB: 20·log10(a / b).
+pub fn db(a: f64, b: f64) -> f64 {
+    20.0 * (a / b).log10()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use approx::assert_relative_eq;
+    use std::f64::consts::PI;
+
+    const T: f64 = 1e-3;
+    /// The paper's machine (DESIGN.md): (f0 Hz, ζ) for X and Y.
+    const X: (f64, f64) = (23.9, 0.0641);
+    const Y: (f64, f64) = (39.74, 0.081);
+
+    /// Φ in closed form: e^{−σT}[[c + (σ/ωd)s, s/ωd], [−ω0²s/ωd, c − (σ/ωd)s]],
+    /// c = cos ωd·T, s = sin ωd·T, σ = ζω0.
+    fn phi_closed_form(f0: f64, zeta: f64, t: f64) -> Matrix2<f64> {
+        let w0 = 2.0 * PI * f0;
+        let (sig, wd) = (zeta * w0, w0 * (1.0 - zeta * zeta).sqrt());
+        let (s, c) = (wd * t).sin_cos();
+        let e = (-sig * t).exp();
+        Matrix2::new(
+            e * (c + sig / wd * s),
+            e * s / wd,
+            -e * w0 * w0 * s / wd,
+            e * (c - sig / wd * s),
+        )
+    }
+
+    /// Γa = Σ (AT)^k·BT/(k+1)!, Γb = Σ (AT)^k·BT/(k+2)! (the integrals of e^{ATs} against
+    /// 1 and s on [0, 1]), summed to 40 terms: ‖AT‖ ≈ 0.25 here, so the tail is < 1e-40.
+    fn gammas_by_series(f0: f64, zeta: f64, t: f64) -> (Vector2<f64>, Vector2<f64>) {
+        let w0 = 2.0 * PI * f0;
+        let at = Matrix2::new(0.0, 1.0, -w0 * w0, -2.0 * zeta * w0) * t;
+        let bt = Vector2::new(0.0, w0 * w0 * t);
+        let (mut ga, mut gb) = (Vector2::zeros(), Vector2::zeros());
+        let mut term = bt; // (AT)^k·BT/k!
+        for k in 0..40 {
+            ga += term / (k + 1) as f64;
+            gb += term / ((k + 1) * (k + 2)) as f64;
+            term = at * term / (k + 1) as f64;
+        }
+        (ga - gb, gb)
+    }
+
+    #[test]
+    fn discretization_matches_closed_form_and_series() {
+        for (f0, zeta) in [X, Y, (12.0, 0.02), (80.0, 0.15)] {
+            let m = AxisModel::new(f0, zeta, T);
+            // Φ entries range from ~1 to ~ω0²·T ≈ 62: relative 1e-12 with an absolute
+            // floor scaled to the entry size.
+            let phi = phi_closed_form(f0, zeta, T);
+            for (a, b) in m.phi().iter().zip(phi.iter()) {
+                assert_relative_eq!(*a, *b, max_relative = 1e-12, epsilon = 1e-15);
+            }
+            let (g0, g1) = gammas_by_series(f0, zeta, T);
+            for (a, b) in m
+                .gamma0()
+                .iter()
+                .chain(m.gamma1().iter())
+                .zip(g0.iter().chain(g1.iter()))
+            {
+                assert_relative_eq!(*a, *b, max_relative = 1e-12, epsilon = 1e-15);
+            }
+        }
+    }
+
+    #[test]
+    fn dc_gain_is_one() {
+        // A fixed point x = (u, 0) for constant u needs Γ0 + Γ1 = (I − Φ)·(1, 0).
+        for (f0, zeta) in [X, Y] {
+            let m = AxisModel::new(f0, zeta, T);
+            let lhs = m.gamma0() + m.gamma1();
+            let rhs = (Matrix2::identity() - m.phi()) * Vector2::new(1.0, 0.0);
+            assert_relative_eq!(lhs, rhs, epsilon = 1e-13);
+            // And a unit step settles at 1 (ζω0·10 s ≫ 1: the decay is < 1e-40).
+            let resp = m.simulate(&[0.0, 1.0], 10_000);
+            assert_relative_eq!(*resp.position.last().unwrap(), 1.0, epsilon = 1e-13);
+        }
+    }
+
+    #[test]
+    fn constant_command_stays_exactly_at_rest() {
+        let m = AxisModel::new(X.0, X.1, T);
+        let resp = m.simulate(&[123.456; 500], 500);
+        assert_eq!(resp.len(), 1000);
+        assert!(resp.position.iter().all(|&y| y == 123.456));
+        assert!(resp.velocity.iter().all(|&v| v == 0.0));
+        assert!(resp.acceleration.iter().all(|&a| a == 0.0));
+        assert!(m.simulate(&[], 10).is_empty());
+    }
+
+    /// Response of the plant to the unit ramp u = t (t ≥ 0), closed form:
+    /// r(t) = t − 2ζ/ω0 + e^{−σt}·((2ζ/ω0)·cos ωd t + ((2ζ² − 1)/ωd)·sin ωd t).
+    fn ramp_response(f0: f64, zeta: f64, t: f64) -> f64 {
+        if t <= 0.0 {
+            return 0.0;
+        }
+        let w0 = 2.0 * PI * f0;
+        let (sig, wd) = (zeta * w0, w0 * (1.0 - zeta * zeta).sqrt());
+        t - 2.0 * zeta / w0
+            + (-sig * t).exp()
+                * (2.0 * zeta / w0 * (wd * t).cos()
+                    + (2.0 * zeta * zeta - 1.0) / wd * (wd * t).sin())
+    }
+
+    #[test]
+    fn step_matches_closed_form_one_sample_ramp() {
+        // The drive turns the sampled step (0, 1, 1, …) into a ramp from 0 to 1 over the
+        // first sample: y(t) = (r(t) − r(t − T))/T.
+        for (f0, zeta) in [X, Y] {
+            let m = AxisModel::new(f0, zeta, T);
+            let resp = m.simulate(&[0.0, 1.0], 2000);
+            let w0 = 2.0 * PI * f0;
+            for (i, y) in resp.position.iter().enumerate() {
+                let t = i as f64 * T;
+                let expected = (ramp_response(f0, zeta, t) - ramp_response(f0, zeta, t - T)) / T;
+                // Closed form loses ~1e-16/T·(2ζ/ω0) to cancellation: 1e-11 absolute on a
+                // unit step is far below it.
+                assert!(
+                    (y - expected).abs() < 1e-11,
+                    "sample {i}: {y} vs {expected}"
+                );
+            }
+            // The reported acceleration is the plant's y'' = ω0²(u − y) − 2ζω0·y'.
+            let i = 37;
+            let a = w0 * w0 * (1.0 - resp.position[i]) - 2.0 * zeta * w0 * resp.velocity[i];
+            assert_relative_eq!(resp.acceleration[i], a, max_relative = 1e-14);
+        }
+    }
+
+    #[test]
+    fn free_decay_envelope_falls_at_zeta_omega0() {
+        // Sample at exactly Td/100 so every 100th sample is one damped period on: there the
+        // free decay of a displacement y0 is y0·e^{−ζω0·k·Td} (closed form, cos = 1, sin = 0).
+        for (f0, zeta) in [X, Y, (80.0, 0.15)] {
+            let w0 = 2.0 * PI * f0;
+            let td = 2.0 * PI / (w0 * (1.0 - zeta * zeta).sqrt());
+            let m = AxisModel::new(f0, zeta, td / 100.0);
+            let resp = m.simulate_from(1.0, 0.0, &[0.0], 1000);
+            for k in 0..=10 {
+                let expected = (-zeta * w0 * k as f64 * td).exp();
+                assert_relative_eq!(resp.position[100 * k], expected, max_relative = 1e-10);
+            }
+        }
+    }
+
+    #[test]
+    fn spectrum_reads_amplitude_and_frequency_of_a_sinusoid() {
+        // On a bin of a power-of-two record the Hann reading is exact (DESIGN of `spectrum`).
+        let n = 4096;
+        let f = 100.0 * 1000.0 / n as f64; // bin 100
+        let x: Vec<f64> = (0..n)
+            .map(|i| 0.5 + 2.5 * (2.0 * PI * f * i as f64 * T + 0.3).sin())
+            .collect();
+        let s = spectrum(&x, T);
+        assert_eq!(s.freq_hz.len(), n / 2 + 1);
+        let (fp, mp) = s.peak().unwrap();
+        assert_relative_eq!(fp, f, max_relative = 1e-12);
+        assert_relative_eq!(mp, 2.5, max_relative = 1e-12);
+        assert_relative_eq!(s.magnitude[0], 0.5, max_relative = 1e-12);
+        assert_relative_eq!(s.band_peak(20.0, 30.0), 2.5, max_relative = 1e-12);
+        // Off-bin and zero-padded (3000 → 4096): within one bin, within the scalloping loss.
+        let x: Vec<f64> = (0..3000)
+            .map(|i| 1.7 * (2.0 * PI * 23.9 * i as f64 * T).cos())
+            .collect();
+        let s = spectrum(&x, T);
+        let (fp, mp) = s.peak().unwrap();
+        assert!((fp - 23.9).abs() <= 1000.0 / 4096.0, "{fp}");
+        assert!((1.7 * 0.85..=1.7 * 1.0001).contains(&mp), "{mp}");
+        assert_eq!(s.band_peak(600.0, 700.0), 0.0);
+    }
+
+    #[test]
+    fn db_and_residuals() {
+        assert_relative_eq!(db(1.0, 100.0), -40.0, epsilon = 1e-12);
+        let r = Response {
+            position: vec![0.0, 3.0, 1.5, 0.5],
+            ..Default::default()
+        };
+        assert_eq!(residual_amplitude(&r, 1.0, 1), 2.0);
+        assert_relative_eq!(
+            residual_rms(&r, 1.0, 1),
+            (4.5f64 / 3.0).sqrt(),
+            epsilon = 1e-15
+        );
+        assert_eq!(residual_amplitude(&r, 1.0, 9), 0.0);
+    }
+
+    /// ZVD shaper of DESIGN.md: A = [1, 2K, K²]/(1+K)², t = [0, Td/2, Td].
+    fn zvd(f0: f64, zeta: f64) -> ([f64; 3], [f64; 3]) {
+        let wd = 2.0 * PI * f0 * (1.0 - zeta * zeta).sqrt();
+        let k = (-zeta * PI / (1.0 - zeta * zeta).sqrt()).exp();
+        let s = (1.0 + k) * (1.0 + k);
+        let td = 2.0 * PI / wd;
+        ([1.0 / s, 2.0 * k / s, k * k / s], [0.0, td / 2.0, td])
+    }
+
+    #[test]
+    fn zvd_helper_matches_design_reference() {
+        let (a, t) = zvd(X.0, X.1);
+        for (v, r) in a.iter().zip([0.302805083, 0.494944390, 0.202250526]) {
+            assert_relative_eq!(*v, r, max_relative = 1e-8);
+        }
+        assert_relative_eq!(t[2], 0.0419272284, epsilon = 1e-10);
+        let (a, t) = zvd(Y.0, Y.1);
+        for (v, r) in a.iter().zip([0.317512558, 0.491939938, 0.190547504]) {
+            assert_relative_eq!(*v, r, max_relative = 1e-8);
+        }
+        assert_relative_eq!(t[2], 0.0252465207, epsilon = 1e-10);
+    }
+
+    /// A rest-to-rest move: velocity a trapezoid (A, V) or, with `accel = ∞`, a rectangle
+    /// (velocity steps). Returns p(t) for a move of `cruise_s` at V starting at `t0`.
+    #[derive(Clone, Copy)]
+    struct Move {
+        t0: f64,
+        v: f64,
+        accel: f64,
+        cruise_s: f64,
+    }
+
+    impl Move {
+        fn ramp_s(&self) -> f64 {
+            if self.accel.is_infinite() {
+                0.0
+            } else {
+                self.v / self.accel
+            }
+        }
+        fn duration_s(&self) -> f64 {
+            2.0 * self.ramp_s() + self.cruise_s
+        }
+        fn length(&self) -> f64 {
+            self.v * (self.ramp_s() + self.cruise_s)
+        }
+        fn position(&self, t: f64) -> f64 {
+            let (ta, d) = (self.ramp_s(), self.duration_s());
+            let tau = t - self.t0;
+            if tau <= 0.0 {
+                0.0
+            } else if tau < ta {
+                0.5 * self.accel * tau * tau
+            } else if tau < d - ta {
+                self.v * (tau - 0.5 * ta)
+            } else if tau < d {
+                self.length() - 0.5 * self.accel * (d - tau) * (d - tau)
+            } else {
+                self.length()
+            }
+        }
+    }
+
+    /// Residual after the unshaped and after the ZVD-shaped (p̃ = Σ Aᵢ·p(t − tᵢ)) move, each
+    /// measured from the first sample at which its own command is at rest, over 3 s.
+    fn residuals(f0: f64, zeta: f64, mv: Move) -> (f64, f64) {
+        let (a, ts) = zvd(f0, zeta);
+        let m = AxisModel::new(f0, zeta, T);
+        let end_plain = mv.t0 + mv.duration_s();
+        let end_shaped = end_plain + ts[2];
+        let n = (end_shaped / T).ceil() as usize + 2;
+        let plain: Vec<f64> = (0..n).map(|i| mv.position(i as f64 * T)).collect();
+        let shaped: Vec<f64> = (0..n)
+            .map(|i| {
+                (0..3)
+                    .map(|j| a[j] * mv.position(i as f64 * T - ts[j]))
+                    .sum()
+            })
+            .collect();
+        let from = |end: f64| (end / T).ceil() as usize;
+        let extra = 3000;
+        let r_plain = residual_amplitude(&m.simulate(&plain, extra), mv.length(), from(end_plain));
+        let r_shaped =
+            residual_amplitude(&m.simulate(&shaped, extra), mv.length(), from(end_shaped));
+        (r_plain, r_shaped)
+    }
+
+    #[test]
+    fn zvd_shaped_trapezoid_leaves_only_the_sampling_floor() {
+        // V = 90 mm/s, A = 300 mm/s² (the paper's), ramps of 0.3 s and a 0.2 s cruise: all
+        // four velocity corners share one sub-sample offset, moved across a sample.
+        // Floor (DESIGN.md "Sampling floor"): X ≤ 2e-4, Y ≤ 5e-3 of the unshaped residual.
+        for (axis, (f0, zeta), floor) in [("X", X, 2e-4), ("Y", Y, 5e-3)] {
+            for offset in [0.0, 0.1, 0.5, 0.9] {
+                let mv = Move {
+                    t0: (10.0 + offset) * T,
+                    v: 90.0,
+                    accel: 300.0,
+                    cruise_s: 0.2,
+                };
+                let (plain, shaped) = residuals(f0, zeta, mv);
+                let ratio = shaped / plain;
+                eprintln!(
+                    "trapezoid {axis} offset {offset}: unshaped {plain:.3e} mm, shaped {shaped:.3e} mm, {:.1} dB",
+                    db(shaped, plain)
+                );
+                assert!(db(shaped, plain) <= -40.0, "{axis} {offset}: {ratio:e}");
+                assert!(
+                    ratio <= floor,
+                    "{axis} {offset}: {ratio:e} above the floor {floor:e}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn sampling_floor_holds_at_every_hundredth_of_a_sample() {
+        // Both move shapes, event offsets 0, 0.01, …, 0.99 of T. Measured worst cases:
+        // velocity steps X 1.44e-4 (offset 0.04), Y 2.79e-3 (offset 0.38); trapezoid
+        // X 5.2e-7, Y 7.1e-5. Bound: DESIGN.md's floor (X 2e-4, Y 5e-3).
+        for (axis, (f0, zeta), floor) in [("X", X, 2e-4), ("Y", Y, 5e-3)] {
+            for accel in [300.0, f64::INFINITY] {
+                let (mut worst, mut best) = ((0.0, 0.0), f64::INFINITY);
+                for k in 0..100 {
+                    let offset = k as f64 / 100.0;
+                    let mv = Move {
+                        t0: (10.0 + offset) * T,
+                        v: 50.0,
+                        accel,
+                        cruise_s: 0.4,
+                    };
+                    let (plain, shaped) = residuals(f0, zeta, mv);
+                    let ratio = shaped / plain;
+                    assert!(
+                        ratio <= floor,
+                        "{axis} A={accel} offset {offset}: {ratio:e}"
+                    );
+                    if ratio > worst.1 {
+                        worst = (offset, ratio);
+                    }
+                    best = best.min(ratio);
+                }
+                eprintln!(
+                    "{axis} A={accel}: ratio {best:.2e} … {:.2e} (worst at offset {}, {:.1} dB)",
+                    worst.1,
+                    worst.0,
+                    db(worst.1, 1.0)
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn zvd_shaped_velocity_steps_leave_only_the_sampling_floor() {
+        // The planner's corners are velocity steps: a rectangle of velocity (start and stop
+        // at V = 50 mm/s within one sample), 0.4 s long, its two steps at one sub-sample
+        // offset. Same floor as above.
+        for (axis, (f0, zeta), floor) in [("X", X, 2e-4), ("Y", Y, 5e-3)] {
+            for offset in [0.0, 0.1, 0.5, 0.9] {
+                let mv = Move {
+                    t0: (10.0 + offset) * T,
+                    v: 50.0,
+                    accel: f64::INFINITY,
+                    cruise_s: 0.4,
+                };
+                let (plain, shaped) = residuals(f0, zeta, mv);
+                let ratio = shaped / plain;
+                eprintln!(
+                    "velocity step {axis} offset {offset}: unshaped {plain:.3e} mm, shaped {shaped:.3e} mm, {:.1} dB",
+                    db(shaped, plain)
+                );
+                assert!(db(shaped, plain) <= -40.0, "{axis} {offset}: {ratio:e}");
+                assert!(
+                    ratio <= floor,
+                    "{axis} {offset}: {ratio:e} above the floor {floor:e}"
+                );
+            }
+        }
+    }
+}
