@@ -338,6 +338,63 @@ mod tests {
         }
     }
 
+    /// tests/data/plant_foh.json (copied from the main worktree): scipy `expm` of the
+    /// augmented matrix, checked there against `cont2discrete(method='foh')`, and an X-axis
+    /// smoothstep test vector checked against `solve_ivp` (DOP853, rtol 1e-12).
+    #[test]
+    fn discretization_and_simulation_match_scipy_reference() {
+        let data: serde_json::Value =
+            serde_json::from_str(include_str!("../tests/data/plant_foh.json")).unwrap();
+        let t = data["T"].as_f64().unwrap();
+        let nums = |v: &serde_json::Value| -> Vec<f64> {
+            v.as_array()
+                .unwrap()
+                .iter()
+                .flat_map(|x| match x.as_array() {
+                    Some(row) => row.iter().map(|y| y.as_f64().unwrap()).collect(),
+                    None => vec![x.as_f64().unwrap()],
+                })
+                .collect()
+        };
+        for name in ["X", "Y"] {
+            let axis = &data["axes"][name];
+            let m = AxisModel::new(
+                axis["f0_hz"].as_f64().unwrap(),
+                axis["zeta"].as_f64().unwrap(),
+                t,
+            );
+            // Row-major in the file; relative 1e-12 (scipy and nalgebra Padé differ in
+            // the last few bits).
+            let phi = nums(&axis["Phi"]);
+            for (i, expected) in phi.iter().enumerate() {
+                assert_relative_eq!(m.phi()[(i / 2, i % 2)], *expected, max_relative = 1e-12);
+            }
+            for (ours, key) in [(m.gamma0(), "Gamma0"), (m.gamma1(), "Gamma1")] {
+                for (a, b) in ours.iter().zip(nums(&axis[key])) {
+                    assert_relative_eq!(*a, b, max_relative = 1e-12);
+                }
+            }
+        }
+        let tv = &data["test_vector"];
+        assert_eq!(tv["axis"], "X");
+        let m = AxisModel::new(X.0, X.1, t);
+        let u = nums(&tv["u"]);
+        let resp = m.simulate(&u, 0);
+        // Positions ≤ 10 mm, velocities ≤ ~75 mm/s, accelerations ≤ ~1e3 mm/s²: the reference
+        // itself agrees with solve_ivp to 9e-15; allow 1e-11 relative to each channel's scale.
+        for (ours, key, scale) in [
+            (&resp.position, "position", 10.0),
+            (&resp.velocity, "velocity", 100.0),
+            (&resp.acceleration, "acceleration", 1e3),
+        ] {
+            let reference = nums(&tv[key]);
+            assert_eq!(ours.len(), reference.len());
+            for (i, (a, b)) in ours.iter().zip(&reference).enumerate() {
+                assert!((a - b).abs() <= 1e-11 * scale, "{key}[{i}]: {a} vs {b}");
+            }
+        }
+    }
+
     #[test]
     fn dc_gain_is_one() {
         // A fixed point x = (u, 0) for constant u needs Γ0 + Γ1 = (I − Φ)·(1, 0).
