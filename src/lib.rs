@@ -1,3 +1,4 @@
 //! cornerplan
 
+pub mod identify;
 pub mod sim;
