@@ -1,3 +1,4 @@
 pub mod cli;
 pub mod common;
 pub mod invariants;
+pub mod vibration;
