@@ -27,14 +27,19 @@ fn describe(args: &[&str], out: &Output) -> String {
         "cornerplan {}\nstatus {:?}\nstdout: {}\nstderr: {}",
         args.join(" "),
         out.status.code(),
-        String::from_utf8_lossy(&out.stdout).chars().take(2000).collect::<String>(),
+        String::from_utf8_lossy(&out.stdout)
+            .chars()
+            .take(2000)
+            .collect::<String>(),
         String::from_utf8_lossy(&out.stderr)
     )
 }
 
 fn files_in(dir: &Path) -> Vec<String> {
-    let mut v: Vec<String> =
-        std::fs::read_dir(dir).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
     v.sort();
     v
 }
@@ -43,39 +48,78 @@ fn files_in(dir: &Path) -> Vec<String> {
 fn plans_the_star_to_a_csv_that_ends_on_the_end_point() {
     let dir = tempfile::tempdir().unwrap();
     let star = shipped_path("star.nc");
-    let args = [star.to_str().unwrap(), "-o", "out.csv", "--report", "report.json"];
+    let args = [
+        star.to_str().unwrap(),
+        "-o",
+        "out.csv",
+        "--report",
+        "report.json",
+    ];
     let out = cornerplan(dir.path(), &args);
     assert!(out.status.success(), "{}", describe(&args, &out));
     let csv = std::fs::read_to_string(dir.path().join("out.csv")).unwrap();
     let mut lines = csv.lines();
     assert_eq!(lines.next(), Some("t,x,y"));
     let first = lines.next().unwrap();
-    assert!(first.starts_with('-'), "lead-in samples have negative times: {first}");
+    assert!(
+        first.starts_with('-'),
+        "lead-in samples have negative times: {first}"
+    );
     assert!(first.ends_with(",0.000000,0.000000"), "{first}");
     let last = csv.lines().last().unwrap();
     assert!(last.ends_with(",0.000000,50.000000"), "{last}");
     // t = n·T on a 1 ms grid with t = 0 present
     assert!(csv.lines().any(|l| l.starts_with("0.000000,")));
     let report: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("report.json")).unwrap())
+            .unwrap();
     let n_rows = csv.lines().count() - 1;
-    assert_eq!(report["totals"]["samples"].as_u64().unwrap() as usize, n_rows);
+    assert_eq!(
+        report["totals"]["samples"].as_u64().unwrap() as usize,
+        n_rows
+    );
     let j = &report["junctions"][3];
-    for key in ["line", "q_deg", "eta", "k", "v1_mm_s", "v2_mm_s", "v3_mm_s", "speed_mm_s", "delta_mm2"] {
+    for key in [
+        "line",
+        "q_deg",
+        "eta",
+        "k",
+        "v1_mm_s",
+        "v2_mm_s",
+        "v3_mm_s",
+        "speed_mm_s",
+        "delta_mm2",
+    ] {
         assert!(!j[key].is_null(), "junction field {key} missing: {j}");
     }
-    assert_eq!(files_in(dir.path()), ["out.csv", "report.json"], "no temporary files are left");
+    assert_eq!(
+        files_in(dir.path()),
+        ["out.csv", "report.json"],
+        "no temporary files are left"
+    );
 }
 
 #[test]
 fn dash_writes_standard_output() {
     let dir = tempfile::tempdir().unwrap();
     let star = shipped_path("star.nc");
-    let args = [star.to_str().unwrap(), "-o", "-", "--shaper", "none", "--precision", "3"];
+    let args = [
+        star.to_str().unwrap(),
+        "-o",
+        "-",
+        "--shaper",
+        "none",
+        "--precision",
+        "3",
+    ];
     let out = cornerplan(dir.path(), &args);
     assert!(out.status.success(), "{}", describe(&args, &out));
     let text = String::from_utf8(out.stdout).unwrap();
-    assert!(text.starts_with("t,x,y\n0.000,0.000,0.000\n"), "{}", &text[..40]);
+    assert!(
+        text.starts_with("t,x,y\n0.000,0.000,0.000\n"),
+        "{}",
+        &text[..40]
+    );
     assert!(text.trim_end().ends_with(",0.000,50.000"));
     assert!(files_in(dir.path()).is_empty());
 }
@@ -96,10 +140,17 @@ fn bad_gcode_is_reported_with_its_position_and_leaves_no_file() {
         let out = cornerplan(dir.path(), &args);
         let err = String::from_utf8_lossy(&out.stderr).into_owned();
         assert_eq!(out.status.code(), Some(1), "{}", describe(&args, &out));
-        assert!(err.contains(&format!("bad.nc:{line}:{col}:")), "want bad.nc:{line}:{col}: in\n{err}");
+        assert!(
+            err.contains(&format!("bad.nc:{line}:{col}:")),
+            "want bad.nc:{line}:{col}: in\n{err}"
+        );
         assert!(err.contains(word), "the word {word} is named in\n{err}");
         assert!(!err.contains("panicked"), "{err}");
-        assert_eq!(files_in(dir.path()), ["bad.nc"], "no output or temporary file is left");
+        assert_eq!(
+            files_in(dir.path()),
+            ["bad.nc"],
+            "no output or temporary file is left"
+        );
     }
 }
 
@@ -123,20 +174,31 @@ fn output_that_is_a_directory_or_in_a_missing_folder_fails_cleanly() {
 fn bad_machine_or_flags_exit_2() {
     let dir = tempfile::tempdir().unwrap();
     let star = shipped_path("star.nc");
-    let text = std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("data/machines/paper-2dof.json"))
-        .unwrap()
-        .replace("\"zeta\": 0.081", "\"zeta\": 1.5");
+    let text = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("data/machines/paper-2dof.json"),
+    )
+    .unwrap()
+    .replace("\"zeta\": 0.081", "\"zeta\": 1.5");
     std::fs::write(dir.path().join("m.json"), text).unwrap();
     for args in [
         vec![star.to_str().unwrap(), "--machine", "m.json", "-o", "o.csv"],
         vec![star.to_str().unwrap(), "--tolerance=0", "-o", "o.csv"],
         vec![star.to_str().unwrap(), "--shaper", "zv9", "-o", "o.csv"],
-        vec![star.to_str().unwrap(), "--machine", "nope.json", "-o", "o.csv"],
+        vec![
+            star.to_str().unwrap(),
+            "--machine",
+            "nope.json",
+            "-o",
+            "o.csv",
+        ],
     ] {
         let out = cornerplan(dir.path(), &args);
         assert_eq!(out.status.code(), Some(2), "{}", describe(&args, &out));
     }
-    let out = cornerplan(dir.path(), &[star.to_str().unwrap(), "--machine", "m.json", "-o", "o.csv"]);
+    let out = cornerplan(
+        dir.path(),
+        &[star.to_str().unwrap(), "--machine", "m.json", "-o", "o.csv"],
+    );
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("axes.y.zeta") && err.contains("1.5"), "{err}");
     assert!(!dir.path().join("o.csv").exists());
@@ -148,7 +210,16 @@ fn shipped_machine_file_gives_the_same_output_as_the_embedded_one() {
     let star = shipped_path("star.nc");
     let machine = Path::new(env!("CARGO_MANIFEST_DIR")).join("data/machines/paper-2dof.json");
     let a = cornerplan(dir.path(), &[star.to_str().unwrap(), "-o", "-"]);
-    let b = cornerplan(dir.path(), &[star.to_str().unwrap(), "-o", "-", "--machine", machine.to_str().unwrap()]);
+    let b = cornerplan(
+        dir.path(),
+        &[
+            star.to_str().unwrap(),
+            "-o",
+            "-",
+            "--machine",
+            machine.to_str().unwrap(),
+        ],
+    );
     assert!(a.status.success() && b.status.success());
     assert!(a.stdout == b.stdout);
 }

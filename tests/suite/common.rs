@@ -42,7 +42,13 @@ pub fn random_path(seed: u64, n: usize, max_turn_deg: f64) -> String {
 
 /// Plans G-code text on a machine.
 pub fn plan_text(text: &str, machine: &Machine) -> Output {
-    pipeline::run(text.as_bytes(), "test.nc", machine, &ParseOptions::default()).expect("plans")
+    pipeline::run(
+        text.as_bytes(),
+        "test.nc",
+        machine,
+        &ParseOptions::default(),
+    )
+    .expect("plans")
 }
 
 pub fn paper_with(mode: ShaperMode, tolerance: f64) -> Machine {

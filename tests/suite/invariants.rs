@@ -33,7 +33,12 @@ fn diagonal_stays_on_its_line_in_common_mode() {
             let mut m = paper_with(ShaperMode::Common, 10.0);
             m.compensation.enabled = comp;
             let out = plan_text(&text, &m);
-            let worst = out.trajectory.rows.iter().map(|p| off_line(p, c, s)).fold(0.0, f64::max);
+            let worst = out
+                .trajectory
+                .rows
+                .iter()
+                .map(|p| off_line(p, c, s))
+                .fold(0.0, f64::max);
             assert!(worst < 1e-6, "{deg}° comp={comp}: {worst} mm off the line");
         }
     }
@@ -47,15 +52,27 @@ fn diagonal_stays_in_step_with_per_axis_shapers() {
     let (text, c, s) = collinear_line(45.0);
     let m = Machine::paper();
     let out = plan_text(&text, &m);
-    let worst = out.trajectory.rows.iter().map(|p| off_line(p, c, s)).fold(0.0, f64::max);
+    let worst = out
+        .trajectory
+        .rows
+        .iter()
+        .map(|p| off_line(p, c, s))
+        .fold(0.0, f64::max);
     assert!(worst < 15e-3, "compensated: {worst} mm off the line");
-    assert!(worst > 1e-4, "per-axis shapers must leave the line a little: {worst} (the test could not fail)");
+    assert!(
+        worst > 1e-4,
+        "per-axis shapers must leave the line a little: {worst} (the test could not fail)"
+    );
 
     let mut m = Machine::paper();
     m.compensation.enabled = false;
     let out = plan_text(&text, &m);
     let traj = &out.trajectory;
-    let worst = traj.rows.iter().map(|p| off_line(p, c, s)).fold(0.0, f64::max);
+    let worst = traj
+        .rows
+        .iter()
+        .map(|p| off_line(p, c, s))
+        .fold(0.0, f64::max);
     assert!(worst < 15e-3, "uncompensated: {worst} mm off the line");
     // Cruise: one block chain from rest to rest at 100 mm/s; accelerating takes 1/3 s.
     // A sample is at cruise when every shifted time t − tᵢ − Δₐ lies in the cruise.
@@ -65,7 +82,11 @@ fn diagonal_stays_in_step_with_per_axis_shapers() {
     for (i, p) in traj.rows.iter().enumerate() {
         let t = traj.time(traj.first_index + i as i64);
         if t > 1.0 / 3.0 + settle + 1e-6 && t < end - 1.0 / 3.0 - 1e-6 {
-            assert!(off_line(p, c, s) < 1e-6, "at cruise, t = {t}: {} mm", off_line(p, c, s));
+            assert!(
+                off_line(p, c, s) < 1e-6,
+                "at cruise, t = {t}: {} mm",
+                off_line(p, c, s)
+            );
             checked += 1;
         }
     }
@@ -98,21 +119,33 @@ fn end_point_is_exact() {
         let rows = &out.trajectory.rows;
         assert_eq!(rows[0], [0.0, 0.0, 0.0]);
         let last = rows.last().unwrap();
-        assert_eq!([last[0], last[1]], [end[0], end[1]], "{mode:?} {shaper:?} comp={comp}");
+        assert_eq!(
+            [last[0], last[1]],
+            [end[0], end[1]],
+            "{mode:?} {shaper:?} comp={comp}"
+        );
     }
 }
 
 /// Every junction's δ̂ is within the tolerance (none of these paths warns).
 #[test]
 fn every_junction_holds_the_tolerance() {
-    let paths = [read(&shipped_path("star.nc")), random_path(11, 3000, 90.0), random_path(12, 2000, 20.0)];
+    let paths = [
+        read(&shipped_path("star.nc")),
+        random_path(11, 3000, 90.0),
+        random_path(12, 2000, 20.0),
+    ];
     for text in &paths {
         for mode in [ShaperMode::PerAxis, ShaperMode::Common] {
             for tol in [10.0, 3.0, 1.5] {
                 let out = plan_text(text, &paper_with(mode, tol));
                 assert!(out.warnings.is_empty(), "{:?}", out.warnings);
                 for (j, jp) in out.plan.junctions.iter().enumerate() {
-                    assert!(jp.delta_mm2 <= tol, "junction {j}: δ̂ {} > {tol} ({mode:?})", jp.delta_mm2);
+                    assert!(
+                        jp.delta_mm2 <= tol,
+                        "junction {j}: δ̂ {} > {tol} ({mode:?})",
+                        jp.delta_mm2
+                    );
                 }
             }
         }
@@ -133,18 +166,30 @@ fn unshaped_profile_respects_vmax_and_accel() {
         for (b, block) in plan.path.blocks.iter().enumerate() {
             let (vi, vo) = (plan.speeds[b], plan.speeds[b + 1]);
             assert!(vi <= m.max_feed_mm_s + 1e-12 && vo <= m.max_feed_mm_s + 1e-12);
-            assert!((vo * vo - vi * vi).abs() <= 2.0 * m.accel_mm_s2 * block.length_mm * (1.0 + 1e-12) + 1e-12);
+            assert!(
+                (vo * vo - vi * vi).abs()
+                    <= 2.0 * m.accel_mm_s2 * block.length_mm * (1.0 + 1e-12) + 1e-12
+            );
             let ph = Phases::new(block.length_mm, vi, vo, block.feed_mm_s, m.accel_mm_s2);
             assert!(ph.v_peak <= m.max_feed_mm_s + 1e-12);
             assert!((ph.distance_at(ph.duration()) - block.length_mm).abs() < 1e-9);
             // the distance covered by the phases equals the length: A is never exceeded
-            let covered = ph.t_acc * (vi + ph.v_peak) / 2.0 + ph.t_cruise * ph.v_peak + ph.t_dec * (ph.v_peak + vo) / 2.0;
-            assert!((covered - block.length_mm).abs() < 1e-9 * block.length_mm.max(1.0), "block {b}");
+            let covered = ph.t_acc * (vi + ph.v_peak) / 2.0
+                + ph.t_cruise * ph.v_peak
+                + ph.t_dec * (ph.v_peak + vo) / 2.0;
+            assert!(
+                (covered - block.length_mm).abs() < 1e-9 * block.length_mm.max(1.0),
+                "block {b}"
+            );
         }
         let t = &out.trajectory;
         for w in t.rows.windows(2) {
             let d = ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt();
-            assert!(d / t.period_s <= m.max_feed_mm_s * (1.0 + 1e-9), "speed {}", d / t.period_s);
+            assert!(
+                d / t.period_s <= m.max_feed_mm_s * (1.0 + 1e-9),
+                "speed {}",
+                d / t.period_s
+            );
         }
     }
 }
@@ -166,7 +211,11 @@ fn curvature_cap_holds_on_small_circle_chords() {
     let limit = (m.accel_mm_s2 * r).sqrt();
     let mut fastest: f64 = 0.0;
     for (j, jp) in out.plan.junctions.iter().enumerate() {
-        assert!(jp.speed <= limit * (1.0 + 1e-6), "junction {j}: {} > {limit}", jp.speed);
+        assert!(
+            jp.speed <= limit * (1.0 + 1e-6),
+            "junction {j}: {} > {limit}",
+            jp.speed
+        );
         fastest = fastest.max(jp.speed);
     }
     // the cap is what binds, not something else far below it
@@ -203,7 +252,10 @@ fn nothing_moves_during_a_dwell() {
 fn reversal_is_a_stop() {
     let out = plan_text("G1 F6000 X10\nX0\n", &Machine::paper());
     assert_eq!(out.plan.speeds, vec![0.0, 0.0, 0.0]);
-    assert_eq!(out.plan.path.junctions[1].stop, Some(cornerplan::plan::StopReason::Reversal));
+    assert_eq!(
+        out.plan.path.junctions[1].stop,
+        Some(cornerplan::plan::StopReason::Reversal)
+    );
 }
 
 /// At a tolerance that binds nowhere, the shaped and unshaped runs share every junction
