@@ -1,278 +1,40 @@
 //! The `cornerplan` command: argument handling and error reporting only.
 
-use anyhow::{bail, Context, Result};
-use clap::{Args, Parser, ValueEnum};
-use cornerplan::machine::{Machine, ShaperKind, ShaperMode};
-use cornerplan::parse::ParseOptions;
-use cornerplan::pipeline;
-use cornerplan::write::write_csv;
-use std::io::{self, Write};
-use std::path::{Path, PathBuf};
+mod cli;
+
+use clap::{Parser, Subcommand};
+use cli::Exit;
 use std::process::ExitCode;
 
 /// Plans a G-code tool path of short line segments into shaped, compensated position
 /// samples `t,x,y[,z]` (Cho, Song, Lee & Kim 2018: input-shaping corner rounding).
 #[derive(Debug, Parser)]
 #[command(name = "cornerplan", version, about, long_about = None)]
+#[command(args_conflicts_with_subcommands = true, subcommand_negates_reqs = true)]
 struct Cli {
-    /// G-code program to plan (.nc, .ngc, .gcode, ...).
-    input: PathBuf,
-
-    /// Where to write the samples (CSV); `-` is standard output.
-    #[arg(short, long, value_name = "FILE", default_value = "-")]
-    output: PathBuf,
-
-    /// Write a JSON report (junctions, stops, totals) to FILE.
-    #[arg(long, value_name = "FILE")]
-    report: Option<PathBuf>,
-
-    /// Decimals of the written numbers (0–9).
-    #[arg(long, value_name = "N", default_value_t = 6, value_parser = clap::value_parser!(u8).range(0..=9))]
-    precision: u8,
+    #[command(subcommand)]
+    command: Option<Sub>,
 
     #[command(flatten)]
-    planning: PlanningArgs,
+    plan: cli::plan::PlanArgs,
 }
 
-/// The planning knobs shared by every command that plans.
-#[derive(Debug, Args)]
-struct PlanningArgs {
-    /// Machine description (JSON); default: the paper's machine, embedded.
-    #[arg(long, value_name = "FILE.json")]
-    machine: Option<PathBuf>,
-
-    /// Corner deviation tolerance on δ̂ = Σₐ δ̂ₐ², in mm² (the paper's unit; default 10).
-    #[arg(long, value_name = "MM2")]
-    tolerance: Option<f64>,
-
-    /// Maximum path speed Vmax, mm/s (programmed feeds above it are clamped).
-    #[arg(long, value_name = "MM_S")]
-    max_feed: Option<f64>,
-
-    /// Path acceleration A, mm/s².
-    #[arg(long, value_name = "MM_S2")]
-    accel: Option<f64>,
-
-    /// Output sample period T, s.
-    #[arg(long, value_name = "S")]
-    sample_period: Option<f64>,
-
-    /// Input shaper of the shaped axes; `none` gives the unshaped baseline.
-    #[arg(long, value_enum)]
-    shaper: Option<ShaperArg>,
-
-    /// Each axis its own shaper (delays aligned), or their convolution on every axis.
-    #[arg(long, value_enum)]
-    shaper_mode: Option<ModeArg>,
-
-    /// Skip the distortion compensation (section 4.2).
-    #[arg(long)]
-    no_compensation: bool,
-
-    /// Where the machine is before the program starts, mm.
-    #[arg(long, value_name = "X,Y,Z", value_parser = parse_point)]
-    start: Option<[f64; 3]>,
-}
-
-#[derive(Debug, Clone, Copy, ValueEnum)]
-enum ShaperArg {
-    Zvd,
-    None,
-}
-
-#[derive(Debug, Clone, Copy, ValueEnum)]
-enum ModeArg {
-    PerAxis,
-    Common,
-}
-
-fn parse_point(s: &str) -> Result<[f64; 3], String> {
-    let parts: Vec<&str> = s.split(',').collect();
-    if parts.len() != 3 {
-        return Err(format!(
-            "expected X,Y,Z (three numbers in mm separated by commas), got '{s}'"
-        ));
-    }
-    let mut p = [0.0; 3];
-    for (v, part) in p.iter_mut().zip(parts) {
-        *v = part
-            .trim()
-            .parse::<f64>()
-            .map_err(|e| format!("'{part}' is not a number: {e}"))?;
-        if !v.is_finite() {
-            return Err(format!("'{part}' is not a finite number"));
-        }
-    }
-    Ok(p)
-}
-
-impl PlanningArgs {
-    /// The validated machine: the file or the embedded default, with the flags applied.
-    fn machine(&self) -> Result<Machine> {
-        let mut m = match &self.machine {
-            Some(path) => {
-                let text = std::fs::read_to_string(path)
-                    .with_context(|| format!("cannot read machine file {}", path.display()))?;
-                Machine::from_json(&text)
-                    .with_context(|| format!("in machine file {}", path.display()))?
-            }
-            None => Machine::paper(),
-        };
-        if let Some(v) = self.tolerance {
-            m.tolerance_mm2 = v;
-        }
-        if let Some(v) = self.max_feed {
-            m.max_feed_mm_s = v;
-        }
-        if let Some(v) = self.accel {
-            m.accel_mm_s2 = v;
-        }
-        if let Some(v) = self.sample_period {
-            m.sample_period_s = v;
-        }
-        if let Some(s) = self.shaper {
-            m.shaper = match s {
-                ShaperArg::Zvd => ShaperKind::Zvd,
-                ShaperArg::None => ShaperKind::None,
-            };
-        }
-        if let Some(mode) = self.shaper_mode {
-            m.shaper_mode = match mode {
-                ModeArg::PerAxis => ShaperMode::PerAxis,
-                ModeArg::Common => ShaperMode::Common,
-            };
-        }
-        if self.no_compensation {
-            m.compensation.enabled = false;
-        }
-        m.validate()
-            .context("invalid machine settings (check the flags)")?;
-        Ok(m)
-    }
-
-    fn parse_options(&self) -> ParseOptions {
-        ParseOptions {
-            start_mm: self.start.unwrap_or([0.0; 3]),
-            ..ParseOptions::default()
-        }
-    }
-}
-
-/// Exit codes: 0 all good, 1 an input failed, 2 usage or configuration error.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Exit {
-    Ok = 0,
-    InputFailed = 1,
-    Usage = 2,
-}
-
-/// Writes `bytes` to `target` through a temporary file beside it, renamed on success,
-/// so that a failed run never leaves a partial file.
-fn write_atomically(
-    target: &Path,
-    fill: impl FnOnce(&mut dyn Write) -> io::Result<()>,
-) -> Result<()> {
-    if target.is_dir() {
-        bail!(
-            "output {} is a directory; give a file name (for example {}/out.csv)",
-            target.display(),
-            target.display()
-        );
-    }
-    let dir = match target.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = target
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".into());
-    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    let result = (|| -> Result<()> {
-        let file = std::fs::File::create(&tmp).with_context(|| {
-            format!(
-                "cannot create {} (is the folder there and writable?)",
-                tmp.display()
-            )
-        })?;
-        let mut w = io::BufWriter::with_capacity(1 << 20, file);
-        fill(&mut w).with_context(|| format!("cannot write {}", tmp.display()))?;
-        w.flush()?;
-        w.into_inner().map_err(|e| e.into_error())?.sync_all().ok();
-        std::fs::rename(&tmp, target)
-            .with_context(|| format!("cannot move {} to {}", tmp.display(), target.display()))?;
-        Ok(())
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
-}
-
-fn run(cli: Cli) -> Result<Exit> {
-    let machine = match cli.planning.machine() {
-        Ok(m) => m,
-        Err(e) => {
-            eprintln!("cornerplan: {e:#}");
-            return Ok(Exit::Usage);
-        }
-    };
-    let file = cli.input.display().to_string();
-    let src = match std::fs::read(&cli.input) {
-        Ok(s) => s,
-        Err(e) => {
-            eprintln!("cornerplan: cannot read {file}: {e}");
-            return Ok(Exit::InputFailed);
-        }
-    };
-    let out = match pipeline::run(&src, &file, &machine, &cli.planning.parse_options()) {
-        Ok(o) => o,
-        Err(e) => {
-            eprintln!("{e}");
-            return Ok(Exit::InputFailed);
-        }
-    };
-    for w in &out.warnings {
-        eprintln!("{file}:{}: warning: {}", w.line, w.message);
-    }
-    let with_z = out.plan.path.moves_z;
-    let precision = cli.precision as usize;
-    let write = |w: &mut dyn Write| write_csv(w, &out.trajectory, with_z, precision);
-    if cli.output.as_os_str() == "-" {
-        let stdout = io::stdout();
-        let mut lock = io::BufWriter::with_capacity(1 << 20, stdout.lock());
-        if let Err(e) = write(&mut lock).and_then(|_| lock.flush()) {
-            if e.kind() != io::ErrorKind::BrokenPipe {
-                return Err(e).context("cannot write to standard output");
-            }
-        }
-    } else {
-        write_atomically(&cli.output, write)?;
-    }
-    if let Some(path) = &cli.report {
-        let report = pipeline::report(&out, &file, &machine);
-        write_atomically(path, |w| {
-            serde_json::to_writer_pretty(&mut *w, &report)?;
-            w.write_all(b"\n")
-        })?;
-    }
-    Ok(Exit::Ok)
-}
+#[derive(Debug, Subcommand)]
+enum Sub {}
 
 fn main() -> ExitCode {
-    let cli = match Cli::try_parse() {
+    let parsed = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {
-            let code = if e.use_stderr() {
-                Exit::Usage
-            } else {
-                Exit::Ok
-            };
+            let code = if e.use_stderr() { Exit::Usage } else { Exit::Ok };
             let _ = e.print();
             return ExitCode::from(code as u8);
         }
     };
-    match run(cli) {
+    let result = match parsed.command {
+        None => cli::plan::run(parsed.plan),
+    };
+    match result {
         Ok(code) => ExitCode::from(code as u8),
         Err(e) => {
             eprintln!("cornerplan: {e:#}");
@@ -289,13 +51,5 @@ mod tests {
     #[test]
     fn cli_is_well_formed() {
         Cli::command().debug_assert();
-    }
-
-    #[test]
-    fn start_point_parses() {
-        assert_eq!(parse_point("1,2.5,-3").unwrap(), [1.0, 2.5, -3.0]);
-        assert!(parse_point("1,2").is_err());
-        assert!(parse_point("1,x,3").is_err());
-        assert!(parse_point("1,inf,3").is_err());
     }
 }
