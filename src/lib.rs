@@ -1,1 +1,3 @@
 //! cornerplan
+
+pub mod parse;
