@@ -243,6 +243,9 @@ fn lex_word(line: &[u8], start: usize, scratch: &mut Vec<u8>) -> Result<Word, Le
         }
     }
     if !digits {
+        if scratch.is_empty() && i < n && matches!(line[i], b'#' | b'[') {
+            return Err(bad_char(line, i));
+        }
         if scratch.is_empty() {
             return Err(err(
                 start,

@@ -1,38 +1,846 @@
-//! Tests for the G-code parser.
+//! Tests for the G-code parser. Expected numbers come from closed forms
+//! written out in each test (circle geometry, unit factors), not from the parser.
 
 use super::*;
+use std::f64::consts::PI;
+
+fn opts() -> ParseOptions {
+    ParseOptions::default()
+}
+
+fn ok(src: &str) -> Program {
+    match parse(src.as_bytes(), "t.ngc", &opts()) {
+        Ok(p) => p,
+        Err(e) => panic!("unexpected error:\n{e}"),
+    }
+}
+
+fn fail(src: &str) -> ParseError {
+    match parse(src.as_bytes(), "t.ngc", &opts()) {
+        Ok(p) => panic!("expected an error, got {:?}", p.commands),
+        Err(e) => e,
+    }
+}
+
+/// (end, rapid, feed, line) of every move.
+fn moves(p: &Program) -> Vec<([f64; 3], bool, f64, usize)> {
+    p.commands
+        .iter()
+        .filter_map(|c| match *c {
+            Command::Move {
+                end_mm,
+                rapid,
+                feed_mm_s,
+                line,
+            } => Some((end_mm, rapid, feed_mm_s, line)),
+            _ => None,
+        })
+        .collect()
+}
+
+fn ends(p: &Program) -> Vec<[f64; 3]> {
+    moves(p).into_iter().map(|m| m.0).collect()
+}
+
+fn close(a: f64, b: f64, eps: f64) -> bool {
+    (a - b).abs() <= eps
+}
+
+fn assert_pt(p: [f64; 3], q: [f64; 3], eps: f64) {
+    assert!(
+        (0..3).all(|i| close(p[i], q[i], eps)),
+        "{p:?} != {q:?} (eps {eps})"
+    );
+}
+
+// ---------------------------------------------------------------- words
 
 #[test]
-fn corpus_dump() {
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/corpus");
-    let Ok(rd) = std::fs::read_dir(&dir) else {
-        return;
+fn words_without_spaces() {
+    let p = ok("G1X10Y5F60");
+    // F60 mm/min = 1 mm/s.
+    assert_eq!(moves(&p), vec![([10.0, 5.0, 0.0], false, 1.0, 1)]);
+}
+
+#[test]
+fn lowercase_and_spaces_inside_words() {
+    let p = ok("g1 x10 y5 f60\nG 1 X 1 0 . 5 Y 2");
+    assert_eq!(ends(&p), vec![[10.0, 5.0, 0.0], [10.5, 2.0, 0.0]]);
+}
+
+#[test]
+fn number_forms() {
+    let p = ok("G0 X.5 Y5. Z-0.5\nG0 X+3");
+    assert_eq!(ends(&p), vec![[0.5, 5.0, -0.5], [3.0, 5.0, -0.5]]);
+}
+
+#[test]
+fn rapid_has_infinite_feed() {
+    let p = ok("G0 X1");
+    assert_eq!(moves(&p), vec![([1.0, 0.0, 0.0], true, f64::INFINITY, 1)]);
+}
+
+#[test]
+fn modal_axis_only_lines_and_feed_alone() {
+    let p = ok("F120\nG1 X1\nY2\nG0 Z3\nX4");
+    let m = moves(&p);
+    assert_eq!(m.len(), 4);
+    assert_eq!(m[1], ([1.0, 2.0, 0.0], false, 2.0, 3));
+    assert_eq!(m[3], ([4.0, 2.0, 3.0], true, f64::INFINITY, 5));
+}
+
+#[test]
+fn start_position_is_used() {
+    let o = ParseOptions {
+        start_mm: [1.0, 2.0, 3.0],
+        ..ParseOptions::default()
     };
-    let mut names: Vec<_> = rd.filter_map(|e| e.ok()).map(|e| e.path()).collect();
-    names.sort();
-    for p in names {
-        if p.extension().is_some_and(|e| e == "md") {
-            continue;
-        }
-        let src = std::fs::read(&p).unwrap();
-        let name = p.file_name().unwrap().to_string_lossy().to_string();
-        for ign in [false, true] {
-            let o = ParseOptions {
-                ignore_extra_axes: ign,
-                ..Default::default()
-            };
-            let t = std::time::Instant::now();
-            match parse(&src, &name, &o) {
-                Ok(pr) => println!(
-                    "{name} ign={ign}: OK {} commands, {} lines, {} warnings {:?} ({:.1} MB/s)",
-                    pr.commands.len(),
-                    pr.lines,
-                    pr.warnings.len(),
-                    pr.warnings.first(),
-                    src.len() as f64 / t.elapsed().as_secs_f64() / 1e6
-                ),
-                Err(e) => println!("{name} ign={ign}: ERR\n{e}"),
+    let p = parse(b"G91 G0 X1", "t", &o).unwrap();
+    assert_eq!(ends(&p), vec![[2.0, 2.0, 3.0]]);
+}
+
+#[test]
+fn g91_accumulates() {
+    let p = ok("G91 G1 X1 F60\nX1\nX1 Y-2\nG90 X0");
+    assert_eq!(
+        ends(&p),
+        vec![
+            [1.0, 0.0, 0.0],
+            [2.0, 0.0, 0.0],
+            [3.0, -2.0, 0.0],
+            [0.0, -2.0, 0.0]
+        ]
+    );
+}
+
+#[test]
+fn g20_converts_coordinates_and_feed() {
+    let p = ok("G20 G1 X1 Y-0.5 F600");
+    let m = moves(&p);
+    assert_eq!(m.len(), 1);
+    assert_pt(m[0].0, [25.4, -12.7, 0.0], 1e-12);
+    // 600 in/min = 600*25.4/60 mm/s = 254 mm/s.
+    assert!(close(m[0].2, 600.0 * 25.4 / 60.0, 1e-9));
+    let p = ok("G20\nG91 G0 X1\nG21 X1");
+    assert_pt(ends(&p)[1], [26.4, 0.0, 0.0], 1e-12);
+}
+
+#[test]
+fn zero_length_moves_are_dropped() {
+    let p = ok("G0 X0 Y0\nG1 X1 F60\nX1\nG0 X1 Y0");
+    assert_eq!(ends(&p), vec![[1.0, 0.0, 0.0]]);
+}
+
+#[test]
+fn comments_and_ignored_words() {
+    let src = "%\nO32123 (NC Viewer)\n(MSG, hello)\nN10 G17 G21 G40 G49 G54 G80 G90 G94 ; prologue\n\
+               G0 G43 H1 Z5 (tool) M3 S1000 T1 M6 M8\nM62 P1\nG1 X1 F60 (x ( nested? )\n/G0 X99\nM9 M5\n%";
+    let p = ok(src);
+    assert_eq!(ends(&p), vec![[0.0, 0.0, 5.0], [1.0, 0.0, 5.0]]);
+    assert_eq!(p.lines, 10);
+}
+
+#[test]
+fn comments_may_hold_any_bytes() {
+    let p = parse(
+        b"G0 X1 (\xff\xfe caf\xc3\xa9) ; \x80\x00\nG0 X2",
+        "t",
+        &opts(),
+    )
+    .unwrap();
+    assert_eq!(ends(&p).len(), 2);
+}
+
+#[test]
+fn exponent_is_a_separate_word() {
+    let e = fail("G0 X1e3");
+    assert_eq!((e.line, e.column), (1, 6));
+    assert!(e.message.contains("E3"), "{}", e.message);
+}
+
+// ---------------------------------------------------------------- lines
+
+#[test]
+fn line_endings_count_like_an_editor() {
+    // PyCAM's \r\r\n is one line end; so are \n, \r\n and a lone \r.
+    for (src, lines) in [
+        ("G0 X1\r\r\nG0 X2\r\r\nG0 X3", 3),
+        ("G0 X1\r\nG0 X2\r\nG0 X3\r\n", 3),
+        ("G0 X1\rG0 X2\rG0 X3", 3),
+        ("G0 X1\n\nG0 X2\n\nG0 X3\n", 5),
+    ] {
+        let p = ok(src);
+        assert_eq!(p.lines, lines, "{src:?}");
+        let l: Vec<usize> = moves(&p).iter().map(|m| m.3).collect();
+        let last = if lines == 5 { 5 } else { 3 };
+        assert_eq!(l, vec![1, if lines == 5 { 3 } else { 2 }, last], "{src:?}");
+    }
+    let e = fail("G0 X1\r\r\n\r\r\nG0 Y\r\r\n");
+    assert_eq!((e.line, e.column), (3, 4));
+}
+
+#[test]
+fn long_line_is_fine() {
+    let mut src = String::from("G0 X1 (");
+    src.push_str(&"a".repeat(2_000_000));
+    src.push_str(")\nG0 X2");
+    let p = ok(&src);
+    assert_eq!(ends(&p), vec![[1.0, 0.0, 0.0], [2.0, 0.0, 0.0]]);
+}
+
+// ---------------------------------------------------------------- errors
+
+#[test]
+fn error_line_and_column() {
+    let e = fail("G0 X1\n  G41 X2\n");
+    assert_eq!((e.line, e.column, e.word.as_str()), (2, 3, "G41"));
+    assert!(e.message.contains("cutter radius compensation"));
+    assert!(e.message.contains("G40"));
+    let shown = e.to_string();
+    assert_eq!(shown, format!("t.ngc:2:3: {}\n  G41 X2\n  ^^^", e.message));
+}
+
+#[test]
+fn display_of_a_long_line_is_a_window() {
+    let src = format!("G0 {}X1 Q5", "N1 ".repeat(1000));
+    let e = fail(&src);
+    assert_eq!(e.column, 3 + 3000 + 4);
+    let shown = e.to_string();
+    let lines: Vec<&str> = shown.lines().collect();
+    assert_eq!(lines.len(), 3);
+    assert!(lines[1].chars().count() <= 130, "{}", lines[1]);
+    let caret = lines[2].find('^').unwrap();
+    assert_eq!(&lines[1][caret..caret + 2], "Q5");
+}
+
+#[test]
+fn display_escapes_unprintable_bytes() {
+    let e = parse(b"G0 \x01X1", "t", &opts()).unwrap_err();
+    assert_eq!(e.column, 4);
+    assert_eq!(e.source_line, "G0 \\x01X1");
+    let shown = e.to_string();
+    let lines: Vec<&str> = shown.lines().collect();
+    assert_eq!(lines[2], "   ^^^^");
+    assert_eq!(&lines[1][3..7], "\\x01");
+}
+
+#[test]
+fn non_utf8_outside_comment() {
+    let e = parse(b"G0 X1\nG0 \xc3X1", "t", &opts()).unwrap_err();
+    assert_eq!((e.line, e.column), (2, 4));
+    assert!(e.message.contains("UTF-8"), "{}", e.message);
+    let e = parse("G0 é".as_bytes(), "t", &opts()).unwrap_err();
+    assert!(e.message.contains("'é'"), "{}", e.message);
+}
+
+#[test]
+fn malformed_words() {
+    for (src, col, what) in [
+        ("G1 X", 4, "has no number"),
+        ("G1 X1.2.3 F60", 4, "malformed number"),
+        ("G1 X--1 F60", 4, "malformed number"),
+        ("G1 X- F60", 4, "malformed number"),
+        ("G1 X1-2 F60", 4, "malformed number"),
+        ("G0 Xnan", 4, "has no number"),
+        ("G1 X1 (open", 7, "unclosed comment"),
+        ("G1 X1 )", 7, "without an opening"),
+        ("G1 X#1", 5, "parameters"),
+        ("G1 X[1+2]", 5, "expressions"),
+        ("G0 X1 X2", 7, "repeated"),
+        ("G0 X1 % ", 7, "delimiter"),
+    ] {
+        let e = fail(src);
+        assert_eq!((e.line, e.column), (1, col), "{src}: {e}");
+        assert!(e.message.contains(what), "{src}: {}", e.message);
+    }
+}
+
+#[test]
+fn absurd_numbers() {
+    let big = format!("G0 X1{}", "0".repeat(308)); // 1e308 > 1e9
+    assert!(fail(&big).message.contains("out of range"));
+    let inf = format!("G0 X1{}", "0".repeat(309)); // parses to infinity
+    assert!(fail(&inf).message.contains("out of range"));
+    assert!(fail("G0 X1000000001").message.contains("out of range"));
+    // Accumulating G91 moves past 1e9 mm.
+    let e = fail("G91 G0 X900000000\nX900000000");
+    assert_eq!(e.line, 2);
+}
+
+#[test]
+fn repeated_letter_names_the_second() {
+    let e = fail("G0 X1 X2");
+    assert_eq!((e.column, e.word.as_str()), (7, "X2"));
+    assert!(e.message.contains("X2 after X1"), "{}", e.message);
+}
+
+#[test]
+fn modal_group_conflicts() {
+    for (src, col, word) in [
+        ("G0 G1 X1 F60", 4, "G1"),
+        ("G90 G91", 5, "G91"),
+        ("G17 G18", 5, "G18"),
+        ("G20 G21", 5, "G21"),
+        ("G61 G64", 5, "G64"),
+        ("G54 G55", 5, "G55"),
+        ("M3 M5", 4, "M5"),
+        ("M7 M9", 4, "M9"),
+        ("M0 M30", 4, "M30"),
+    ] {
+        let e = fail(src);
+        assert_eq!((e.column, e.word.as_str()), (col, word), "{src}");
+        assert!(e.message.contains("modal group"), "{}", e.message);
+    }
+    // Different groups are fine.
+    ok("G0 G17 G90 G21 G40 G49 G54 G64 G94 X1 M3 M8 M6");
+}
+
+#[test]
+fn g80_with_motion_warns_and_g80_alone_cancels() {
+    let p = ok("G00 G80 X1");
+    assert_eq!(ends(&p), vec![[1.0, 0.0, 0.0]]);
+    assert_eq!(p.warnings.len(), 1);
+    let e = fail("G0 X1\nG80\nX2");
+    assert_eq!((e.line, e.column), (3, 1));
+    assert!(e.message.contains("G80"));
+}
+
+#[test]
+fn axis_words_need_a_motion_mode() {
+    let e = fail("X1 Y2");
+    assert_eq!((e.line, e.column, e.word.as_str()), (1, 1, "X1"));
+    assert!(e.message.contains("G0 or G1"));
+}
+
+#[test]
+fn feed_is_required() {
+    let e = fail("G0 X1\nG1 X2");
+    assert_eq!((e.line, e.column, e.word.as_str()), (2, 1, "G1"));
+    assert!(e.message.contains("without a feed rate"));
+    let e = fail("G1 F0\nX2");
+    assert_eq!((e.line, e.column, e.word.as_str()), (2, 1, "X2"));
+    assert!(e.message.contains("F0"));
+    assert!(fail("G1 X1 F-5").message.contains("negative feed"));
+}
+
+#[test]
+fn unsupported_codes_name_the_fix() {
+    for (src, word, what) in [
+        ("G53 G0 Z0", "G53", "machine coordinates"),
+        ("G28", "G28", "G0"),
+        ("G30", "G30", "G0"),
+        ("G33 Z-1 K1", "G33", "spindle"),
+        ("G38.2 Z-1 F10", "G38.2", "probing"),
+        ("G81 X1 Y1 Z-1 R1 F10", "G81", "canned cycle"),
+        ("G83 X1", "G83", "canned cycle"),
+        ("G93", "G93", "G94"),
+        ("G95", "G95", "G94"),
+        ("G10 L2 P1 X0", "G10", "offsets"),
+        ("G92 X0 Y0", "G92", "G92"),
+        ("G92", "G92", "G92"),
+        ("G71", "G71", "metric"),
+        ("G42 D1", "G42", "G40"),
+        ("G12", "G12", "cornerplan understands"),
+        ("G1.5", "G1.5", "cornerplan understands"),
+        ("M98 P100", "M98", "subprogram"),
+        ("M66 P0", "M66", "cornerplan understands"),
+        ("G1 X1 A5 F60", "A5", "ignore extra axes"),
+        ("G1 X1 E5 F60", "E5", "3D printer"),
+        ("G0 X1 I1", "I1", "G2 or G3"),
+        ("G0 X1 P1", "P1", "G4"),
+        ("G0 X1 H1", "H1", "G43"),
+        ("G0 D1", "D1", "compensation"),
+        ("G0 L1", "L1", "G10"),
+        ("o100 sub", "o100 sub", "flow control"),
+        ("o<probe> call", "o<probe>", "flow control"),
+        ("O1 G0 X1", "O1", "alone"),
+    ] {
+        let e = fail(src);
+        assert_eq!(e.word, word, "{src}: {e}");
+        assert!(e.message.contains(what), "{src}: {}", e.message);
+    }
+}
+
+#[test]
+fn extra_axes_can_be_ignored() {
+    let o = ParseOptions {
+        ignore_extra_axes: true,
+        ..ParseOptions::default()
+    };
+    let p = parse(b"G92 E0\nG1 X1 E2 F60\nG1 E-1\nG1 X2 A3 E4", "t", &o).unwrap();
+    assert_eq!(ends(&p), vec![[1.0, 0.0, 0.0], [2.0, 0.0, 0.0]]);
+    // One warning per letter.
+    assert_eq!(p.warnings.len(), 2);
+    assert_eq!((p.warnings[0].line, p.warnings[0].column), (1, 5));
+    // G92 with a real axis stays an error.
+    assert!(parse(b"G92 X0 E0", "t", &o).is_err());
+}
+
+// ---------------------------------------------------------------- dwell, stop, path control
+
+#[test]
+fn dwell() {
+    let p = ok("G4 P0.5\nG04 P2");
+    assert_eq!(
+        p.commands,
+        vec![
+            Command::Dwell {
+                seconds: 0.5,
+                line: 1
+            },
+            Command::Dwell {
+                seconds: 2.0,
+                line: 2
             }
+        ]
+    );
+    assert!(fail("G4").message.contains("without P"));
+    assert!(fail("G4 P-1").message.contains("negative dwell"));
+}
+
+#[test]
+fn stops_and_program_end() {
+    let p = ok("M0\nM1\nM60\nG0 X1 M2\nthis is not G-code $$$\n");
+    assert_eq!(
+        p.commands,
+        vec![
+            Command::Stop {
+                kind: StopKind::M0,
+                line: 1
+            },
+            Command::Stop {
+                kind: StopKind::M1,
+                line: 2
+            },
+            Command::Stop {
+                kind: StopKind::M0,
+                line: 3
+            },
+            Command::Move {
+                end_mm: [1.0, 0.0, 0.0],
+                rapid: true,
+                feed_mm_s: f64::INFINITY,
+                line: 4
+            },
+            Command::Stop {
+                kind: StopKind::M2,
+                line: 4
+            },
+        ]
+    );
+    assert_eq!(p.lines, 4);
+    let p = parse(b"M30\n\x00\xff", "t", &opts()).unwrap();
+    assert_eq!(p.commands.len(), 1);
+}
+
+#[test]
+fn exact_stop_and_blending() {
+    let p = ok("G61\nG61.1\nG64\nG64 P0.01 q00.01\nG20 G64p.001q.005");
+    let got: Vec<(bool, Option<f64>)> = p
+        .commands
+        .iter()
+        .map(|c| match c {
+            Command::ExactStop {
+                on, tolerance_mm, ..
+            } => (*on, *tolerance_mm),
+            _ => panic!("{c:?}"),
+        })
+        .collect();
+    assert_eq!(
+        got[..4],
+        [
+            (true, None),
+            (true, None),
+            (false, None),
+            (false, Some(0.01))
+        ]
+    );
+    assert!(!got[4].0);
+    // 0.001 in = 0.0254 mm.
+    assert!(close(got[4].1.unwrap(), 0.0254, 1e-15));
+}
+
+// ---------------------------------------------------------------- checksums
+
+#[test]
+fn checksum_good_and_bad() {
+    let p = ok("G0 X1*62\nG0 X2*61 ; comment");
+    assert_eq!(ends(&p), vec![[1.0, 0.0, 0.0], [2.0, 0.0, 0.0]]);
+    let e = fail("G0 X1\nG0 X2*50");
+    assert_eq!((e.line, e.column), (2, 6));
+    assert!(e.message.contains("must be *61"), "{}", e.message);
+    assert!(fail("G0 X1*").message.contains("*62"));
+    assert!(fail("G0 X1*62 G1").message.contains("must end the line"));
+}
+
+// ---------------------------------------------------------------- arcs
+
+/// Expected chord count from the sagitta bound: n = ceil(sweep / (2 acos(1 - tol/r))).
+fn chord_count(sweep: f64, r: f64, tol: f64) -> usize {
+    (sweep / (2.0 * (1.0 - tol / r).acos())).ceil() as usize
+}
+
+fn check_on_circle(pts: &[[f64; 3]], c: (f64, f64), r: f64, axes: (usize, usize)) {
+    for p in pts {
+        let d = (p[axes.0] - c.0).hypot(p[axes.1] - c.1);
+        assert!(close(d, r, 1e-9), "{p:?} is {d} from the centre, not {r}");
+    }
+}
+
+fn max_sagitta(start: [f64; 3], pts: &[[f64; 3]], c: (f64, f64), r: f64) -> f64 {
+    let mut prev = start;
+    let mut worst: f64 = 0.0;
+    for p in pts {
+        let mid = ((prev[0] + p[0]) / 2.0, (prev[1] + p[1]) / 2.0);
+        worst = worst.max(r - (mid.0 - c.0).hypot(mid.1 - c.1));
+        prev = *p;
+    }
+    worst
+}
+
+#[test]
+fn quarter_circle_centre_form() {
+    let p = ok("G1 X10 F60\nG3 X0 Y10 I-10 J0");
+    let pts: Vec<[f64; 3]> = ends(&p)[1..].to_vec();
+    let tol = 0.001;
+    assert_eq!(pts.len(), chord_count(PI / 2.0, 10.0, tol));
+    check_on_circle(&pts, (0.0, 0.0), 10.0, (0, 1));
+    assert!(max_sagitta([10.0, 0.0, 0.0], &pts, (0.0, 0.0), 10.0) <= tol + 1e-12);
+    assert_eq!(*pts.last().unwrap(), [0.0, 10.0, 0.0]);
+    // Counter-clockwise: every point in the first quadrant, angle increasing.
+    let mut last = 0.0;
+    for q in &pts {
+        let a = q[1].atan2(q[0]);
+        assert!(a > last && q[0] >= -1e-12);
+        last = a;
+    }
+    assert!(moves(&p)[1..].iter().all(|m| m.3 == 2 && m.2 == 1.0));
+}
+
+#[test]
+fn coarser_tolerance_means_fewer_chords() {
+    let o = ParseOptions {
+        arc_tolerance_mm: 0.1,
+        ..ParseOptions::default()
+    };
+    let p = parse(b"G1 X10 F60\nG2 X0 Y-10 I-10", "t", &o).unwrap();
+    let pts = ends(&p)[1..].to_vec();
+    assert_eq!(pts.len(), chord_count(PI / 2.0, 10.0, 0.1));
+    // Clockwise from (10,0) to (0,-10): fourth quadrant.
+    assert!(pts.iter().all(|q| q[0] >= -1e-12 && q[1] <= 1e-12));
+    assert!(max_sagitta([10.0, 0.0, 0.0], &pts, (0.0, 0.0), 10.0) <= 0.1 + 1e-12);
+}
+
+#[test]
+fn r_form_short_and_long_way() {
+    // Chord (0,0)-(10,0), R 10: centre 5, ±sqrt(100-25) = ±8.660; sweep 2 asin(0.5) = 60 deg short, 300 long.
+    let h = 75f64.sqrt();
+    let p = ok("G2 X10 Y0 R10 F60");
+    let pts = ends(&p);
+    assert_eq!(pts.len(), chord_count(PI / 3.0, 10.0, 0.001));
+    check_on_circle(&pts, (5.0, -h), 10.0, (0, 1));
+    let top = pts.iter().map(|q| q[1]).fold(f64::MIN, f64::max);
+    assert!(close(top, 10.0 - h, 1.1e-3), "{top}");
+    let p = ok("G2 X10 Y0 R-10 F60");
+    let pts = ends(&p);
+    assert_eq!(pts.len(), chord_count(5.0 * PI / 3.0, 10.0, 0.001));
+    check_on_circle(&pts, (5.0, h), 10.0, (0, 1));
+    // Clockwise from -120 deg round to -60 deg the long way passes the top (90 deg), not the bottom.
+    let top = pts.iter().map(|q| q[1]).fold(f64::MIN, f64::max);
+    assert!(close(top, h + 10.0, 1.1e-3), "{top}");
+    assert!(pts.iter().all(|q| q[1] >= -1e-9));
+    // G3 short way bulges the other side.
+    let pts = ends(&ok("G3 X10 Y0 R10 F60"));
+    check_on_circle(&pts, (5.0, h), 10.0, (0, 1));
+}
+
+#[test]
+fn r_form_errors() {
+    let e = fail("G2 X10 Y0 R4 F60");
+    assert!(e.message.contains("too small"), "{}", e.message);
+    // A semicircle written with rounding (chord 0.001 longer than the diameter) is fine.
+    let pts = ends(&ok("G2 X10.001 Y0 R5 F60"));
+    assert_eq!(*pts.last().unwrap(), [10.001, 0.0, 0.0]);
+    assert!(fail("G2 X0 Y0 R5 F60").message.contains("full circle"));
+    assert!(fail("G2 X1 R1 I1 F60").message.contains("both R"));
+}
+
+#[test]
+fn full_circle() {
+    let p = ok("G1 X10 F60\nG2 X10 Y0 I-10");
+    let pts = ends(&p)[1..].to_vec();
+    assert_eq!(pts.len(), chord_count(2.0 * PI, 10.0, 0.001));
+    check_on_circle(&pts, (0.0, 0.0), 10.0, (0, 1));
+    let minx = pts.iter().map(|q| q[0]).fold(f64::MAX, f64::min);
+    assert!(close(minx, -10.0, 1.1e-3));
+    assert_eq!(*pts.last().unwrap(), [10.0, 0.0, 0.0]);
+    // Two turns with P2.
+    let p = ok("G1 X10 F60\nG2 X10 Y0 I-10 P2");
+    assert_eq!(ends(&p).len() - 1, chord_count(4.0 * PI, 10.0, 0.001));
+}
+
+#[test]
+fn helix_z_is_linear_in_angle() {
+    let p = ok("G1 X10 F60\nG3 X-10 Y0 Z5 I-10");
+    let pts = ends(&p)[1..].to_vec();
+    check_on_circle(&pts, (0.0, 0.0), 10.0, (0, 1));
+    for q in &pts {
+        let a = q[1].atan2(q[0]).rem_euclid(2.0 * PI);
+        let a = if a > 1.5 * PI { 0.0 } else { a };
+        assert!(close(q[2], 5.0 * a / PI, 1e-9), "{q:?}");
+    }
+    assert_eq!(*pts.last().unwrap(), [-10.0, 0.0, 5.0]);
+}
+
+#[test]
+fn g18_and_g19_planes() {
+    // G18 (ZX, viewed from +Y: Z right, X up): G2 from X10 to Z10 is a clockwise quarter.
+    let p = ok("G1 X10 F60\nG18 G2 X0 Z10 I-10 K0");
+    let pts = ends(&p)[1..].to_vec();
+    assert_eq!(pts.len(), chord_count(PI / 2.0, 10.0, 0.001));
+    check_on_circle(&pts, (0.0, 0.0), 10.0, (2, 0));
+    assert!(pts
+        .iter()
+        .all(|q| q[0] >= -1e-12 && q[2] >= -1e-12 && q[1] == 0.0));
+    // ... and G3 the other way, three quarters through X = -10.
+    let pts = ends(&ok("G1 X10 F60\nG18 G3 X0 Z10 I-10"));
+    let minx = pts.iter().map(|q| q[0]).fold(f64::MAX, f64::min);
+    assert!(close(minx, -10.0, 1.1e-3));
+    // G19 (YZ, viewed from +X: Y right, Z up): G3 from Y10 to Z10 is a counter-clockwise quarter.
+    let p = ok("G1 Y10 F60\nG19 G3 Y0 Z10 J-10 K0");
+    let pts = ends(&p)[1..].to_vec();
+    assert_eq!(pts.len(), chord_count(PI / 2.0, 10.0, 0.001));
+    check_on_circle(&pts, (0.0, 0.0), 10.0, (1, 2));
+    assert!(pts
+        .iter()
+        .all(|q| q[1] >= -1e-12 && q[2] >= -1e-12 && q[0] == 0.0));
+    // Off-plane centre words are errors.
+    assert!(fail("G1 X10 F60\nG3 X0 Y10 I-10 K1")
+        .message
+        .contains("K word"));
+    assert!(fail("G1 X10 F60\nG18 G3 X0 Z10 J1")
+        .message
+        .contains("J word"));
+}
+
+#[test]
+fn absolute_arc_centres_and_inch_arcs() {
+    let p = ok("G90.1 G1 X20 Y10 F60\nG3 X10 Y20 I10 J10");
+    check_on_circle(&ends(&p)[1..], (10.0, 10.0), 10.0, (0, 1));
+    let p = ok("G20 G1 X1 F60\nG3 X0 Y1 I-1");
+    check_on_circle(&ends(&p)[1..], (0.0, 0.0), 25.4, (0, 1));
+}
+
+#[test]
+fn radius_mismatch() {
+    // End radius 10.5 vs start radius 10: differs by 0.5 > max(0.005, 0.01).
+    let e = fail("G1 X10 F60\nG3 X0 Y10.5 I-10");
+    assert_eq!((e.line, e.column, e.word.as_str()), (2, 1, "G3"));
+    assert!(
+        e.message.contains("radius differ by 0.5000 mm"),
+        "{}",
+        e.message
+    );
+    // 0.004 mm off is within tolerance.
+    let pts = ends(&ok("G1 X10 F60\nG3 X0 Y10.004 I-10"));
+    assert_eq!(*pts.last().unwrap(), [0.0, 10.004, 0.0]);
+    // Large radius: 0.001 r would allow 1 mm, but 0.5 mm is the cap.
+    assert!(fail("G1 X1000 F60\nG3 X0 Y1000.6 I-1000")
+        .message
+        .contains("differ"));
+}
+
+#[test]
+fn arc_word_misuse() {
+    assert!(fail("G2 X1 F60").message.contains("without a centre"));
+    assert!(fail("G2 I1 F60").message.contains("no end point"));
+    assert!(fail("G1 X1 F60\nG2 X1 Y0 I0 J0")
+        .message
+        .contains("coincides"));
+    assert!(fail("G1 X10 F60\nG2 X10 I-10 P1.5")
+        .message
+        .contains("turns"));
+}
+
+// ---------------------------------------------------------------- options
+
+#[test]
+fn bad_options() {
+    let o = ParseOptions {
+        arc_tolerance_mm: 0.0,
+        ..ParseOptions::default()
+    };
+    let e = parse(b"G0 X1", "f.ngc", &o).unwrap_err();
+    assert_eq!(e.line, 0);
+    assert!(e.to_string().starts_with("f.ngc: arc tolerance"));
+}
+
+// ---------------------------------------------------------------- corpus
+
+/// What each corpus file must give (without ignoring extra axes).
+enum Expect {
+    Commands,
+    Error(usize, usize, &'static str),
+}
+
+#[test]
+fn corpus_files() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/corpus");
+    if !dir.is_dir() {
+        eprintln!("corpus folder {} not found: skipped", dir.display());
+        return;
+    }
+    use Expect::*;
+    let table = [
+        (
+            "lcnc-cereal-vcarve.ngc",
+            Error(17, 4, "G53 move in machine coordinates"),
+        ),
+        ("lcnc-lhchips4-3d.ngc", Commands),
+        ("lcnc-trochoidal-gcmc.ngc", Commands),
+        (
+            "lcnc-51meander-plasma.ngc",
+            Error(901, 5, "unsupported word G28"),
+        ),
+        ("lcnc-rgh-inch.ngc", Commands),
+        ("ugs-gates-cambam.nc", Commands),
+        ("ugs-shapeoko-pycam.ngc", Commands),
+        ("ugs-arc-rword-sketchucam.gcode", Commands),
+        (
+            "gcoders-tweakie-nospace.gcode",
+            Error(3, 1, "unsupported word G71"),
+        ),
+        (
+            "gcode-ncviewer-fusion-inch.gcode",
+            Error(8, 5, "G53 move in machine coordinates"),
+        ),
+        (
+            "grblplotter-abs-rel-g91.nc",
+            Error(6, 1, "G1 move without a feed rate"),
+        ),
+        (
+            "asyncgcode-slic3r-3dprint.gcode",
+            Error(12, 1, "unsupported word G28"),
+        ),
+    ];
+    for (name, expect) in table {
+        let path = dir.join(name);
+        let Ok(src) = std::fs::read(&path) else {
+            eprintln!("{name} missing: skipped");
+            continue;
+        };
+        let got = parse(&src, name, &opts());
+        match (expect, got) {
+            (Commands, Ok(p)) => {
+                assert!(!p.commands.is_empty(), "{name}");
+                // Every move is finite and carries a line inside the file.
+                for c in &p.commands {
+                    if let Command::Move { end_mm, line, .. } = c {
+                        assert!(end_mm.iter().all(|v| v.is_finite()));
+                        assert!(*line >= 1 && *line <= p.lines);
+                    }
+                }
+            }
+            (Error(line, col, msg), Err(e)) => {
+                assert_eq!((e.line, e.column), (line, col), "{name}: {e}");
+                assert!(e.message.starts_with(msg), "{name}: {}", e.message);
+            }
+            (_, Ok(p)) => panic!(
+                "{name}: expected an error, got {} commands",
+                p.commands.len()
+            ),
+            (_, Err(e)) => panic!("{name}: unexpected error\n{e}"),
+        }
+    }
+}
+
+#[test]
+fn corpus_specifics() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/corpus");
+    let read = |n: &str| std::fs::read(dir.join(n)).ok();
+    if let Some(src) = read("ugs-shapeoko-pycam.ngc") {
+        // \r\r\n line ends: 4610 lines, as `\n` counts.
+        let p = parse(&src, "pycam", &opts()).unwrap();
+        assert_eq!(p.lines, 4610);
+    }
+    if let Some(src) = read("grblplotter-abs-rel-g91.nc") {
+        // With a feed added in front, the incremental squares come out absolute.
+        let mut s = b"F600\n".to_vec();
+        s.extend_from_slice(&src);
+        let p = parse(&s, "grbl", &opts()).unwrap();
+        let e = ends(&p);
+        // G0 X10 Y10 Z2, G91 G0 X-5 Y-5 -> (5,5,2), G1 Z-5 -> (5,5,-3), Y10 -> (5,15,-3).
+        assert_eq!(
+            &e[..4],
+            &[
+                [10.0, 10.0, 2.0],
+                [5.0, 5.0, 2.0],
+                [5.0, 5.0, -3.0],
+                [5.0, 15.0, -3.0]
+            ]
+        );
+    }
+    if let Some(src) = read("asyncgcode-slic3r-3dprint.gcode") {
+        let o = ParseOptions {
+            ignore_extra_axes: true,
+            ..ParseOptions::default()
+        };
+        // Without the G28 homing lines, the print parses when E is ignored,
+        // and fails on the first E word otherwise.
+        let text = String::from_utf8_lossy(&src).replace("G28", "(G28)");
+        let e = parse(text.as_bytes(), "slic3r", &opts()).unwrap_err();
+        assert!(e.word.starts_with('E'), "{e}");
+        let p = parse(text.as_bytes(), "slic3r", &o).unwrap();
+        assert!(moves(&p).len() > 8000);
+    }
+    if let Some(src) = read("lcnc-rgh-inch.ngc") {
+        let p = parse(&src, "rgh", &opts()).unwrap();
+        // All feeds inch-converted: F100100. in/min -> 100100*25.4/60 mm/s.
+        let fmax = moves(&p)
+            .iter()
+            .filter(|m| !m.1)
+            .map(|m| m.2)
+            .fold(0.0, f64::max);
+        assert!(close(fmax, 100100.0 * 25.4 / 60.0, 1e-6));
+    }
+}
+
+// ---------------------------------------------------------------- never panics
+
+mod props {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(2000))]
+
+        #[test]
+        fn never_panics_on_bytes(src in proptest::collection::vec(any::<u8>(), 0..400)) {
+            let _ = parse(&src, "p", &ParseOptions::default());
+        }
+
+        #[test]
+        fn never_panics_on_gcode_like_text(src in "([GMXYZIJKRFPNOQ ;()*%/\\.\\-+0-9\r\n]|G[0-3] |X-?[0-9]{1,3}\\.?[0-9]{0,3}|I-?[0-9]\\.[0-9] |R-?[0-9]\\.[0-9] |F[0-9]{1,4} ){0,60}") {
+            let r = parse(src.as_bytes(), "p", &ParseOptions::default());
+            if let Err(e) = r {
+                // Rendering an error must not panic either.
+                let _ = e.to_string();
+            }
+        }
+
+        #[test]
+        fn arcs_end_on_the_programmed_point(i in -20.0f64..20.0, j in -20.0f64..20.0, ccw in any::<bool>()) {
+            prop_assume!(i.hypot(j) > 0.1);
+            // End on the same circle: rotate the start about the centre.
+            let (cx, cy) = (i, j);
+            let r = cx.hypot(cy);
+            let a = (-cy).atan2(-cx) + 1.0;
+            let (ex, ey) = (cx + r * a.cos(), cy + r * a.sin());
+            let src = format!("G{} X{:.6} Y{:.6} I{:.6} J{:.6} F60", if ccw { 3 } else { 2 }, ex, ey, cx, cy);
+            let p = parse(src.as_bytes(), "p", &ParseOptions::default()).unwrap();
+            let last = *ends(&p).last().unwrap();
+            let want: [f64; 3] = [format!("{ex:.6}").parse().unwrap(), format!("{ey:.6}").parse().unwrap(), 0.0];
+            prop_assert_eq!(last, want);
         }
     }
 }
