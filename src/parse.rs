@@ -20,6 +20,9 @@
 //! * `G80` on the same line as G0–G3 is accepted (as Fanuc-style posts write
 //!   it, e.g. `G00 G80`), with a warning: LinuxCNC would reject it.
 //! * `G69` (cancel coordinate rotation) is accepted and ignored: rotation is never on.
+//! * Arc start and end radius may differ by up to max(0.005 mm, 0.1 % of the
+//!   radius), and never more than 0.5 mm; in G20 the absolute figures are
+//!   LinuxCNC's inch ones, 0.0005 in and 0.05 in, so 4-decimal inch posts pass.
 
 mod arc;
 mod error;
@@ -980,6 +983,7 @@ impl<'a> Interp<'a> {
             ccw: motion == Motion::Ccw,
             centre,
             turns,
+            radius_tol_mm: if self.inch { 0.0005 * 25.4 } else { 0.005 },
         };
         let mut chords = std::mem::take(&mut self.commands);
         let mut at = self.pos;

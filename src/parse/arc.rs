@@ -53,6 +53,9 @@ pub(crate) struct Arc {
     pub centre: Centre,
     /// Number of turns (LinuxCNC's P word on G2/G3), at least 1.
     pub turns: u32,
+    /// Absolute start/end radius mismatch allowed, mm: LinuxCNC's 0.005 mm,
+    /// or 0.0005 in when the program is in inches.
+    pub radius_tol_mm: f64,
 }
 
 /// Most chords one arc may become; beyond this the tolerance is unreasonable
@@ -112,8 +115,11 @@ pub(crate) fn linearize(
                 .to_string(),
         );
     }
+    // LinuxCNC's rule: too far apart if the difference exceeds both the
+    // absolute tolerance and 0.1 % of the radius, or 100 times the absolute tolerance.
     let diff = (r_start - r_end).abs();
-    if diff > (0.001 * r_start).max(0.005) || diff > 0.5 {
+    let tol = arc.radius_tol_mm;
+    if diff > (0.001 * r_start.max(r_end)).max(tol) || diff > 100.0 * tol {
         return Err(format!(
             "arc start and end radius differ by {diff:.4} mm (start radius {r_start:.4} mm, end radius {r_end:.4} mm): check the centre words I J K (incremental unless G90.1) and the end point"
         ));

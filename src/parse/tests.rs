@@ -644,6 +644,16 @@ fn radius_mismatch() {
     // 0.004 mm off is within tolerance.
     let pts = ends(&ok("G1 X10 F60\nG3 X0 Y10.004 I-10"));
     assert_eq!(*pts.last().unwrap(), [0.0, 10.004, 0.0]);
+    // Inch programs get LinuxCNC's inch tolerance, 0.0005 in: r = 0.1 in, off by 0.0003 in passes ...
+    ok("G20 G1 X0.1 F60\nG3 X0 Y0.1003 I-0.1");
+    // ... though the same 0.00762 mm in a mm program does not (> 0.005 mm and > 0.1 % of 2.54 mm) ...
+    assert!(fail("G1 X2.54 F60\nG3 X0 Y2.54762 I-2.54")
+        .message
+        .contains("differ"));
+    // ... and 0.0006 in is too much.
+    assert!(fail("G20 G1 X0.1 F60\nG3 X0 Y0.1006 I-0.1")
+        .message
+        .contains("differ"));
     // Large radius: 0.001 r would allow 1 mm, but 0.5 mm is the cap.
     assert!(fail("G1 X1000 F60\nG3 X0 Y1000.6 I-1000")
         .message
@@ -841,6 +851,29 @@ mod props {
             let last = *ends(&p).last().unwrap();
             let want: [f64; 3] = [format!("{ex:.6}").parse().unwrap(), format!("{ey:.6}").parse().unwrap(), 0.0];
             prop_assert_eq!(last, want);
+        }
+    }
+}
+
+/// The corpus files that fail do so only on the documented word: with it
+/// commented out (or a feed added), the rest of each file parses.
+#[test]
+fn corpus_files_parse_once_the_reported_word_is_removed() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/corpus");
+    for (n, from, to) in [
+        ("gcoders-tweakie-nospace.gcode", "G71", "G21"),
+        ("gcode-ncviewer-fusion-inch.gcode", "G53", "(G53)"),
+        ("lcnc-cereal-vcarve.ngc", "G53", "(G53)"),
+        ("lcnc-51meander-plasma.ngc", "G28", "(G28)"),
+        ("grblplotter-abs-rel-g91.nc", "G1 Z-5", "G1 Z-5 F100"),
+    ] {
+        let Ok(src) = std::fs::read(dir.join(n)) else {
+            continue;
+        };
+        let text = String::from_utf8_lossy(&src).replace(from, to);
+        match parse(text.as_bytes(), n, &opts()) {
+            Ok(p) => assert!(moves(&p).len() > 20, "{n}"),
+            Err(e) => panic!("{n}: {e}"),
         }
     }
 }
