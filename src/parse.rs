@@ -8,6 +8,7 @@
 //! * Line ends: `\n`, `\r\n`, and any run of `\r` optionally followed by one
 //!   `\n` each end one line, so `\r\r\n` (PyCAM) counts once and line numbers
 //!   match an editor's for LF and CRLF files.
+//! * A UTF-8 byte-order mark at the start of the file is skipped.
 //! * Block delete (`/` at the start of a line) is taken as switched on: the line is skipped.
 //! * `%` lines and a lone `O` program number are ignored; O-word flow control is an error.
 //! * `*NN` at the end of a line is a RepRap checksum (XOR of the bytes before
@@ -93,7 +94,9 @@ pub enum StopKind {
 /// Something the parser accepted but the user should know about.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Warning {
+    /// 1-based source line.
     pub line: usize,
+    /// 1-based byte offset of the word in its line.
     pub column: usize,
     pub message: String,
 }
@@ -110,7 +113,9 @@ pub struct Program {
 
 /// Parses G-code bytes into commands. `file` only names the input in errors.
 ///
-/// Runs in time linear in the input; never panics.
+/// Line numbers are 1-based (see the module notes for what ends a line);
+/// columns are 1-based byte offsets of a word's first character in its line.
+/// Runs in time linear in the input and never panics.
 pub fn parse(src: &[u8], file: &str, opts: &ParseOptions) -> Result<Program, ParseError> {
     let bad_option = |message: String| ParseError {
         file: file.to_string(),
@@ -132,6 +137,8 @@ pub fn parse(src: &[u8], file: &str, opts: &ParseOptions) -> Result<Program, Par
             opts.start_mm
         )));
     }
+    // A UTF-8 byte-order mark (Windows editors) is not part of line 1's columns.
+    let src = src.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(src);
     let mut it = Interp::new(file, opts);
     let mut pos = 0;
     let mut line_no = 0;
@@ -657,6 +664,20 @@ impl<'a> Interp<'a> {
             let s = slot[slot_of(letter)];
             if s != NONE && !ok {
                 return Err(self.error_word(line, no, &words[s], msg.to_string()));
+            }
+        }
+        if let Some(&(_, k)) = ms.iter().find(|(m, _)| *m == M::Output) {
+            if slot[slot_of(b'P')] == NONE {
+                return Err(self.error_word(
+                    line,
+                    no,
+                    &words[k],
+                    format!(
+                        "{} without P: write the output number, e.g. {} P1",
+                        lex::compact(&line[words[k].start..words[k].end]),
+                        lex::compact(&line[words[k].start..words[k].end])
+                    ),
+                ));
             }
         }
         let d = slot[slot_of(b'D')];

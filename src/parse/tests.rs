@@ -152,6 +152,14 @@ fn comments_may_hold_any_bytes() {
 }
 
 #[test]
+fn byte_order_mark_is_skipped() {
+    let p = parse(b"\xEF\xBB\xBFG0 X1", "t", &opts()).unwrap();
+    assert_eq!(ends(&p), vec![[1.0, 0.0, 0.0]]);
+    let e = parse(b"\xEF\xBB\xBFG0 X1 Q1", "t", &opts()).unwrap_err();
+    assert_eq!(e.column, 7);
+}
+
+#[test]
 fn exponent_is_a_separate_word() {
     let e = fail("G0 X1e3");
     assert_eq!((e.line, e.column), (1, 6));
@@ -354,6 +362,7 @@ fn unsupported_codes_name_the_fix() {
         ("o100 sub", "o100 sub", "flow control"),
         ("o<probe> call", "o<probe>", "flow control"),
         ("O1 G0 X1", "O1", "alone"),
+        ("M62", "M62", "without P"),
     ] {
         let e = fail(src);
         assert_eq!(e.word, word, "{src}: {e}");
