@@ -11,6 +11,7 @@
 //! * A UTF-8 byte-order mark at the start of the file is skipped.
 //! * Block delete (`/` at the start of a line) is taken as switched on: the line is skipped.
 //! * `%` lines and a lone `O` program number are ignored; O-word flow control is an error.
+//!   As in LinuxCNC, when the first non-blank line is `%`, the next `%` line ends the program.
 //! * `*NN` at the end of a line is a RepRap checksum (XOR of the bytes before
 //!   `*`) and is verified.
 //! * A number never has an exponent: `X1e3` is `X1` followed by the word `E3`.
@@ -382,6 +383,10 @@ struct Interp<'a> {
     ms: Vec<(M, usize)>,
     warned_letter: [bool; 26],
     warned_g80: bool,
+    /// Some line so far held more than blanks.
+    seen_content: bool,
+    /// The first non-blank line was `%`, so the next `%` ends the program.
+    percent_open: bool,
 }
 
 impl<'a> Interp<'a> {
@@ -407,6 +412,8 @@ impl<'a> Interp<'a> {
             ms: Vec::with_capacity(4),
             warned_letter: [false; 26],
             warned_g80: false,
+            seen_content: false,
+            percent_open: false,
         }
     }
 
@@ -448,8 +455,18 @@ impl<'a> Interp<'a> {
         let mut scratch = std::mem::take(&mut self.scratch);
         let lexed = lex::lex_line(line, &mut words, &mut scratch);
         self.scratch = scratch;
+        let first_content = !self.seen_content;
+        if first_content && !line.trim_ascii().is_empty() {
+            self.seen_content = true;
+        }
         let result = match lexed {
             Err(e) => Err(self.error_span(line, no, e.start, e.end, e.message)),
+            Ok(LineKind::Percent) if first_content => {
+                self.percent_open = true;
+                Ok(Flow::Continue)
+            }
+            Ok(LineKind::Percent) if self.percent_open => Ok(Flow::End),
+            Ok(LineKind::Percent) => Ok(Flow::Continue),
             Ok(LineKind::Skip) => Ok(Flow::Continue),
             Ok(LineKind::Words) if words.is_empty() => Ok(Flow::Continue),
             Ok(LineKind::Words) => self.block(line, no, &words),

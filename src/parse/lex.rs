@@ -16,8 +16,10 @@ pub(crate) struct Word {
 pub(crate) enum LineKind {
     /// Words (possibly none) to interpret.
     Words,
-    /// A `%` delimiter, a block-deleted line or a lone `O` program number: nothing to do.
+    /// A block-deleted line or a lone `O` program number: nothing to do.
     Skip,
+    /// A `%` program delimiter line.
+    Percent,
 }
 
 /// A lexical error: the byte range of the offending text and what to say.
@@ -88,7 +90,10 @@ pub(crate) fn lex_line(
     while i < n && is_blank(line[i]) {
         i += 1;
     }
-    if i < n && (line[i] == b'%' || line[i] == b'/') {
+    if i < n && line[i] == b'%' {
+        return Ok(LineKind::Percent);
+    }
+    if i < n && line[i] == b'/' {
         return Ok(LineKind::Skip);
     }
     while i < n {

@@ -152,6 +152,17 @@ fn comments_may_hold_any_bytes() {
 }
 
 #[test]
+fn percent_delimiters() {
+    // Opening % on the first non-blank line: the next % ends the program.
+    let p = ok("\n  %\nG0 X1\n%\nG0 X2 $$$\n");
+    assert_eq!(ends(&p), vec![[1.0, 0.0, 0.0]]);
+    assert_eq!(p.lines, 4);
+    // A % that does not open the file is just ignored.
+    let p = ok("G0 X1\n%\nG0 X2\n%\nG0 X3");
+    assert_eq!(ends(&p).len(), 3);
+}
+
+#[test]
 fn byte_order_mark_is_skipped() {
     let p = parse(b"\xEF\xBB\xBFG0 X1", "t", &opts()).unwrap();
     assert_eq!(ends(&p), vec![[1.0, 0.0, 0.0]]);
