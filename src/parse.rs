@@ -68,10 +68,15 @@ pub enum Command {
         rapid: bool,
         /// Programmed feed in mm/s (F/60, inch converted); `f64::INFINITY` for rapid moves.
         feed_mm_s: f64,
+        /// 1-based source line.
         line: usize,
     },
-    /// G4 P<seconds> (LinuxCNC/grbl meaning: P in seconds).
-    Dwell { seconds: f64, line: usize },
+    /// `G4 P<seconds>` (LinuxCNC/grbl meaning: P in seconds).
+    Dwell {
+        seconds: f64,
+        /// 1-based source line.
+        line: usize,
+    },
     /// M0/M1/M60 (pause), M2/M30 (program end; the rest of the file is ignored, as LinuxCNC does).
     Stop { kind: StopKind, line: usize },
     /// G61/G61.1 (exact stop at every junction, `on` = true) or G64 (blending

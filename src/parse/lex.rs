@@ -163,7 +163,7 @@ fn bad_char(line: &[u8], i: usize) -> LexError {
             format!("unexpected control byte 0x{c:02X}: remove it (only comments may hold arbitrary bytes)"),
         ),
         0x80..=0xff => {
-            let tail = &line[i..n_min(line.len(), i + 4)];
+            let tail = &line[i..line.len().min(i + 4)];
             let ch = match std::str::from_utf8(tail) {
                 Ok(s) => s.chars().next(),
                 Err(e) if e.valid_up_to() > 0 => std::str::from_utf8(&tail[..e.valid_up_to()])
@@ -193,10 +193,6 @@ fn bad_char(line: &[u8], i: usize) -> LexError {
             ),
         ),
     }
-}
-
-fn n_min(a: usize, b: usize) -> usize {
-    a.min(b)
 }
 
 /// Reads the word whose letter is at `start`. Blanks may appear anywhere inside

@@ -858,6 +858,45 @@ mod props {
             }
         }
 
+        /// Chords of any arc: on the circle, within the sagitta tolerance, in the
+        /// number the formula gives, ending exactly on the end point.
+        #[test]
+        fn chords_stay_within_tolerance(
+            r in 0.01f64..1000.0,
+            a0 in -PI..PI,
+            sweep in 0.01f64..6.2,
+            tol in 1e-4f64..0.1,
+            ccw in any::<bool>(),
+            cx in -100.0f64..100.0,
+        ) {
+            let c = [cx, 3.0, 0.0];
+            let a1 = if ccw { a0 + sweep } else { a0 - sweep };
+            let start = [c[0] + r * a0.cos(), c[1] + r * a0.sin(), 0.0];
+            let end = [c[0] + r * a1.cos(), c[1] + r * a1.sin(), 2.0];
+            let spec = arc::Arc {
+                start,
+                end,
+                plane: arc::Plane::Xy,
+                ccw,
+                centre: arc::Centre::Point(c),
+                turns: 1,
+                radius_tol_mm: 0.005,
+            };
+            let mut pts = Vec::new();
+            arc::linearize(&spec, tol, &mut |p| pts.push(p)).unwrap();
+            let want = chord_count(sweep, r, tol);
+            // Rounding of the end point's angle may tip the ceiling by one.
+            prop_assert!(pts.len() == want || pts.len() + 1 == want || pts.len() == want + 1, "{} vs {}", pts.len(), want);
+            prop_assert_eq!(*pts.last().unwrap(), end);
+            for p in &pts {
+                let d = (p[0] - c[0]).hypot(p[1] - c[1]);
+                prop_assert!((d - r).abs() <= 1e-9 * r.max(1.0));
+            }
+            prop_assert!(max_sagitta(start, &pts, (c[0], c[1]), r) <= tol * (1.0 + 1e-9) + 1e-12);
+            // The helix axis rises monotonically.
+            prop_assert!(pts.windows(2).all(|w| w[1][2] >= w[0][2]));
+        }
+
         #[test]
         fn arcs_end_on_the_programmed_point(i in -20.0f64..20.0, j in -20.0f64..20.0, ccw in any::<bool>()) {
             prop_assume!(i.hypot(j) > 0.1);
