@@ -261,7 +261,7 @@ fn turn_deg(a: P, b: P, c: P) -> f64 {
     cr.abs().atan2(dt).to_degrees()
 }
 
-struct Stats {
+pub struct Stats {
     text: String,
 }
 
@@ -470,10 +470,19 @@ fn main() {
             .nth(1)
             .unwrap_or_else(|| "data/paths".to_string()),
     );
-    fs::create_dir_all(&dir).unwrap_or_else(|e| panic!("cannot create {}: {e}", dir.display()));
-    let all = [
+    for st in &write_all(&dir) {
+        print!("{}", st.text);
+    }
+    println!("wrote star.nc, pi.nc, mu.nc to {}", dir.display());
+}
+
+/// Writes the three paths into `dir` and returns their statistics (the test suite calls
+/// this to check that data/paths/ is exactly what the generator makes).
+pub fn write_all(dir: &Path) -> Vec<Stats> {
+    fs::create_dir_all(dir).unwrap_or_else(|e| panic!("cannot create {}: {e}", dir.display()));
+    vec![
         write_nc(
-            &dir,
+            dir,
             "star.nc",
             &[
                 "cornerplan test path: five-point star, 10-vertex outline",
@@ -483,7 +492,7 @@ fn main() {
             false,
         ),
         write_nc(
-            &dir,
+            dir,
             "pi.nc",
             &[
                 "cornerplan test path: Greek letter pi, centre-line engraving as one stroke",
@@ -493,7 +502,7 @@ fn main() {
             true,
         ),
         write_nc(
-            &dir,
+            dir,
             "mu.nc",
             &[
                 "cornerplan test path: Greek letter mu, centre-line engraving as one stroke",
@@ -502,9 +511,5 @@ fn main() {
             &mu(),
             true,
         ),
-    ];
-    for st in &all {
-        print!("{}", st.text);
-    }
-    println!("wrote star.nc, pi.nc, mu.nc to {}", dir.display());
+    ]
 }

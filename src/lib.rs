@@ -8,6 +8,7 @@ pub mod parse;
 pub mod pipeline;
 pub mod plan;
 pub mod profile;
+pub mod regress;
 pub mod shape;
 pub mod sim;
 pub mod trajectory;

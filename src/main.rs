@@ -20,19 +20,27 @@ struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
-enum Sub {}
+enum Sub {
+    /// Run the regression set (star, π, μ × tolerance 10, 3 × per-axis, common) against golden summaries.
+    Check(cli::check::CheckArgs),
+}
 
 fn main() -> ExitCode {
     let parsed = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {
-            let code = if e.use_stderr() { Exit::Usage } else { Exit::Ok };
+            let code = if e.use_stderr() {
+                Exit::Usage
+            } else {
+                Exit::Ok
+            };
             let _ = e.print();
             return ExitCode::from(code as u8);
         }
     };
     let result = match parsed.command {
         None => cli::plan::run(parsed.plan),
+        Some(Sub::Check(args)) => cli::check::run(args),
     };
     match result {
         Ok(code) => ExitCode::from(code as u8),

@@ -1,6 +1,7 @@
 //! The command line: the shared planning flags and the helpers every subcommand uses.
 //! Each subcommand lives in its own file; main.rs only parses and dispatches.
 
+pub mod check;
 pub mod plan;
 
 use anyhow::{bail, Context, Result};
@@ -184,7 +185,6 @@ pub fn write_atomically(
     }
     result
 }
-
 
 #[cfg(test)]
 mod tests {

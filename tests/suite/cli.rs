@@ -223,3 +223,36 @@ fn shipped_machine_file_gives_the_same_output_as_the_embedded_one() {
     assert!(a.status.success() && b.status.success());
     assert!(a.stdout == b.stdout);
 }
+
+/// `cornerplan check`: one line per case against the shipped goldens; with a folder of
+/// the user's own goldens, bless then check, and a changed golden fails with a diff.
+#[test]
+fn check_runs_the_regression_set() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = cornerplan(dir.path(), &["check"]);
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert!(out.status.success(), "{}", describe(&["check"], &out));
+    assert_eq!(
+        text.lines().filter(|l| l.starts_with("ok ")).count(),
+        12,
+        "{text}"
+    );
+
+    let args = ["check", "--golden", "mine", "--bless"];
+    let out = cornerplan(dir.path(), &args);
+    assert!(out.status.success(), "{}", describe(&args, &out));
+    assert_eq!(files_in(&dir.path().join("mine")).len(), 12);
+    let file = dir.path().join("mine/star-tol3-common.json");
+    let mut golden: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&file).unwrap()).unwrap();
+    golden["max_delta_mm2"] = serde_json::json!(2.5);
+    std::fs::write(&file, golden.to_string()).unwrap();
+    let out = cornerplan(dir.path(), &["check", "--golden", "mine"]);
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert_eq!(out.status.code(), Some(1), "{text}");
+    assert!(
+        text.contains("FAIL    star-tol3-common") && text.contains("max_delta_mm2: golden 2.5"),
+        "{text}"
+    );
+    assert_eq!(text.lines().filter(|l| l.starts_with("ok ")).count(), 11);
+}
