@@ -1,5 +1,4 @@
-//! cornerplan: offline corner-rounding trajectory planner by input shaping
-//! (Cho, Song, Lee & Kim 2018). See README.md and DESIGN.md.
+#![doc = include_str!("../README.md")]
 
 pub mod compensate;
 pub mod identify;
