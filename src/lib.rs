@@ -9,6 +9,7 @@ pub mod plan;
 pub mod profile;
 pub mod regress;
 pub mod shape;
+pub mod shapers;
 pub mod sim;
 pub mod trajectory;
 pub mod write;

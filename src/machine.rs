@@ -33,15 +33,89 @@ impl Axes {
     }
 }
 
-/// Which shaper the shaped axes get.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+/// Which shaper the shaped axes get (formulas and sources in `shapers`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum ShaperKind {
+    /// Zero vibration, two impulses.
+    Zv,
     /// Zero-vibration-derivative shaper, three impulses (the paper's, section 2).
     Zvd,
+    /// ZV with two derivatives, four impulses.
+    Zvdd,
+    /// ZV with three derivatives, five impulses.
+    Zvddd,
+    /// Modified ZV, three impulses 3/8 of a period apart.
+    Mzv,
+    /// Extra-insensitive, three impulses, residual = the vibration tolerance at f0.
+    Ei,
+    /// Two-hump extra-insensitive, four impulses.
+    Ei2,
+    /// Three-hump extra-insensitive, five impulses.
+    Ei3,
+    /// ZV with taps on the sample grid, exact for the sampled plant.
+    ZvSampled,
+    /// ZVD with taps on the sample grid (a double zero on the sampled plant's pole).
+    ZvdSampled,
+    /// ZVDD with taps on the sample grid.
+    ZvddSampled,
     /// No shaping at all: the unshaped baseline (DESIGN.md: no δ̂, no alignment, no
     /// compensation, no lead-in).
     None,
+}
+
+impl ShaperKind {
+    /// The name used in the JSON and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            ShaperKind::Zv => "zv",
+            ShaperKind::Zvd => "zvd",
+            ShaperKind::Zvdd => "zvdd",
+            ShaperKind::Zvddd => "zvddd",
+            ShaperKind::Mzv => "mzv",
+            ShaperKind::Ei => "ei",
+            ShaperKind::Ei2 => "ei2",
+            ShaperKind::Ei3 => "ei3",
+            ShaperKind::ZvSampled => "zv-sampled",
+            ShaperKind::ZvdSampled => "zvd-sampled",
+            ShaperKind::ZvddSampled => "zvdd-sampled",
+            ShaperKind::None => "none",
+        }
+    }
+}
+
+/// A user-given shaper: impulse amplitudes (summing to 1) and times (ascending from 0).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CustomShaper {
+    pub amplitudes: Vec<f64>,
+    pub times_s: Vec<f64>,
+}
+
+/// The shaper of one axis in the machine file: a named design or a custom train.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum ShaperSpec {
+    Named(ShaperKind),
+    Custom { custom: CustomShaper },
+}
+
+/// Per-axis shaper choices that override `shaper` for that axis.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AxisShapers {
+    #[serde(default)]
+    pub x: Option<ShaperSpec>,
+    #[serde(default)]
+    pub y: Option<ShaperSpec>,
+    #[serde(default)]
+    pub z: Option<ShaperSpec>,
+}
+
+impl AxisShapers {
+    pub fn as_array(&self) -> [Option<&ShaperSpec>; 3] {
+        [self.x.as_ref(), self.y.as_ref(), self.z.as_ref()]
+    }
 }
 
 /// How the shapers are laid on the axes.
@@ -113,8 +187,15 @@ pub struct Machine {
     pub k_step: f64,
     /// Tolerance on δ̂ = Σₐ δ̂ₐ², mm² (the paper's unit and numbers).
     pub tolerance_mm2: f64,
+    /// The shaper of every shaped axis (unless `axis_shapers` says otherwise).
     #[serde(default = "default_shaper")]
     pub shaper: ShaperKind,
+    /// Per-axis shaper overrides (named or custom).
+    #[serde(default)]
+    pub axis_shapers: AxisShapers,
+    /// Vibration tolerance of the EI shapers (fraction, default 0.05).
+    #[serde(default = "default_vtol")]
+    pub ei_vibration_tolerance: f64,
     #[serde(default = "default_mode")]
     pub shaper_mode: ShaperMode,
     #[serde(default)]
@@ -123,6 +204,9 @@ pub struct Machine {
 
 fn default_shaper() -> ShaperKind {
     ShaperKind::Zvd
+}
+fn default_vtol() -> f64 {
+    0.05
 }
 fn default_mode() -> ShaperMode {
     ShaperMode::PerAxis
@@ -168,6 +252,8 @@ impl Machine {
             k_step: 0.05,
             tolerance_mm2: 10.0,
             shaper: ShaperKind::Zvd,
+            axis_shapers: AxisShapers::default(),
+            ei_vibration_tolerance: 0.05,
             shaper_mode: ShaperMode::PerAxis,
             compensation: Compensation::default(),
         }
@@ -254,6 +340,59 @@ impl Machine {
             return Err(bad("k_step", self.k_step, "must be at most 1"));
         }
         positive("tolerance_mm2", self.tolerance_mm2)?;
+        if !(self.ei_vibration_tolerance.is_finite()
+            && self.ei_vibration_tolerance > 0.0
+            && self.ei_vibration_tolerance < 0.5)
+        {
+            return Err(bad(
+                "ei_vibration_tolerance",
+                self.ei_vibration_tolerance,
+                "must be between 0 and 0.5 (a fraction: 0.05 is 5 %)",
+            ));
+        }
+        for (name, spec) in ["x", "y", "z"].iter().zip(self.axis_shapers.as_array()) {
+            let field = format!("axis_shapers.{name}");
+            match spec {
+                None => {}
+                Some(ShaperSpec::Named(ShaperKind::None)) => {
+                    return Err(MachineError { field, value: "none".into(), problem: "an axis shaper cannot be none; set axes.{name} to null to leave the axis unshaped".replace("{name}", name) });
+                }
+                Some(_)
+                    if self.axes.as_array()
+                        [["x", "y", "z"].iter().position(|n| n == name).unwrap()]
+                    .is_none() =>
+                {
+                    return Err(MachineError { field, value: "(set)".into(), problem: format!("axis {name} has no dynamics (axes.{name} is null), so it cannot be shaped") });
+                }
+                Some(ShaperSpec::Named(_)) => {}
+                Some(ShaperSpec::Custom { custom }) => {
+                    let (a, t) = (&custom.amplitudes, &custom.times_s);
+                    let problem = if a.is_empty() || a.len() != t.len() {
+                        Some("needs as many amplitudes as times, at least one".to_string())
+                    } else if a.iter().chain(t).any(|v| !v.is_finite()) {
+                        Some("every amplitude and time must be a finite number".to_string())
+                    } else if (a.iter().sum::<f64>() - 1.0).abs() > 1e-9 {
+                        Some(format!(
+                            "amplitudes must sum to 1 (they sum to {})",
+                            a.iter().sum::<f64>()
+                        ))
+                    } else if t[0] != 0.0 || t.windows(2).any(|w| w[1] <= w[0]) {
+                        Some("times must start at 0 and increase".to_string())
+                    } else if *t.last().unwrap() > 1.0 {
+                        Some("the shaper must end within 1 s".to_string())
+                    } else {
+                        None
+                    };
+                    if let Some(problem) = problem {
+                        return Err(MachineError {
+                            field,
+                            value: format!("{a:?} at {t:?}"),
+                            problem,
+                        });
+                    }
+                }
+            }
+        }
         let c = &self.compensation;
         if !(1..=12).contains(&c.order) {
             return Err(bad(
@@ -345,6 +484,40 @@ mod tests {
             change(&mut m);
             let err = m.validate().unwrap_err();
             assert_eq!(err.field, field, "{err}");
+        }
+    }
+
+    #[test]
+    fn per_axis_and_custom_shapers_parse_and_validate() {
+        let mut v: serde_json::Value =
+            serde_json::from_str(&Machine::paper().to_json_pretty()).unwrap();
+        v["axis_shapers"] = serde_json::json!({
+            "x": "ei",
+            "y": {"custom": {"amplitudes": [0.5, 0.5], "times_s": [0.0, 0.0126]}}
+        });
+        let m = Machine::from_json(&v.to_string()).unwrap();
+        assert_eq!(m.axis_shapers.x, Some(ShaperSpec::Named(ShaperKind::Ei)));
+        let bad_cases = [
+            (
+                serde_json::json!({"y": {"custom": {"amplitudes": [0.5, 0.4], "times_s": [0.0, 0.01]}}}),
+                "sum to 1",
+            ),
+            (
+                serde_json::json!({"y": {"custom": {"amplitudes": [0.5, 0.5], "times_s": [0.01, 0.0]}}}),
+                "start at 0",
+            ),
+            (
+                serde_json::json!({"y": {"custom": {"amplitudes": [1.0], "times_s": []}}}),
+                "as many",
+            ),
+            (serde_json::json!({"x": "none"}), "cannot be none"),
+            (serde_json::json!({"z": "zvd"}), "no dynamics"),
+        ];
+        for (spec, problem) in bad_cases {
+            v["axis_shapers"] = spec;
+            let err = Machine::from_json(&v.to_string()).unwrap_err();
+            assert!(err.problem.contains(problem), "{err}");
+            assert!(err.field.starts_with("axis_shapers."), "{err}");
         }
     }
 

@@ -23,6 +23,8 @@ struct Cli {
 enum Sub {
     /// Run the regression set (star, π, μ × tolerance 10, 3 × per-axis, common) against golden summaries.
     Check(cli::check::CheckArgs),
+    /// Every shaper's impulses, delay and residual vibration for the machine's shaped axes.
+    Shapers(cli::shapers::ShapersArgs),
 }
 
 fn main() -> ExitCode {
@@ -41,6 +43,7 @@ fn main() -> ExitCode {
     let result = match parsed.command {
         None => cli::plan::run(parsed.plan),
         Some(Sub::Check(args)) => cli::check::run(args),
+        Some(Sub::Shapers(args)) => cli::shapers::run(args),
     };
     match result {
         Ok(code) => ExitCode::from(code as u8),

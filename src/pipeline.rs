@@ -94,13 +94,25 @@ pub fn run(
     })
 }
 
-/// A short name of the shaping in use.
-pub fn shaper_name(machine: &Machine) -> &'static str {
-    match (machine.shaper, machine.shaper_mode) {
-        (ShaperKind::None, _) => "none",
-        (ShaperKind::Zvd, ShaperMode::PerAxis) => "zvd per-axis",
-        (ShaperKind::Zvd, ShaperMode::Common) => "zvd common",
+/// A short name of the shaping in use, e.g. `zvd per-axis`.
+pub fn shaper_name(machine: &Machine) -> String {
+    if machine.shaper == ShaperKind::None {
+        return "none".into();
     }
+    let mode = match machine.shaper_mode {
+        ShaperMode::PerAxis => "per-axis",
+        ShaperMode::Common => "common",
+    };
+    let overridden = machine.axis_shapers.as_array().iter().any(|s| s.is_some());
+    format!(
+        "{}{} {mode}",
+        machine.shaper.name(),
+        if overridden {
+            " (with per-axis overrides)"
+        } else {
+            ""
+        }
+    )
 }
 
 /// The report of one output.
@@ -108,7 +120,7 @@ pub fn report(out: &Output, file: &str, machine: &Machine) -> Report {
     Report::new(
         file,
         &machine.name,
-        shaper_name(machine),
+        &shaper_name(machine),
         compensation_filter(machine, &out.shaping).is_some(),
         out.shaping.tau_s,
         &out.plan,

@@ -5,9 +5,10 @@
 //! p̃(t) = Σ Aᵢ·p(t − tᵢ − Δ), evaluated from the analytic profile at the shifted times,
 //! so it is exact for impulse times off the sample grid and cannot drift.
 
-use crate::machine::{AxisDynamics, Machine, ShaperKind, ShaperMode};
+use crate::machine::{AxisDynamics, Machine, ShaperKind, ShaperMode, ShaperSpec};
 use crate::plan::Block;
 use crate::profile::{Cursor, Run};
+use crate::shapers;
 use std::f64::consts::PI;
 
 /// A train of impulses with positive amplitudes summing to 1, times ascending from 0.
@@ -142,13 +143,38 @@ impl AxisShaping {
         }
     }
 
-    /// The shaping the machine asks for.
+    /// The shaping the machine asks for: each axis with dynamics gets its shaper (the
+    /// machine's `shaper`, or its entry in `axis_shapers`), or in common mode the
+    /// convolution of all of them.
     pub fn for_machine(machine: &Machine) -> Self {
         if machine.shaper == ShaperKind::None {
             return Self::none();
         }
         let dynamics = machine.axes.as_array();
-        let own: Vec<Option<Shaper>> = dynamics.iter().map(|d| d.map(Shaper::zvd)).collect();
+        let overrides = machine.axis_shapers.as_array();
+        let own: Vec<Option<Shaper>> = (0..3)
+            .map(|a| {
+                let d = dynamics[a]?;
+                match overrides[a] {
+                    Some(ShaperSpec::Custom { custom }) => Some(Shaper {
+                        amplitudes: custom.amplitudes.clone(),
+                        times_s: custom.times_s.clone(),
+                    }),
+                    Some(ShaperSpec::Named(kind)) => shapers::design(
+                        *kind,
+                        d,
+                        machine.sample_period_s,
+                        machine.ei_vibration_tolerance,
+                    ),
+                    None => shapers::design(
+                        machine.shaper,
+                        d,
+                        machine.sample_period_s,
+                        machine.ei_vibration_tolerance,
+                    ),
+                }
+            })
+            .collect();
         let shaped = [own[0].is_some(), own[1].is_some(), own[2].is_some()];
         if !shaped.iter().any(|&s| s) {
             return Self::none();

@@ -3,6 +3,7 @@
 
 pub mod check;
 pub mod plan;
+pub mod shapers;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
@@ -34,9 +35,14 @@ pub struct PlanningArgs {
     #[arg(long, value_name = "S")]
     pub sample_period: Option<f64>,
 
-    /// Input shaper of the shaped axes; `none` gives the unshaped baseline.
-    #[arg(long, value_enum)]
-    pub shaper: Option<ShaperArg>,
+    /// Input shaper of every shaped axis: zv, zvd, zvdd, zvddd, mzv, ei, ei2, ei3,
+    /// zv-sampled, zvd-sampled, zvdd-sampled, or none (the unshaped baseline).
+    #[arg(long, value_name = "NAME", value_parser = parse_shaper)]
+    pub shaper: Option<ShaperKind>,
+
+    /// Vibration tolerance of the EI shapers, as a fraction (0.05 = 5 %).
+    #[arg(long, value_name = "FRACTION")]
+    pub ei_tolerance: Option<f64>,
 
     /// Each axis its own shaper (delays aligned), or their convolution on every axis.
     #[arg(long, value_enum)]
@@ -51,10 +57,16 @@ pub struct PlanningArgs {
     pub start: Option<[f64; 3]>,
 }
 
-#[derive(Debug, Clone, Copy, ValueEnum)]
-pub enum ShaperArg {
-    Zvd,
-    None,
+/// A shaper name as the machine JSON spells it.
+fn parse_shaper(s: &str) -> Result<ShaperKind, String> {
+    serde_json::from_value(serde_json::Value::String(s.to_string())).map_err(|_| {
+        let names: Vec<&str> = cornerplan::shapers::ALL
+            .iter()
+            .map(|k| k.name())
+            .chain(std::iter::once("none"))
+            .collect();
+        format!("unknown shaper '{s}'; one of: {}", names.join(", "))
+    })
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -108,10 +120,12 @@ impl PlanningArgs {
             m.sample_period_s = v;
         }
         if let Some(s) = self.shaper {
-            m.shaper = match s {
-                ShaperArg::Zvd => ShaperKind::Zvd,
-                ShaperArg::None => ShaperKind::None,
-            };
+            // the flag sets every axis: per-axis choices of the machine file give way
+            m.shaper = s;
+            m.axis_shapers = Default::default();
+        }
+        if let Some(v) = self.ei_tolerance {
+            m.ei_vibration_tolerance = v;
         }
         if let Some(mode) = self.shaper_mode {
             m.shaper_mode = match mode {

@@ -256,3 +256,47 @@ fn check_runs_the_regression_set() {
     );
     assert_eq!(text.lines().filter(|l| l.starts_with("ok ")).count(), 11);
 }
+
+/// `cornerplan shapers` lists every shaper for both axes; `--shaper` accepts each name and
+/// refuses an unknown one with the list of names.
+#[test]
+fn shapers_table_and_every_shaper_name() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = cornerplan(dir.path(), &["shapers"]);
+    assert!(out.status.success(), "{}", describe(&["shapers"], &out));
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    for name in [
+        "zv ",
+        "zvd ",
+        "zvdd ",
+        "zvddd ",
+        "mzv ",
+        "ei ",
+        "ei2 ",
+        "ei3 ",
+        "zv-sampled",
+        "zvd-sampled",
+        "zvdd-sampled",
+    ] {
+        assert_eq!(
+            text.lines().filter(|l| l.starts_with(name)).count(),
+            2,
+            "{name} in\n{text}"
+        );
+    }
+    let out = cornerplan(dir.path(), &["shapers", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["axes"].as_array().unwrap().len(), 2);
+    let star = shipped_path("star.nc");
+    for name in ["zv", "mzv", "ei", "ei3", "zvd-sampled", "none"] {
+        let args = [star.to_str().unwrap(), "--shaper", name, "-o", "o.csv"];
+        let out = cornerplan(dir.path(), &args);
+        assert!(out.status.success(), "{}", describe(&args, &out));
+    }
+    let out = cornerplan(
+        dir.path(),
+        &[star.to_str().unwrap(), "--shaper", "zvx", "-o", "o.csv"],
+    );
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("zvdd-sampled"));
+}

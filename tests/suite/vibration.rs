@@ -144,3 +144,62 @@ fn residual_vibration_floor_across_the_sample_grid() {
         }
     }
 }
+
+/// Every shaper through the whole pipeline (compensation off): after a move along one
+/// axis, the model rings at the shaper's design level relative to the unshaped move (zero
+/// for the zero-vibration designs, 5 % for EI, the middle hump for 3-hump EI), up to the
+/// sampling floor; the sampling-aware ones at least 40 dB below ZVD's sampling floor.
+///
+/// Measured at one instant for both commands, the ratio is |H(s_p)|·e^{σΔₐ} =
+/// V(f0, ζ)·e^{σ(t_N + Δₐ)} (V is Singer–Seering's, taken after the last impulse t_N; Δₐ
+/// the alignment delay).
+#[test]
+fn every_shaper_rings_at_its_design_level() {
+    use cornerplan::shapers::{design, ALL};
+    for axis_index in [0usize, 1] {
+        let mut zvd_floor: f64 = 0.0;
+        let mut sampled_worst: f64 = 0.0;
+        for kind in ALL {
+            let mut m = Machine::paper();
+            m.compensation.enabled = false;
+            m.shaper = kind;
+            let dynamics = [m.axes.x.unwrap(), m.axes.y.unwrap()][axis_index];
+            let shaper =
+                design(kind, dynamics, m.sample_period_s, m.ei_vibration_tolerance).unwrap();
+            let delay = AxisShaping::for_machine(&m).delays_s[axis_index];
+            let sigma = dynamics.zeta * 2.0 * std::f64::consts::PI * dynamics.f0_hz;
+            let v_design = shaper.residual_vibration(dynamics.f0_hz, dynamics.zeta)
+                * (sigma * (shaper.duration() + delay)).exp();
+            let word = ["X", "Y"][axis_index];
+            let mut worst_err: f64 = 0.0;
+            for k in 0..6 {
+                let text = format!("G1 F6000 {word}{:.6}\n", 80.0 + 0.1 * k as f64 / 6.0);
+                let shaped = plan_text(&text, &m);
+                let unshaped = render_plan(&shaped.plan, &m, &AxisShaping::none());
+                let t_ref = settled_at(&shaped);
+                let (_, r0) = response(&unshaped, axis_index, dynamics, t_ref);
+                let (_, r1) = response(&shaped.trajectory, axis_index, dynamics, t_ref);
+                let ratio = r1 / r0;
+                worst_err = worst_err.max((ratio - v_design).abs());
+                match kind {
+                    ShaperKind::Zvd => zvd_floor = zvd_floor.max(ratio),
+                    ShaperKind::ZvSampled | ShaperKind::ZvdSampled | ShaperKind::ZvddSampled => {
+                        sampled_worst = sampled_worst.max(ratio)
+                    }
+                    _ => {}
+                }
+            }
+            // DESIGN.md's sampling floor: 2e-4 on X, 5e-3 on Y at worst
+            let floor = [2e-4, 5e-3][axis_index];
+            assert!(
+                worst_err <= floor,
+                "{kind:?} axis {axis_index}: off its design level {v_design} by {worst_err}"
+            );
+        }
+        assert!(zvd_floor > 1e-7, "ZVD shows a sampling floor: {zvd_floor}");
+        assert!(
+            sampled_worst < zvd_floor * 1e-2,
+            "axis {axis_index}: sampled {sampled_worst} vs floor {zvd_floor}"
+        );
+    }
+}

@@ -1,0 +1,135 @@
+//! `cornerplan shapers`: every shaper's impulses and vibration figures for the configured
+//! machine's shaped axes.
+
+use super::{Exit, PlanningArgs};
+use anyhow::Result;
+use clap::Args;
+use cornerplan::machine::ShaperSpec;
+use cornerplan::shape::Shaper;
+use cornerplan::shapers::{figures, ShaperFigures};
+use serde::Serialize;
+
+#[derive(Debug, Args)]
+pub struct ShapersArgs {
+    /// Print one JSON object instead of the tables.
+    #[arg(long)]
+    pub json: bool,
+
+    #[command(flatten)]
+    pub planning: PlanningArgs,
+}
+
+#[derive(Serialize)]
+struct AxisTable {
+    axis: &'static str,
+    f0_hz: f64,
+    zeta: f64,
+    shapers: Vec<ShaperFigures>,
+}
+
+fn pct(v: f64) -> String {
+    format!("{:.2}", 100.0 * v)
+}
+
+pub fn run(args: ShapersArgs) -> Result<Exit> {
+    let machine = match args.planning.machine() {
+        Ok(m) => m,
+        Err(e) => {
+            eprintln!("cornerplan: {e:#}");
+            return Ok(Exit::Usage);
+        }
+    };
+    let mut tables = Vec::new();
+    for (a, (name, dynamics)) in ["x", "y", "z"]
+        .iter()
+        .zip(machine.axes.as_array())
+        .enumerate()
+    {
+        let Some(d) = dynamics else { continue };
+        let custom = match machine.axis_shapers.as_array()[a] {
+            Some(ShaperSpec::Custom { custom }) => Some(Shaper {
+                amplitudes: custom.amplitudes.clone(),
+                times_s: custom.times_s.clone(),
+            }),
+            _ => None,
+        };
+        tables.push(AxisTable {
+            axis: name,
+            f0_hz: d.f0_hz,
+            zeta: d.zeta,
+            shapers: figures(
+                d,
+                machine.sample_period_s,
+                machine.ei_vibration_tolerance,
+                custom.as_ref(),
+            ),
+        });
+    }
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&serde_json::json!({
+                "sample_period_s": machine.sample_period_s,
+                "ei_vibration_tolerance": machine.ei_vibration_tolerance,
+                "axes": tables,
+            }))?
+        );
+        return Ok(Exit::Ok);
+    }
+    for t in &tables {
+        println!(
+            "axis {} (f0 {} Hz, ζ {}), T = {} s",
+            t.axis, t.f0_hz, t.zeta, machine.sample_period_s
+        );
+        println!(
+            "{:<13} {:>4} {:>9} {:>9} {:>7} {:>7} {:>7} {:>7} {:>7} {:>17} {:>12}",
+            "shaper",
+            "imp",
+            "dur ms",
+            "delay ms",
+            "V-20%",
+            "V-10%",
+            "V@f0",
+            "V+10%",
+            "V+20%",
+            "V≤5% band Hz",
+            "sampled dB"
+        );
+        for s in &t.shapers {
+            let band = s
+                .band_5pct_hz
+                .map_or("-".to_string(), |(lo, hi)| format!("{lo:.2}–{hi:.2}"));
+            println!(
+                "{:<13} {:>4} {:>9.3} {:>9.3} {:>7} {:>7} {:>7} {:>7} {:>7} {:>17} {:>12.1}",
+                s.shaper,
+                s.amplitudes.len(),
+                1e3 * s.duration_s,
+                1e3 * s.mean_delay_s,
+                pct(s.vibration[0]),
+                pct(s.vibration[1]),
+                pct(s.vibration[2]),
+                pct(s.vibration[3]),
+                pct(s.vibration[4]),
+                band,
+                20.0 * s.sampled_residual.max(1e-300).log10()
+            );
+        }
+        println!("  V in % of the unshaped residual (continuous time); sampled dB: worst residual of the");
+        println!(
+            "  sampled plant (linear between samples) against the unshaped move, over the move's"
+        );
+        println!("  position within a sample.");
+        println!();
+        for s in &t.shapers {
+            let imp: Vec<String> = s
+                .amplitudes
+                .iter()
+                .zip(&s.times_s)
+                .map(|(a, t)| format!("{a:.6}@{:.3}ms", 1e3 * t))
+                .collect();
+            println!("  {:<13} {}", s.shaper, imp.join("  "));
+        }
+        println!();
+    }
+    Ok(Exit::Ok)
+}
