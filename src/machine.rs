@@ -33,6 +33,43 @@ impl Axes {
     }
 }
 
+/// Limits of one axis (any may be absent). Block feeds and accelerations are lowered so
+/// that along the block's direction no axis exceeds its own (as grbl limits acceleration
+/// per axis); a junction's speed so that no axis's velocity steps by more than its limit.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AxisLimits {
+    #[serde(default)]
+    pub max_speed_mm_s: Option<f64>,
+    #[serde(default)]
+    pub max_accel_mm_s2: Option<f64>,
+    /// Largest velocity step of the axis at a junction, mm/s.
+    #[serde(default)]
+    pub max_velocity_step_mm_s: Option<f64>,
+}
+
+/// Per-axis limits of X, Y and Z.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AxisLimitsSet {
+    #[serde(default)]
+    pub x: Option<AxisLimits>,
+    #[serde(default)]
+    pub y: Option<AxisLimits>,
+    #[serde(default)]
+    pub z: Option<AxisLimits>,
+}
+
+impl AxisLimitsSet {
+    pub fn as_array(&self) -> [AxisLimits; 3] {
+        [
+            self.x.unwrap_or_default(),
+            self.y.unwrap_or_default(),
+            self.z.unwrap_or_default(),
+        ]
+    }
+}
+
 /// Which shaper the shaped axes get (formulas and sources in `shapers`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -176,6 +213,9 @@ pub struct Machine {
     pub normal_accel_mm_s2: Option<f64>,
     /// Maximum path speed Vmax, mm/s. Programmed feeds above it are clamped.
     pub max_feed_mm_s: f64,
+    /// Per-axis speed, acceleration and velocity-step limits (Vmax and A stay the path's).
+    #[serde(default)]
+    pub axis_limits: AxisLimitsSet,
     /// Speed of G0 moves, mm/s (default: Vmax; never above Vmax).
     #[serde(default)]
     pub rapid_mm_s: Option<f64>,
@@ -246,6 +286,7 @@ impl Machine {
             accel_mm_s2: 300.0,
             normal_accel_mm_s2: None,
             max_feed_mm_s: 100.0,
+            axis_limits: AxisLimitsSet::default(),
             rapid_mm_s: None,
             sample_period_s: 0.001,
             eta_c: 3.0,
@@ -323,6 +364,17 @@ impl Machine {
             positive("normal_accel_mm_s2", v)?;
         }
         positive("max_feed_mm_s", self.max_feed_mm_s)?;
+        for (name, l) in ["x", "y", "z"].iter().zip(self.axis_limits.as_array()) {
+            for (key, v) in [
+                ("max_speed_mm_s", l.max_speed_mm_s),
+                ("max_accel_mm_s2", l.max_accel_mm_s2),
+                ("max_velocity_step_mm_s", l.max_velocity_step_mm_s),
+            ] {
+                if let Some(v) = v {
+                    positive(&format!("axis_limits.{name}.{key}"), v)?;
+                }
+            }
+        }
         if let Some(v) = self.rapid_mm_s {
             positive("rapid_mm_s", v)?;
         }

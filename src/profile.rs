@@ -182,7 +182,6 @@ impl Run {
 pub fn runs(plan: &Plan) -> Vec<Run> {
     let blocks = &plan.path.blocks;
     let junctions = &plan.path.junctions;
-    let accel = plan.accel_mm_s2;
     let mut out = Vec::new();
     let mut first = 0;
     while first < blocks.len() {
@@ -191,13 +190,7 @@ pub fn runs(plan: &Plan) -> Vec<Run> {
         let mut t = 0.0;
         let mut b = first;
         loop {
-            let ph = Phases::new(
-                blocks[b].length_mm,
-                plan.speeds[b],
-                plan.speeds[b + 1],
-                blocks[b].feed_mm_s,
-                accel,
-            );
+            let ph = blocks[b].phases(plan.speeds[b], plan.speeds[b + 1]);
             starts.push(t);
             phases.push(ph);
             t += ph.duration();

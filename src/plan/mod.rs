@@ -28,11 +28,40 @@ pub struct Block {
     pub length_mm: f64,
     /// Unit direction u.
     pub dir: [f64; 3],
-    /// Feed of the block, mm/s, already clamped to the machine (rapid speed for G0).
+    /// Feed of the block, mm/s, already clamped to the machine (rapid speed for G0) and
+    /// to every axis's speed limit along the block.
     pub feed_mm_s: f64,
+    /// Path acceleration of the block: A, lowered by every axis's acceleration limit along
+    /// the block, mm/s².
+    pub accel_mm_s2: f64,
     pub rapid: bool,
     /// G-code line that programmed the block.
     pub line: usize,
+}
+
+impl Block {
+    /// The block's trapezoid between entry and exit speeds.
+    pub fn phases(&self, v_in: f64, v_out: f64) -> Phases {
+        Phases::new(
+            self.length_mm,
+            v_in,
+            v_out,
+            self.feed_mm_s,
+            self.accel_mm_s2,
+        )
+    }
+}
+
+/// The largest path rate along unit direction `u` such that no axis's rate exceeds its
+/// limit: min over axes of limitₐ/|uₐ|.
+fn along(u: [f64; 3], limits: [Option<f64>; 3]) -> f64 {
+    (0..3)
+        .filter_map(|a| {
+            limits[a]
+                .filter(|_| u[a].abs() > 1e-12)
+                .map(|l| l / u[a].abs())
+        })
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// Why the machine comes to rest at a junction.
@@ -183,12 +212,17 @@ pub fn build_path(
                     }
                     feed_mm_s.min(machine.max_feed_mm_s)
                 };
+                let dir = [delta[0] / length, delta[1] / length, delta[2] / length];
+                let limits = machine.axis_limits.as_array();
                 let block = Block {
                     start_mm: pos,
                     end_mm,
                     length_mm: length,
-                    dir: [delta[0] / length, delta[1] / length, delta[2] / length],
-                    feed_mm_s: feed,
+                    dir,
+                    feed_mm_s: feed.min(along(dir, limits.map(|l| l.max_speed_mm_s))),
+                    accel_mm_s2: machine
+                        .accel_mm_s2
+                        .min(along(dir, limits.map(|l| l.max_accel_mm_s2))),
                     rapid,
                     line,
                 };
@@ -319,8 +353,8 @@ pub struct Plan {
 
 /// Working state of the look-ahead: caps, backward values W (V1 with caps) and speeds V.
 struct Lookahead {
-    lengths: Vec<f64>,
-    accel: f64,
+    /// 2·a·L of every block.
+    two_al: Vec<f64>,
     cap: Vec<f64>,
     w: Vec<f64>,
     v: Vec<f64>,
@@ -328,23 +362,23 @@ struct Lookahead {
 
 impl Lookahead {
     fn backward_at(&self, j: usize) -> f64 {
-        let n = self.lengths.len();
+        let n = self.two_al.len();
         if j == n {
             return 0.0;
         }
-        let reach = (self.w[j + 1] * self.w[j + 1] + 2.0 * self.accel * self.lengths[j]).sqrt();
+        let reach = (self.w[j + 1] * self.w[j + 1] + self.two_al[j]).sqrt();
         self.cap[j].min(reach)
     }
     fn forward_at(&self, j: usize) -> f64 {
         if j == 0 {
             return 0.0;
         }
-        let reach = (self.v[j - 1] * self.v[j - 1] + 2.0 * self.accel * self.lengths[j - 1]).sqrt();
+        let reach = (self.v[j - 1] * self.v[j - 1] + self.two_al[j - 1]).sqrt();
         self.w[j].min(reach)
     }
     /// Eq. 22 over the whole program.
     fn full(&mut self) {
-        let n = self.lengths.len();
+        let n = self.two_al.len();
         for j in (0..=n).rev() {
             self.w[j] = self.backward_at(j);
         }
@@ -374,7 +408,7 @@ impl Lookahead {
     /// Re-runs the forward pass from `lo` until past `hi` and V stops changing; returns the
     /// range of junctions whose V changed.
     fn forward_from(&mut self, lo: usize, hi: usize) -> Option<(usize, usize)> {
-        let n = self.lengths.len();
+        let n = self.two_al.len();
         let mut changed: Option<(usize, usize)> = None;
         for i in lo..=n {
             let new = self.forward_at(i);
@@ -419,16 +453,7 @@ impl Planner {
         out.clear();
         let blocks = &path.blocks;
         let n = blocks.len();
-        let accel = self.machine.accel_mm_s2;
-        let phases = |b: usize| {
-            Phases::new(
-                blocks[b].length_mm,
-                speeds[b],
-                speeds[b + 1],
-                blocks[b].feed_mm_s,
-                accel,
-            )
-        };
+        let phases = |b: usize| blocks[b].phases(speeds[b], speeds[b + 1]);
         let zero = [0.0; 3];
         let mut tau = 0.0;
         let mut jj = j;
@@ -550,7 +575,21 @@ impl Planner {
             } else {
                 f64::INFINITY
             };
-            static_cap[j] = curvature.min(a.feed_mm_s).min(b.feed_mm_s).min(vmax);
+            // each axis's velocity step V·|u'ₐ − uₐ| within its limit
+            let du = [
+                b.dir[0] - a.dir[0],
+                b.dir[1] - a.dir[1],
+                b.dir[2] - a.dir[2],
+            ];
+            let step = along(
+                du,
+                m.axis_limits.as_array().map(|l| l.max_velocity_step_mm_s),
+            );
+            static_cap[j] = curvature
+                .min(a.feed_mm_s)
+                .min(b.feed_mm_s)
+                .min(vmax)
+                .min(step);
         }
         let k_steps_max = ((1.0 / m.k_step) - 1e-9).ceil() as u32;
         let k_of = |steps: u32| {
@@ -562,8 +601,10 @@ impl Planner {
         };
         let mut steps = vec![0u32; n + 1];
         let mut la = Lookahead {
-            lengths: blocks.iter().map(|b| b.length_mm).collect(),
-            accel: m.accel_mm_s2,
+            two_al: blocks
+                .iter()
+                .map(|b| 2.0 * b.accel_mm_s2 * b.length_mm)
+                .collect(),
             cap: (0..=n).map(|j| static_cap[j].min(v3_unit[j])).collect(),
             w: vec![0.0; n + 1],
             v: vec![0.0; n + 1],
@@ -649,12 +690,12 @@ impl Planner {
             ji.v3 = ji.k * v3_unit[j];
             ji.cap = la.cap[j];
             ji.v1 = if j < n {
-                (la.w[j + 1] * la.w[j + 1] + 2.0 * m.accel_mm_s2 * blocks[j].length_mm).sqrt()
+                (la.w[j + 1] * la.w[j + 1] + la.two_al[j]).sqrt()
             } else {
                 0.0
             };
             ji.v2 = if j > 0 {
-                (la.v[j - 1] * la.v[j - 1] + 2.0 * m.accel_mm_s2 * blocks[j - 1].length_mm).sqrt()
+                (la.v[j - 1] * la.v[j - 1] + la.two_al[j - 1]).sqrt()
             } else {
                 0.0
             };

@@ -290,3 +290,57 @@ fn render_is_deterministic() {
     assert_eq!(again.rows, out.trajectory.rows);
     assert_eq!(again.first_index, out.trajectory.first_index);
 }
+
+/// Per-axis limits (issue 7): along a block no axis exceeds its speed or acceleration
+/// limit, and at a junction no axis's velocity steps by more than its limit; Vmax and A
+/// stay the path's limits.
+#[test]
+fn per_axis_limits_hold() {
+    use cornerplan::machine::AxisLimits;
+    let mut m = Machine::paper();
+    m.shaper = ShaperKind::None;
+    m.axis_limits.x = Some(AxisLimits {
+        max_speed_mm_s: Some(40.0),
+        max_accel_mm_s2: Some(100.0),
+        max_velocity_step_mm_s: Some(15.0),
+    });
+    m.axis_limits.z = Some(AxisLimits {
+        max_speed_mm_s: Some(5.0),
+        max_accel_mm_s2: Some(50.0),
+        max_velocity_step_mm_s: None,
+    });
+    let text = "G21 G90\nG1 F6000 X60 Y60\nX120 Y0\nX160\nZ-3\n";
+    let out = plan_text(text, &m);
+    let blocks = &out.plan.path.blocks;
+    let r = std::f64::consts::FRAC_1_SQRT_2;
+    // 45° blocks: X at 40 mm/s caps the path at 40/cos 45°; its accel at 100/cos 45°
+    assert!((blocks[0].feed_mm_s - 40.0 / r).abs() < 1e-9);
+    assert!((blocks[0].accel_mm_s2 - 100.0 / r).abs() < 1e-9);
+    assert!(
+        (blocks[2].feed_mm_s - 40.0).abs() < 1e-9 && (blocks[2].accel_mm_s2 - 100.0).abs() < 1e-9
+    );
+    assert!(
+        (blocks[3].feed_mm_s - 5.0).abs() < 1e-9 && (blocks[3].accel_mm_s2 - 50.0).abs() < 1e-9
+    );
+    // junction 1 (a 90° turn): X's velocity steps by V·|u'x − ux| = V·0 — Y by V·√2, no Y
+    // limit, so only the others bind; junction 2 (45° into +X): X steps by V·(1 − r)
+    let v2 = out.plan.speeds[2];
+    assert!(v2 * (1.0 - r) <= 15.0 + 1e-9, "X step {}", v2 * (1.0 - r));
+    // the sampled unshaped command: X speed ≤ 40, Z speed ≤ 5 between samples
+    let t = &out.trajectory;
+    for w in t.rows.windows(2) {
+        assert!((w[1][0] - w[0][0]).abs() / t.period_s <= 40.0 * (1.0 + 1e-9));
+        assert!((w[1][2] - w[0][2]).abs() / t.period_s <= 5.0 * (1.0 + 1e-9));
+    }
+    // and at the 90° corner the X velocity change between samples is its allowed step
+    let steps: Vec<f64> = t
+        .rows
+        .windows(3)
+        .map(|w| ((w[2][0] - w[1][0]) - (w[1][0] - w[0][0])).abs() / t.period_s)
+        .collect();
+    let biggest = steps.iter().copied().fold(0.0, f64::max);
+    assert!(
+        biggest <= 15.0 + 100.0 * t.period_s * 2.0 + 1e-6,
+        "X velocity step {biggest}"
+    );
+}
