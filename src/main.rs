@@ -20,19 +20,30 @@ struct Cli {
 }
 
 #[derive(Debug, Subcommand)]
-enum Sub {}
+enum Sub {
+    /// Simulate the planned command on the axis models: vibration, contour, distortion.
+    Simulate(cli::simulate::SimulateArgs),
+    /// Identify one axis's f0 and ζ from an accelerometer recording (CSV).
+    Identify(cli::identify::IdentifyArgs),
+}
 
 fn main() -> ExitCode {
     let parsed = match Cli::try_parse() {
         Ok(c) => c,
         Err(e) => {
-            let code = if e.use_stderr() { Exit::Usage } else { Exit::Ok };
+            let code = if e.use_stderr() {
+                Exit::Usage
+            } else {
+                Exit::Ok
+            };
             let _ = e.print();
             return ExitCode::from(code as u8);
         }
     };
     let result = match parsed.command {
         None => cli::plan::run(parsed.plan),
+        Some(Sub::Simulate(args)) => cli::simulate::run(args),
+        Some(Sub::Identify(args)) => cli::identify::run(args),
     };
     match result {
         Ok(code) => ExitCode::from(code as u8),

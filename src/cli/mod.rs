@@ -1,7 +1,9 @@
 //! The command line: the shared planning flags and the helpers every subcommand uses.
 //! Each subcommand lives in its own file; main.rs only parses and dispatches.
 
+pub mod identify;
 pub mod plan;
+pub mod simulate;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
@@ -184,7 +186,6 @@ pub fn write_atomically(
     }
     result
 }
-
 
 #[cfg(test)]
 mod tests {

@@ -1,0 +1,82 @@
+//! `cornerplan simulate INPUT`: plan once, write the command unshaped, shaped and
+//! compensated on the same junction speeds, drive the axis models with each, and report
+//! (table, `--json`) and draw (`--plot DIR`) what the machine would do.
+
+use super::{write_atomically, Exit, PlanningArgs};
+use anyhow::{Context, Result};
+use clap::Args;
+use cornerplan::{pipeline, plot, simulate};
+use std::io::{self, Write};
+use std::path::PathBuf;
+
+/// Arguments of `cornerplan simulate`.
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// G-code program to simulate (.nc, .ngc, .gcode, ...).
+    pub input: PathBuf,
+
+    /// Print the figures as one JSON object instead of the table.
+    #[arg(long)]
+    pub json: bool,
+
+    /// Write SVG charts (path, corner, feed, δ̂, spectra, distortion) into DIR.
+    #[arg(long, value_name = "DIR")]
+    pub plot: Option<PathBuf>,
+
+    #[command(flatten)]
+    pub planning: PlanningArgs,
+}
+
+pub fn run(args: SimulateArgs) -> Result<Exit> {
+    let machine = match args.planning.machine() {
+        Ok(m) => m,
+        Err(e) => {
+            eprintln!("cornerplan: {e:#}");
+            return Ok(Exit::Usage);
+        }
+    };
+    let file = args.input.display().to_string();
+    let src = match std::fs::read(&args.input) {
+        Ok(s) => s,
+        Err(e) => {
+            eprintln!("cornerplan: cannot read {file}: {e}");
+            return Ok(Exit::InputFailed);
+        }
+    };
+    let out = match pipeline::run(&src, &file, &machine, &args.planning.parse_options()) {
+        Ok(o) => o,
+        Err(e) => {
+            eprintln!("{e}");
+            return Ok(Exit::InputFailed);
+        }
+    };
+    for w in &out.warnings {
+        eprintln!("{file}:{}: warning: {}", w.line, w.message);
+    }
+    let sim = simulate::simulate(&out.plan, &machine, &out.shaping, &file);
+    if let Some(dir) = &args.plot {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("cannot create the plot folder {}", dir.display()))?;
+        for chart in plot::charts(&sim, &out.plan)? {
+            let path = dir.join(&chart.file_name);
+            write_atomically(&path, |w| w.write_all(chart.svg.as_bytes()))?;
+            eprintln!("wrote {}", path.display());
+        }
+    }
+    let stdout = io::stdout();
+    let mut lock = io::BufWriter::new(stdout.lock());
+    let written = if args.json {
+        serde_json::to_writer_pretty(&mut lock, &sim.report)
+            .map_err(io::Error::from)
+            .and_then(|_| lock.write_all(b"\n"))
+    } else {
+        simulate::write_table(&mut lock, &sim.report)
+    }
+    .and_then(|_| lock.flush());
+    if let Err(e) = written {
+        if e.kind() != io::ErrorKind::BrokenPipe {
+            return Err(e).context("cannot write to standard output");
+        }
+    }
+    Ok(Exit::Ok)
+}

@@ -1,0 +1,1000 @@
+//! Simulation before cutting (issue 4): one plan written three ways on the same junction
+//! speeds — unshaped, shaped, shaped + compensated — so that only the shaper differs, each
+//! driven through the model of every shaped axis ([`crate::sim::AxisModel`], the exact
+//! first-order-hold discretization of the unity-gain second-order plant), and the figures
+//! of the paper's Fig. 4–5 (spectra), 7–11 (paths), 9 and 14–17 (feed, δ̂) and 18–21
+//! (distortion) computed from them.
+//!
+//! **The common grid.** All three commands are laid on one sample grid, from the earliest
+//! first row of any variant (the compensated lead-in) to the latest last row plus
+//! [`EXTRA_S`]; before its first row a command holds its first row, after its last row its
+//! last. Every model starts at rest at the start point. So every variant has the same
+//! window, the same number of samples and the same spectrum bins.
+//!
+//! **Spectrum.** [`crate::sim::spectrum`] of the model's acceleration over the whole common
+//! grid: periodic Hann window, zero-padded to a power of two, amplitude-corrected (a
+//! sinusoid of amplitude a reads a, in mm/s²). Peaks are the largest bin in
+//! [0.95, 1.05]·f0 (the resonance) and in [0.8, 1.2]·f0 (the band); reductions are
+//! 20·log10(peak / unshaped peak).
+//!
+//! **Residual vibration.** The free-vibration amplitude √(e² + ((ė + σe)/ωd)²) of the model
+//! against its command (e = y − u, ė = ẏ − u̇, σ = ζω0), measured two ways:
+//! - *at settle*: for every variant at one common instant, the end of the programmed motion
+//!   plus the shapers' settle ([`AxisShaping::settle_s`]), one sample after it (so the
+//!   interval ending there is the shaped command's last move). None gains from ringing out
+//!   longer; the unshaped command is at rest there, the shaped one just came to rest, the
+//!   compensated one still creeps through its tail (its tracking error counts);
+//! - *at rest*: each variant at its own last row, once its command is at rest for good: the
+//!   residual a user sees after each command ends.
+//!
+//! **Contour deviation.** The distance of each sample point (XYZ; with Z still, that is
+//! the XY distance) to the programmed polyline (the start point and every block's end
+//! point, G0 moves included). The nearest segment is searched only within ±[`SEARCH_MM`]
+//! of path length around the sample's programmed position p(t − delay) (delay τ for the
+//! shaped variants, 0 for the unshaped one), so the cost is O(samples) and a path that
+//! passes near itself elsewhere does not hide a deviation. Max and 99th percentile are
+//! over the rows of each variant's written command, and the model output on the same
+//! samples.
+//!
+//! **Measured corner deviation** at junction j: the largest distance among samples whose
+//! nearest polyline point lies on the half of a block that touches corner j (closer to j
+//! along the path than to any other junction) and whose time is within
+//! [`corner_window_s`] of the programmed passage of j (delayed like the variant). It sits
+//! beside the Eq. 17 index δ̂ (mm²) and √δ̂ (mm).
+//!
+//! **Distortion** d(t) = p(t − τ) − p_out(t) per shaped axis, p the programmed profile
+//! ([`Run::coordinate`]), for p_out the shaped and the compensated command; RMS and max
+//! over the samples from the earliest first row to the latest last row of the three.
+
+use crate::machine::Machine;
+use crate::pipeline::{compensation_filter, render_plan};
+use crate::plan::Plan;
+use crate::profile::{runs, Cursor, Run};
+use crate::shape::AxisShaping;
+use crate::sim::{db, spectrum, AxisModel, Response, Spectrum};
+use crate::trajectory::{render, Trajectory};
+use serde::Serialize;
+use std::io::{self, Write};
+
+/// How long the models run on past the latest last row of any command, s.
+pub const EXTRA_S: f64 = 1.5;
+/// Half-width of the path-length window searched for the nearest segment, mm.
+pub const SEARCH_MM: f64 = 10.0;
+/// The resonance band around f0 (relative).
+pub const RESONANCE_BAND: (f64, f64) = (0.95, 1.05);
+/// The wider band around f0 (relative).
+pub const WIDE_BAND: (f64, f64) = (0.8, 1.2);
+/// Junctions turning at least this much are listed in the table (all are in the JSON).
+pub const TABLE_MIN_TURN_DEG: f64 = 10.0;
+
+/// The three commands, in this order everywhere.
+pub const VARIANT_NAMES: [&str; 3] = ["unshaped", "shaped", "compensated"];
+/// Index of the unshaped, shaped and compensated variant.
+pub const UNSHAPED: usize = 0;
+pub const SHAPED: usize = 1;
+pub const COMPENSATED: usize = 2;
+
+const AXIS_NAMES: [&str; 3] = ["x", "y", "z"];
+
+/// Half-width of the time window around a corner's programmed passage within which samples
+/// count for its measured deviation: three times the shapers' settle, at least 50 ms.
+pub fn corner_window_s(shaping: &AxisShaping) -> f64 {
+    (3.0 * shaping.settle_s()).max(0.05)
+}
+
+/// Distance from point `p` to the segment `a`–`b`, and the parameter u ∈ [0, 1] of the
+/// nearest point a + u·(b − a).
+pub fn point_segment_distance(p: [f64; 3], a: [f64; 3], b: [f64; 3]) -> (f64, f64) {
+    let ab = [b[0] - a[0], b[1] - a[1], b[2] - a[2]];
+    let ap = [p[0] - a[0], p[1] - a[1], p[2] - a[2]];
+    let len2 = ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2];
+    let u = if len2 > 0.0 {
+        ((ap[0] * ab[0] + ap[1] * ab[1] + ap[2] * ab[2]) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let d: [f64; 3] = std::array::from_fn(|k| ap[k] - u * ab[k]);
+    ((d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt(), u)
+}
+
+/// The programmed polyline: vertex j is junction j (the start point, then every block's
+/// end point); segment b is block b.
+#[derive(Debug, Clone)]
+pub struct Polyline {
+    pub points: Vec<[f64; 3]>,
+    /// Path length at each vertex, mm.
+    pub s_mm: Vec<f64>,
+}
+
+/// The nearest point of the polyline to a sample.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Nearest {
+    pub distance_mm: f64,
+    pub segment: usize,
+    /// Parameter along the segment, 0 at its start vertex, 1 at its end.
+    pub u: f64,
+}
+
+impl Nearest {
+    /// The junction (vertex) the nearest point is closer to along the path.
+    pub fn junction(&self) -> usize {
+        if self.u >= 0.5 {
+            self.segment + 1
+        } else {
+            self.segment
+        }
+    }
+}
+
+impl Polyline {
+    pub fn new(points: Vec<[f64; 3]>) -> Self {
+        assert!(points.len() >= 2, "a polyline needs two points");
+        let mut s = vec![0.0];
+        for w in points.windows(2) {
+            let d = (0..3).map(|k| (w[1][k] - w[0][k]).powi(2)).sum::<f64>();
+            s.push(s.last().unwrap() + d.sqrt());
+        }
+        Polyline { points, s_mm: s }
+    }
+
+    /// The plan's programmed path.
+    pub fn of_plan(plan: &Plan) -> Self {
+        let mut points = vec![plan.path.start_mm];
+        points.extend(plan.path.blocks.iter().map(|b| b.end_mm));
+        Polyline::new(points)
+    }
+
+    pub fn segments(&self) -> usize {
+        self.points.len() - 1
+    }
+
+    /// The nearest point among every segment (O(segments); for tests and checks).
+    pub fn nearest_global(&self, p: [f64; 3]) -> Nearest {
+        self.nearest_in(p, 0, self.segments() - 1)
+    }
+
+    fn nearest_in(&self, p: [f64; 3], lo: usize, hi: usize) -> Nearest {
+        let mut best = Nearest {
+            distance_mm: f64::INFINITY,
+            segment: lo,
+            u: 0.0,
+        };
+        for b in lo..=hi {
+            let (d, u) = point_segment_distance(p, self.points[b], self.points[b + 1]);
+            if d < best.distance_mm {
+                best = Nearest {
+                    distance_mm: d,
+                    segment: b,
+                    u,
+                };
+            }
+        }
+        best
+    }
+}
+
+/// Nearest-segment search along a polyline for samples whose programmed path length never
+/// decreases: a sliding window of segments, so a whole command costs O(samples).
+#[derive(Debug, Clone)]
+pub struct NearSearch<'a> {
+    line: &'a Polyline,
+    half_window_mm: f64,
+    lo: usize,
+    hi: usize,
+}
+
+impl<'a> NearSearch<'a> {
+    pub fn new(line: &'a Polyline, half_window_mm: f64) -> Self {
+        NearSearch {
+            line,
+            half_window_mm,
+            lo: 0,
+            hi: 0,
+        }
+    }
+
+    /// The nearest point to `p` among the segments within ±half window of path length
+    /// `s_ref_mm`. `s_ref_mm` must not decrease from one call to the next.
+    pub fn nearest(&mut self, p: [f64; 3], s_ref_mm: f64) -> Nearest {
+        let s = &self.line.s_mm;
+        let n = self.line.segments();
+        let (from, to) = (
+            s_ref_mm - self.half_window_mm,
+            s_ref_mm + self.half_window_mm,
+        );
+        while self.lo + 1 < n && s[self.lo + 1] < from {
+            self.lo += 1;
+        }
+        self.hi = self.hi.max(self.lo);
+        while self.hi + 1 < n && s[self.hi + 1] <= to {
+            self.hi += 1;
+        }
+        self.line.nearest_in(p, self.lo, self.hi)
+    }
+}
+
+/// Programmed position and path length at the samples of one variant's clock.
+struct Clock<'a> {
+    plan: &'a Plan,
+    runs: &'a [Run],
+    line: &'a Polyline,
+    traj: &'a Trajectory,
+    delay_s: f64,
+    run: usize,
+    cursor: Cursor,
+    block: usize,
+}
+
+impl<'a> Clock<'a> {
+    fn new(
+        plan: &'a Plan,
+        runs: &'a [Run],
+        line: &'a Polyline,
+        traj: &'a Trajectory,
+        delay_s: f64,
+    ) -> Self {
+        Clock {
+            plan,
+            runs,
+            line,
+            traj,
+            delay_s,
+            run: 0,
+            cursor: Cursor::default(),
+            block: 0,
+        }
+    }
+
+    /// (p(t − delay), path length there) at global sample n; n must not decrease.
+    fn at(&mut self, n: i64) -> ([f64; 3], f64) {
+        let infos = &self.traj.runs;
+        while self.run + 1 < infos.len() && n >= infos[self.run + 1].first {
+            self.run += 1;
+            self.cursor = Cursor::default();
+            self.block = 0;
+        }
+        let run = &self.runs[self.run];
+        let t = (n - infos[self.run].offset) as f64 * self.traj.period_s - self.delay_s;
+        let blocks = &self.plan.path.blocks;
+        let cursor = &mut self.cursor;
+        let p = std::array::from_fn(|a| run.coordinate(blocks, a, t, cursor));
+        let starts = &run.block_start_s;
+        while self.block + 1 < starts.len() && t >= starts[self.block + 1] {
+            self.block += 1;
+        }
+        let b = run.first_block + self.block;
+        let s = if t <= 0.0 {
+            self.line.s_mm[run.first_block]
+        } else {
+            self.line.s_mm[b] + run.phases[self.block].distance_at(t - starts[self.block])
+        };
+        (p, s)
+    }
+}
+
+/// The model of one shaped axis under the three commands.
+#[derive(Debug, Clone)]
+pub struct AxisSim {
+    /// 0 = X, 1 = Y, 2 = Z.
+    pub axis: usize,
+    pub f0_hz: f64,
+    pub zeta: f64,
+    /// Model response to each variant, on the common grid.
+    pub responses: [Response; 3],
+    /// Spectrum of each response's acceleration.
+    pub spectra: [Spectrum; 3],
+    /// d(t) = p(t − τ) − p_out(t) for p_out = shaped (0) and compensated (1), mm, on the
+    /// common grid.
+    pub distortion: [Vec<f64>; 2],
+}
+
+/// Everything simulated, for the report and the plots.
+#[derive(Debug, Clone)]
+pub struct Simulation {
+    pub period_s: f64,
+    /// Global sample index of the common grid's first sample.
+    pub n_lo: i64,
+    /// The three written commands as rendered.
+    pub trajectories: [Trajectory; 3],
+    /// Each command on the common grid (held before its first and after its last row).
+    pub commands: [Vec<[f64; 3]>; 3],
+    /// Model output on the common grid: modelled axes from the model, others the command.
+    pub outputs: [Vec<[f64; 3]>; 3],
+    /// The programmed path p(t) (no delay) on the common grid.
+    pub programmed: Vec<[f64; 3]>,
+    pub polyline: Polyline,
+    pub axes: Vec<AxisSim>,
+    /// Distance to the polyline of each command and model output, on the common grid.
+    pub contour_command_mm: [Vec<f64>; 3],
+    pub contour_model_mm: [Vec<f64>; 3],
+    pub tau_s: f64,
+    pub report: SimReport,
+}
+
+impl Simulation {
+    /// Time of common-grid sample i.
+    pub fn time(&self, i: usize) -> f64 {
+        (self.n_lo + i as i64) as f64 * self.period_s
+    }
+
+    pub fn len(&self) -> usize {
+        self.programmed.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.programmed.is_empty()
+    }
+}
+
+/// Peaks and residuals of one variant on one axis.
+#[derive(Debug, Clone, Serialize)]
+pub struct AxisVariantReport {
+    pub variant: &'static str,
+    /// Largest bin of the acceleration spectrum in [0.95, 1.05]·f0, mm/s².
+    pub resonance_peak_mm_s2: f64,
+    /// Largest bin in [0.8, 1.2]·f0, mm/s².
+    pub band_peak_mm_s2: f64,
+    /// 20·log10 against the unshaped variant, dB.
+    pub resonance_reduction_db: f64,
+    pub band_reduction_db: f64,
+    /// Free-vibration amplitude against the command at the common settle instant, mm.
+    pub residual_at_settle_mm: f64,
+    pub residual_at_settle_db: f64,
+    /// Free-vibration amplitude once the variant's command is at rest (its last row), mm.
+    pub residual_at_rest_mm: f64,
+    pub residual_at_rest_db: f64,
+    /// Time of that last row, s.
+    pub at_rest_s: f64,
+}
+
+/// Distortion p(t − τ) − p_out(t) of one command on one axis.
+#[derive(Debug, Clone, Serialize)]
+pub struct DistortionReport {
+    pub variant: &'static str,
+    pub rms_mm: f64,
+    pub max_mm: f64,
+}
+
+/// One shaped axis.
+#[derive(Debug, Clone, Serialize)]
+pub struct AxisReport {
+    pub axis: &'static str,
+    pub f0_hz: f64,
+    pub zeta: f64,
+    pub variants: Vec<AxisVariantReport>,
+    /// Shaped, then compensated.
+    pub distortion: Vec<DistortionReport>,
+}
+
+/// Max and 99th percentile of a distance, mm.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Spread {
+    pub max_mm: f64,
+    pub p99_mm: f64,
+}
+
+/// One command: contour deviation and cycle time.
+#[derive(Debug, Clone, Serialize)]
+pub struct VariantReport {
+    pub variant: &'static str,
+    pub contour_command: Spread,
+    pub contour_model: Spread,
+    /// Programmed motion, t = 0 to the end of the last block (the same for all), s.
+    pub cycle_time_programmed_s: f64,
+    /// Written command, first to last row (lead-in and tail included), s.
+    pub cycle_time_written_s: f64,
+    pub first_row_s: f64,
+    pub last_row_s: f64,
+    /// Largest path speed between consecutive rows, mm/s.
+    pub max_path_speed_mm_s: f64,
+}
+
+/// Measured deviation at one corner, mm, per variant (unshaped, shaped, compensated).
+#[derive(Debug, Clone, Serialize)]
+pub struct Measured {
+    pub unshaped_mm: f64,
+    pub shaped_mm: f64,
+    pub compensated_mm: f64,
+}
+
+/// One junction: the Eq. 17 estimate beside the measured deviation.
+#[derive(Debug, Clone, Serialize)]
+pub struct CornerReport {
+    pub junction: usize,
+    pub line: usize,
+    pub turn_deg: f64,
+    pub speed_mm_s: f64,
+    /// δ̂ = Σₐ δ̂ₐ² (Eq. 17 with every event in the window), mm².
+    pub delta_mm2: f64,
+    /// √δ̂, mm.
+    pub sqrt_delta_mm: f64,
+    pub corner_mm: [f64; 3],
+    pub measured_command: Measured,
+    pub measured_model: Measured,
+}
+
+/// The figures of one simulation, as the table and `--json` show them.
+#[derive(Debug, Clone, Serialize)]
+pub struct SimReport {
+    pub file: String,
+    pub machine: String,
+    pub shaper: String,
+    pub tolerance_mm2: f64,
+    pub sample_period_s: f64,
+    pub tau_s: f64,
+    pub settle_s: f64,
+    /// Common grid: first and last sample time and count.
+    pub grid_first_s: f64,
+    pub grid_last_s: f64,
+    pub grid_samples: usize,
+    pub spectrum_bins: usize,
+    pub spectrum_resolution_hz: f64,
+    pub spectrum_method: &'static str,
+    /// The common instant of the residual at settle (end of motion + settle), s.
+    pub residual_at_settle_s: f64,
+    pub corner_window_s: f64,
+    pub search_window_mm: f64,
+    /// Whether the machine itself asks for compensation (simulate always shows it).
+    pub compensation_enabled_in_machine: bool,
+    pub compensation_cutoff_hz: Option<f64>,
+    pub variants: Vec<VariantReport>,
+    pub axes: Vec<AxisReport>,
+    pub junctions: Vec<CornerReport>,
+}
+
+/// The three commands of one plan: unshaped (same junction speeds), shaped without
+/// compensation, shaped and compensated (with the machine's filter, even when the machine
+/// turns compensation off: simulate always shows what it does).
+pub fn variants(plan: &Plan, machine: &Machine, shaping: &AxisShaping) -> [Trajectory; 3] {
+    let period = machine.sample_period_s;
+    let unshaped = render_plan(plan, machine, &AxisShaping::none());
+    let shaped = render(plan, shaping, None, period);
+    let mut on = machine.clone();
+    on.compensation.enabled = true;
+    let filter = compensation_filter(&on, shaping);
+    let compensated = render(plan, shaping, filter.as_ref(), period);
+    [unshaped, shaped, compensated]
+}
+
+fn last_index(t: &Trajectory) -> i64 {
+    t.first_index + t.rows.len() as i64 - 1
+}
+
+fn spread(values: &[f64]) -> Spread {
+    if values.is_empty() {
+        return Spread {
+            max_mm: 0.0,
+            p99_mm: 0.0,
+        };
+    }
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    let k = ((0.99 * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1;
+    Spread {
+        max_mm: v[v.len() - 1],
+        p99_mm: v[k],
+    }
+}
+
+/// Free-vibration amplitude of the model against the command u at common-grid sample i.
+fn free_amplitude(resp: &Response, u: &[f64], i: usize, f0: f64, zeta: f64, t: f64) -> f64 {
+    let i = i.min(u.len() - 2);
+    let w0 = 2.0 * std::f64::consts::PI * f0;
+    let sigma = zeta * w0;
+    let wd = w0 * (1.0 - zeta * zeta).sqrt();
+    let e = resp.position[i] - u[i];
+    let v = resp.velocity[i] - (u[i + 1] - u[i]) / t;
+    (e * e + ((v + sigma * e) / wd).powi(2)).sqrt()
+}
+
+/// Simulates a plan: the three commands, the models of the shaped axes, and the report.
+pub fn simulate(plan: &Plan, machine: &Machine, shaping: &AxisShaping, file: &str) -> Simulation {
+    let period = machine.sample_period_s;
+    let trajectories = variants(plan, machine, shaping);
+    let n_lo = trajectories.iter().map(|t| t.first_index).min().unwrap();
+    let n_rows_hi = trajectories.iter().map(last_index).max().unwrap();
+    let n_hi = n_rows_hi + (EXTRA_S / period).ceil() as i64;
+    let len = (n_hi - n_lo + 1) as usize;
+    let commands: [Vec<[f64; 3]>; 3] = std::array::from_fn(|v| {
+        let t = &trajectories[v];
+        (n_lo..=n_hi)
+            .map(|n| {
+                let k = (n - t.first_index).clamp(0, t.rows.len() as i64 - 1);
+                t.rows[k as usize]
+            })
+            .collect()
+    });
+    let all_runs = runs(plan);
+    let polyline = Polyline::of_plan(plan);
+    let delays = [0.0, shaping.tau_s, shaping.tau_s];
+
+    // The programmed path, undelayed (on the shaped variant's clock, whose runs are laid
+    // as the compensated one's would be only for a single run; the plots use it).
+    let programmed: Vec<[f64; 3]> = {
+        let mut clock = Clock::new(plan, &all_runs, &polyline, &trajectories[UNSHAPED], 0.0);
+        (n_lo..=n_hi).map(|n| clock.at(n).0).collect()
+    };
+
+    // Models of the shaped axes.
+    let dynamics = machine.axes.as_array();
+    let modelled: Vec<usize> = (0..3)
+        .filter(|&a| dynamics[a].is_some() && (shaping.shaped[a] || !shaping.is_shaped()))
+        .collect();
+    let mut outputs = commands.clone();
+    let mut axes = Vec::new();
+    for &a in &modelled {
+        let d = dynamics[a].unwrap();
+        let model = AxisModel::new(d.f0_hz, d.zeta, period);
+        let responses: [Response; 3] = std::array::from_fn(|v| {
+            let u: Vec<f64> = commands[v].iter().map(|r| r[a]).collect();
+            model.simulate(&u, 0)
+        });
+        for v in 0..3 {
+            for (row, y) in outputs[v].iter_mut().zip(&responses[v].position) {
+                row[a] = *y;
+            }
+        }
+        let spectra = std::array::from_fn(|v| spectrum(&responses[v].acceleration, period));
+        let distortion: [Vec<f64>; 2] = std::array::from_fn(|k| {
+            let v = [SHAPED, COMPENSATED][k];
+            let mut clock = Clock::new(plan, &all_runs, &polyline, &trajectories[v], shaping.tau_s);
+            (n_lo..=n_hi)
+                .zip(&commands[v])
+                .map(|(n, row)| clock.at(n).0[a] - row[a])
+                .collect()
+        });
+        axes.push(AxisSim {
+            axis: a,
+            f0_hz: d.f0_hz,
+            zeta: d.zeta,
+            responses,
+            spectra,
+            distortion,
+        });
+    }
+
+    // Contour deviation and corners.
+    let n_junctions = plan.path.junctions.len();
+    let window = corner_window_s(shaping);
+    let mut contour_command_mm: [Vec<f64>; 3] = Default::default();
+    let mut contour_model_mm: [Vec<f64>; 3] = Default::default();
+    let mut measured = vec![[[0.0f64; 3]; 2]; n_junctions]; // [command|model][variant]
+    for v in 0..3 {
+        let traj = &trajectories[v];
+        let times = passage_times(plan, &all_runs, traj, delays[v]);
+        let mut clock = Clock::new(plan, &all_runs, &polyline, traj, delays[v]);
+        let mut search_cmd = NearSearch::new(&polyline, SEARCH_MM);
+        let mut search_out = NearSearch::new(&polyline, SEARCH_MM);
+        let (mut dc, mut dm) = (Vec::with_capacity(len), Vec::with_capacity(len));
+        for (i, n) in (n_lo..=n_hi).enumerate() {
+            let (_, s_ref) = clock.at(n);
+            let t = n as f64 * period;
+            for (k, (p, search, out)) in [
+                (commands[v][i], &mut search_cmd, &mut dc),
+                (outputs[v][i], &mut search_out, &mut dm),
+            ]
+            .into_iter()
+            .enumerate()
+            {
+                let near = search.nearest(p, s_ref);
+                out.push(near.distance_mm);
+                let j = near.junction();
+                if j > 0 && j + 1 < n_junctions {
+                    let (arrive, leave) = times[j];
+                    if t >= arrive - window && t <= leave + window {
+                        measured[j][k][v] = measured[j][k][v].max(near.distance_mm);
+                    }
+                }
+            }
+        }
+        contour_command_mm[v] = dc;
+        contour_model_mm[v] = dm;
+    }
+
+    // The report.
+    let t_end = {
+        let t = &trajectories[SHAPED];
+        let run = t.runs.last().unwrap();
+        t.time(run.offset) + run.motion_s
+    };
+    let t_settle = t_end + shaping.settle_s();
+    let i_settle = (((t_settle / period - 1e-9).ceil() as i64 + 1 - n_lo) as usize).min(len - 2);
+    let axis_reports: Vec<AxisReport> = axes
+        .iter()
+        .map(|ax| {
+            let (f0, z) = (ax.f0_hz, ax.zeta);
+            let res_peak =
+                |v: usize| ax.spectra[v].band_peak(RESONANCE_BAND.0 * f0, RESONANCE_BAND.1 * f0);
+            let band_peak = |v: usize| ax.spectra[v].band_peak(WIDE_BAND.0 * f0, WIDE_BAND.1 * f0);
+            let u = |v: usize| -> Vec<f64> { commands[v].iter().map(|r| r[ax.axis]).collect() };
+            let at_settle =
+                |v: usize| free_amplitude(&ax.responses[v], &u(v), i_settle, f0, z, period);
+            let rest_index =
+                |v: usize| ((last_index(&trajectories[v]) - n_lo) as usize).min(len - 2);
+            let at_rest =
+                |v: usize| free_amplitude(&ax.responses[v], &u(v), rest_index(v), f0, z, period);
+            let base = (res_peak(0), band_peak(0), at_settle(0), at_rest(0));
+            let variants = (0..3)
+                .map(|v| {
+                    let (rp, bp, rs, rr) = (res_peak(v), band_peak(v), at_settle(v), at_rest(v));
+                    AxisVariantReport {
+                        variant: VARIANT_NAMES[v],
+                        resonance_peak_mm_s2: rp,
+                        band_peak_mm_s2: bp,
+                        resonance_reduction_db: db(rp, base.0),
+                        band_reduction_db: db(bp, base.1),
+                        residual_at_settle_mm: rs,
+                        residual_at_settle_db: db(rs, base.2),
+                        residual_at_rest_mm: rr,
+                        residual_at_rest_db: db(rr, base.3),
+                        at_rest_s: (n_lo + rest_index(v) as i64) as f64 * period,
+                    }
+                })
+                .collect();
+            let rows = ((n_rows_hi - n_lo + 1) as usize).min(len);
+            let distortion = (0..2)
+                .map(|k| {
+                    let d = &ax.distortion[k][..rows];
+                    let rms = (d.iter().map(|x| x * x).sum::<f64>() / d.len() as f64).sqrt();
+                    DistortionReport {
+                        variant: VARIANT_NAMES[[SHAPED, COMPENSATED][k]],
+                        rms_mm: rms,
+                        max_mm: d.iter().fold(0.0, |m, x| m.max(x.abs())),
+                    }
+                })
+                .collect();
+            AxisReport {
+                axis: AXIS_NAMES[ax.axis],
+                f0_hz: f0,
+                zeta: z,
+                variants,
+                distortion,
+            }
+        })
+        .collect();
+    let variant_reports = (0..3)
+        .map(|v| {
+            let t = &trajectories[v];
+            let (lo, hi) = (
+                (t.first_index - n_lo) as usize,
+                (last_index(t) - n_lo) as usize,
+            );
+            VariantReport {
+                variant: VARIANT_NAMES[v],
+                contour_command: spread(&contour_command_mm[v][lo..=hi]),
+                contour_model: spread(&contour_model_mm[v][lo..=hi]),
+                cycle_time_programmed_s: t_end_programmed(t),
+                cycle_time_written_s: t.written_s(),
+                first_row_s: t.time(t.first_index),
+                last_row_s: t.time(last_index(t)),
+                max_path_speed_mm_s: t.stats().max_path_speed_mm_s,
+            }
+        })
+        .collect();
+    let junctions = (1..n_junctions.saturating_sub(1))
+        .map(|j| {
+            let jp = &plan.junctions[j];
+            let m = |k: usize| Measured {
+                unshaped_mm: measured[j][k][UNSHAPED],
+                shaped_mm: measured[j][k][SHAPED],
+                compensated_mm: measured[j][k][COMPENSATED],
+            };
+            CornerReport {
+                junction: j,
+                line: plan.path.junctions[j].line,
+                turn_deg: jp.q_rad.to_degrees(),
+                speed_mm_s: plan.speeds[j],
+                delta_mm2: jp.delta_mm2,
+                sqrt_delta_mm: jp.delta_mm2.sqrt(),
+                corner_mm: polyline.points[j],
+                measured_command: m(0),
+                measured_model: m(1),
+            }
+        })
+        .collect();
+    let spectrum_bins = axes.first().map_or(0, |a| a.spectra[0].freq_hz.len());
+    let report = SimReport {
+        file: file.to_string(),
+        machine: machine.name.clone(),
+        shaper: crate::pipeline::shaper_name(machine).to_string(),
+        tolerance_mm2: plan.tolerance_mm2,
+        sample_period_s: period,
+        tau_s: shaping.tau_s,
+        settle_s: shaping.settle_s(),
+        grid_first_s: n_lo as f64 * period,
+        grid_last_s: n_hi as f64 * period,
+        grid_samples: len,
+        spectrum_bins,
+        spectrum_resolution_hz: 1.0 / (len.next_power_of_two() as f64 * period),
+        spectrum_method: "model acceleration over the whole common grid; periodic Hann \
+            window; zero-padded to a power of two; one-sided, amplitude-corrected (a sinusoid \
+            of amplitude a reads a)",
+        residual_at_settle_s: t_settle,
+        corner_window_s: window,
+        search_window_mm: SEARCH_MM,
+        compensation_enabled_in_machine: machine.compensation.enabled,
+        compensation_cutoff_hz: machine.compensation_cutoff_hz(),
+        variants: variant_reports,
+        axes: axis_reports,
+        junctions,
+    };
+    Simulation {
+        period_s: period,
+        n_lo,
+        trajectories,
+        commands,
+        outputs,
+        programmed,
+        polyline,
+        axes,
+        contour_command_mm,
+        contour_model_mm,
+        tau_s: shaping.tau_s,
+        report,
+    }
+}
+
+/// End of the programmed motion on a trajectory's clock, s.
+fn t_end_programmed(t: &Trajectory) -> f64 {
+    let run = t.runs.last().unwrap();
+    t.time(run.offset) + run.motion_s
+}
+
+/// (arrival, departure) time of the programmed motion at every junction, on a
+/// trajectory's clock, delayed by `delay_s`.
+fn passage_times(
+    plan: &Plan,
+    all_runs: &[Run],
+    traj: &Trajectory,
+    delay_s: f64,
+) -> Vec<(f64, f64)> {
+    let n = plan.path.junctions.len();
+    let mut times = vec![(0.0, 0.0); n];
+    for (run, info) in all_runs.iter().zip(&traj.runs) {
+        let t0 = traj.time(info.offset) + delay_s;
+        for (i, b) in (run.first_block..run.end_block).enumerate() {
+            let start = t0 + run.block_start_s[i];
+            times[b].1 = start;
+            times[b + 1].0 = start + run.phases[i].duration();
+            if i == 0 {
+                times[b].0 = start;
+            }
+        }
+        times[run.end_block].1 = times[run.end_block].0;
+    }
+    times
+}
+
+/// Right-aligns every column but the first, under headers, two spaces apart.
+fn table(w: &mut dyn Write, headers: &[&str], rows: &[Vec<String>]) -> io::Result<()> {
+    let cols = headers.len();
+    let width = |c: usize| {
+        rows.iter()
+            .map(|r| r[c].chars().count())
+            .chain([headers[c].chars().count()])
+            .max()
+            .unwrap_or(0)
+    };
+    let widths: Vec<usize> = (0..cols).map(width).collect();
+    let line = |cells: Vec<&str>| -> String {
+        let mut s = String::new();
+        for (c, cell) in cells.iter().enumerate() {
+            let pad = widths[c] - cell.chars().count();
+            if c == 0 {
+                s.push_str(cell);
+                s.push_str(&" ".repeat(pad));
+            } else {
+                s.push_str("  ");
+                s.push_str(&" ".repeat(pad));
+                s.push_str(cell);
+            }
+        }
+        s.trim_end().to_string()
+    };
+    writeln!(w, "{}", line(headers.to_vec()))?;
+    for r in rows {
+        writeln!(w, "{}", line(r.iter().map(String::as_str).collect()))?;
+    }
+    Ok(())
+}
+
+fn f(v: f64, decimals: usize) -> String {
+    format!("{v:.decimals$}")
+}
+
+fn db_cell(v: f64, is_reference: bool) -> String {
+    if is_reference {
+        "ref".into()
+    } else {
+        format!("{v:+.1}")
+    }
+}
+
+/// The readable table of a simulation.
+pub fn write_table(w: &mut dyn Write, r: &SimReport) -> io::Result<()> {
+    writeln!(
+        w,
+        "{}: simulated on {} ({}, tolerance {} mm²)",
+        r.file, r.machine, r.shaper, r.tolerance_mm2
+    )?;
+    writeln!(
+        w,
+        "τ = {:.3} ms, settle = {:.3} ms, T = {} ms; grid {:.3} … {:.3} s ({} samples, models run {} s past the last row)",
+        r.tau_s * 1e3,
+        r.settle_s * 1e3,
+        r.sample_period_s * 1e3,
+        r.grid_first_s,
+        r.grid_last_s,
+        r.grid_samples,
+        EXTRA_S
+    )?;
+    if !r.compensation_enabled_in_machine {
+        writeln!(
+            w,
+            "note: the machine turns compensation off; the compensated variant shows what it would do"
+        )?;
+    }
+    writeln!(w)?;
+    writeln!(
+        w,
+        "Vibration of the axis model (acceleration spectrum, Hann window, {:.3} Hz bins; dB against unshaped)",
+        r.spectrum_resolution_hz
+    )?;
+    let mut rows = Vec::new();
+    for ax in &r.axes {
+        for (v, x) in ax.variants.iter().enumerate() {
+            rows.push(vec![
+                if v == 0 {
+                    format!(
+                        "{} {:.2} Hz ζ {:.4}",
+                        ax.axis.to_uppercase(),
+                        ax.f0_hz,
+                        ax.zeta
+                    )
+                } else {
+                    String::new()
+                },
+                x.variant.to_string(),
+                f(x.resonance_peak_mm_s2, 3),
+                db_cell(x.resonance_reduction_db, v == 0),
+                f(x.band_peak_mm_s2, 3),
+                db_cell(x.band_reduction_db, v == 0),
+                f(x.residual_at_settle_mm * 1e3, 4),
+                db_cell(x.residual_at_settle_db, v == 0),
+                f(x.residual_at_rest_mm * 1e3, 4),
+                db_cell(x.residual_at_rest_db, v == 0),
+            ]);
+        }
+    }
+    table(
+        w,
+        &[
+            "axis",
+            "variant",
+            "peak 0.95–1.05 f0 mm/s²",
+            "dB",
+            "peak 0.8–1.2 f0 mm/s²",
+            "dB",
+            "residual at settle µm",
+            "dB",
+            "residual at rest µm",
+            "dB",
+        ],
+        &rows,
+    )?;
+    writeln!(
+        w,
+        "residual: free-vibration amplitude against the command; at settle = every variant at t = {:.3} s (end of motion + settle); at rest = each at its own last row",
+        r.residual_at_settle_s
+    )?;
+    writeln!(w)?;
+    writeln!(
+        w,
+        "Contour deviation from the programmed polyline, and cycle time"
+    )?;
+    let rows: Vec<Vec<String>> = r
+        .variants
+        .iter()
+        .map(|v| {
+            vec![
+                v.variant.to_string(),
+                f(v.contour_command.max_mm, 4),
+                f(v.contour_command.p99_mm, 4),
+                f(v.contour_model.max_mm, 4),
+                f(v.contour_model.p99_mm, 4),
+                f(v.cycle_time_programmed_s, 3),
+                f(v.cycle_time_written_s, 3),
+                f(v.max_path_speed_mm_s, 1),
+            ]
+        })
+        .collect();
+    table(
+        w,
+        &[
+            "variant",
+            "command max mm",
+            "p99 mm",
+            "model max mm",
+            "p99 mm",
+            "motion s",
+            "written s",
+            "max speed mm/s",
+        ],
+        &rows,
+    )?;
+    writeln!(w)?;
+    writeln!(w, "Distortion p(t − τ) − p_out(t)")?;
+    let mut rows = Vec::new();
+    for ax in &r.axes {
+        let (s, c) = (&ax.distortion[0], &ax.distortion[1]);
+        rows.push(vec![
+            ax.axis.to_uppercase(),
+            f(s.rms_mm * 1e3, 2),
+            f(c.rms_mm * 1e3, 2),
+            f(s.max_mm * 1e3, 2),
+            f(c.max_mm * 1e3, 2),
+        ]);
+    }
+    table(
+        w,
+        &[
+            "axis",
+            "RMS shaped µm",
+            "RMS compensated µm",
+            "max shaped µm",
+            "max compensated µm",
+        ],
+        &rows,
+    )?;
+    writeln!(w)?;
+    let listed: Vec<&CornerReport> = r
+        .junctions
+        .iter()
+        .filter(|j| j.turn_deg >= TABLE_MIN_TURN_DEG)
+        .collect();
+    writeln!(
+        w,
+        "Corners: measured deviation beside the Eq. 17 estimate ({} of {} junctions, those turning ≥ {TABLE_MIN_TURN_DEG}°; all in --json)",
+        listed.len(),
+        r.junctions.len()
+    )?;
+    let rows: Vec<Vec<String>> = listed
+        .iter()
+        .map(|j| {
+            vec![
+                j.junction.to_string(),
+                j.line.to_string(),
+                f(j.turn_deg, 1),
+                f(j.speed_mm_s, 2),
+                f(j.delta_mm2, 3),
+                f(j.sqrt_delta_mm, 3),
+                f(j.measured_command.shaped_mm, 3),
+                f(j.measured_command.compensated_mm, 3),
+                f(j.measured_model.shaped_mm, 3),
+                f(j.measured_model.compensated_mm, 3),
+            ]
+        })
+        .collect();
+    table(
+        w,
+        &[
+            "junction",
+            "line",
+            "turn °",
+            "V mm/s",
+            "δ̂ mm²",
+            "√δ̂ mm",
+            "shaped cmd mm",
+            "comp. cmd mm",
+            "shaped model mm",
+            "comp. model mm",
+        ],
+        &rows,
+    )?;
+    writeln!(
+        w,
+        "measured: largest distance to the path among samples nearest to the corner, within ±{:.0} ms of its passage",
+        r.corner_window_s * 1e3
+    )?;
+    Ok(())
+}
