@@ -1,0 +1,349 @@
+//! `cornerplan simulate` and `cornerplan identify`: the analysis (cornerplan::simulate),
+//! its charts (cornerplan::plot) and the two commands.
+
+use super::cli::cornerplan;
+use super::common::{plan_text, read, shipped_path, Rng};
+use cornerplan::machine::Machine;
+use cornerplan::plot;
+use cornerplan::profile::{runs, Cursor};
+use cornerplan::sim::AxisModel;
+use cornerplan::simulate::{
+    point_segment_distance, simulate, NearSearch, Polyline, Simulation, COMPENSATED, SHAPED,
+    UNSHAPED,
+};
+
+fn simulate_path(name: &str, machine: &Machine) -> (Simulation, cornerplan::pipeline::Output) {
+    let out = plan_text(&read(&shipped_path(name)), machine);
+    let sim = simulate(&out.plan, machine, &out.shaping, name);
+    (sim, out)
+}
+
+/// Issue 4's bar on star, π and μ at the paper's settings (the embedded machine): against
+/// the unshaped command of the same junction speeds, the resonance peak
+/// ([0.95, 1.05]·f0) falls by more than 30 dB on both axes for the shaped and the
+/// compensated command (DESIGN.md: "far below"; measured 34.6–39.9 dB), the wide band
+/// ([0.8, 1.2]·f0) by more than 25 dB (measured 27.2–30.8 dB), and compensation moves the
+/// peak by less than 1 dB. The residual vibration is at the sampling floor: more than
+/// 40 dB below the unshaped command's (DESIGN.md's floor is about −46 dB at worst for one
+/// event; measured −42.2 dB at worst, π's Y), for the shaped command at the common settle
+/// instant and for the compensated one once at rest. Compensation lowers the distortion's
+/// RMS and max on every axis. Every chart renders.
+#[test]
+fn simulate_meets_the_issue_bar_on_star_pi_and_mu() {
+    let m = Machine::paper();
+    for name in ["star.nc", "pi.nc", "mu.nc"] {
+        let (sim, out) = simulate_path(name, &m);
+        let r = &sim.report;
+        assert_eq!(r.axes.len(), 2, "{name}: X and Y are modelled, Z is not");
+        for ax in &r.axes {
+            let what = format!("{name} axis {}", ax.axis);
+            let (shaped, comp) = (&ax.variants[SHAPED], &ax.variants[COMPENSATED]);
+            for v in [shaped, comp] {
+                assert!(
+                    v.resonance_reduction_db < -30.0,
+                    "{what} {}: resonance peak {:.1} dB",
+                    v.variant,
+                    v.resonance_reduction_db
+                );
+                assert!(
+                    v.band_reduction_db < -25.0,
+                    "{what} {}: band peak {:.1} dB",
+                    v.variant,
+                    v.band_reduction_db
+                );
+            }
+            let gap = comp.resonance_reduction_db - shaped.resonance_reduction_db;
+            assert!(
+                gap.abs() < 1.0,
+                "{what}: compensation moves the peak {gap:.2} dB"
+            );
+            assert!(
+                shaped.residual_at_settle_db < -40.0,
+                "{what}: shaped residual {:.1} dB",
+                shaped.residual_at_settle_db
+            );
+            assert!(
+                comp.residual_at_rest_db < -40.0,
+                "{what}: compensated residual at rest {:.1} dB",
+                comp.residual_at_rest_db
+            );
+            let (ds, dc) = (&ax.distortion[0], &ax.distortion[1]);
+            assert_eq!((ds.variant, dc.variant), ("shaped", "compensated"));
+            assert!(
+                dc.rms_mm < ds.rms_mm,
+                "{what}: distortion RMS {} vs {}",
+                dc.rms_mm,
+                ds.rms_mm
+            );
+            assert!(
+                dc.max_mm < ds.max_mm,
+                "{what}: distortion max {} vs {}",
+                dc.max_mm,
+                ds.max_mm
+            );
+        }
+        // The unshaped command is the programmed path: it never leaves the polyline.
+        assert!(r.variants[UNSHAPED].contour_command.max_mm < 1e-9, "{name}");
+        // Every variant runs the same programmed motion.
+        for v in &r.variants {
+            assert!(
+                (v.cycle_time_programmed_s - r.variants[0].cycle_time_programmed_s).abs() < 1e-12
+            );
+        }
+        let charts = plot::charts(&sim, &out.plan).expect("charts render");
+        let names: Vec<&str> = charts.iter().map(|c| c.file_name.as_str()).collect();
+        assert_eq!(
+            names,
+            [
+                "path.svg",
+                "corner.svg",
+                "feed.svg",
+                "delta.svg",
+                "corner_deviation.svg",
+                "spectrum_x.svg",
+                "spectrum_y.svg",
+                "distortion_x.svg",
+                "distortion_y.svg"
+            ]
+        );
+        for c in &charts {
+            assert!(c.svg.starts_with("<svg"), "{name} {}", c.file_name);
+            assert!(c.svg.contains("<text"), "{name} {}: labels", c.file_name);
+            assert!(c.svg.contains("<polyline") || c.svg.contains("<circle"));
+        }
+    }
+}
+
+/// The unshaped variant runs the shaped plan's junction speeds: its rows are p(nT) of that
+/// plan, and the speed over the sample interval holding each junction's passage is the
+/// planned V_j within A·T (the most the path speed changes within one sample).
+#[test]
+fn unshaped_variant_runs_the_shaped_plans_junction_speeds() {
+    let m = Machine::paper();
+    let (sim, out) = simulate_path("star.nc", &m);
+    let traj = &sim.trajectories[UNSHAPED];
+    let all = runs(&out.plan);
+    assert_eq!(all.len(), 1);
+    let run = &all[0];
+    let blocks = &out.plan.path.blocks;
+    let t = traj.period_s;
+    for (k, row) in traj.rows.iter().enumerate() {
+        let n = traj.first_index + k as i64;
+        for (a, value) in row.iter().enumerate() {
+            let p = run.coordinate(blocks, a, n as f64 * t, &mut Cursor::default());
+            assert!((value - p).abs() < 1e-9, "row {n} axis {a}: {value} vs {p}");
+        }
+    }
+    let tol = out.plan.accel_mm_s2 * t + 1e-9;
+    for j in 1..blocks.len() {
+        let passage = run.block_start_s[j];
+        let n = (passage / t).floor() as i64;
+        let (r0, r1) = (
+            traj.rows[(n - traj.first_index) as usize],
+            traj.rows[(n + 1 - traj.first_index) as usize],
+        );
+        let v = (0..3).map(|a| (r1[a] - r0[a]).powi(2)).sum::<f64>().sqrt() / t;
+        // Over the interval the path turns: the chord is shorter than the arc.
+        let speed = out.plan.speeds[j];
+        let turn = out.plan.junctions[j].q_rad;
+        let chord_floor = speed * (turn / 2.0).cos() - tol;
+        assert!(
+            v <= speed + tol && v >= chord_floor.min(speed - tol),
+            "junction {j}: {v} mm/s vs planned {speed} mm/s"
+        );
+    }
+}
+
+/// Hand-computed geometry: distances to segments (inside, past either end, in 3D), and a
+/// polyline's nearest segment.
+#[test]
+fn distance_to_the_polyline_by_hand() {
+    let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
+    // Perpendicular foot inside the segment: (1, 1) over (0, 0)–(2, 0) is 1 away, at u = ½.
+    let (d, u) = point_segment_distance([1.0, 1.0, 0.0], [0.0; 3], [2.0, 0.0, 0.0]);
+    assert!(close(d, 1.0) && close(u, 0.5));
+    // Past the start: (−3, 4) is 5 from the start point (3-4-5 triangle).
+    let (d, u) = point_segment_distance([-3.0, 4.0, 0.0], [0.0; 3], [2.0, 0.0, 0.0]);
+    assert!(close(d, 5.0) && close(u, 0.0));
+    // Past the end: (5, −4) is 5 from (2, 0).
+    let (d, u) = point_segment_distance([5.0, -4.0, 0.0], [0.0; 3], [2.0, 0.0, 0.0]);
+    assert!(close(d, 5.0) && close(u, 1.0));
+    // 3D: (1, 2, 2) over (0, 0, 0)–(4, 0, 0): foot at x = 1, distance √8.
+    let (d, u) = point_segment_distance([1.0, 2.0, 2.0], [0.0; 3], [4.0, 0.0, 0.0]);
+    assert!(close(d, 8f64.sqrt()) && close(u, 0.25));
+    // A right-angle corner (0,0)–(10,0)–(10,10): inside the corner at (9, 2) the nearest
+    // segment is the second (1 mm) and the nearest junction is the corner (u = 0.2 < ½ on
+    // segment 1 gives junction 1); outside at (12, −1) the corner point is √5 away.
+    let line = Polyline::new(vec![[0.0; 3], [10.0, 0.0, 0.0], [10.0, 10.0, 0.0]]);
+    assert!(close(line.s_mm[2], 20.0));
+    let n = line.nearest_global([9.0, 2.0, 0.0]);
+    assert!(close(n.distance_mm, 1.0) && n.segment == 1 && n.junction() == 1);
+    let n = line.nearest_global([12.0, -1.0, 0.0]);
+    assert!(close(n.distance_mm, 5f64.sqrt()) && n.junction() == 1);
+    let n = line.nearest_global([3.0, 0.5, 0.0]);
+    assert!(close(n.distance_mm, 0.5) && n.segment == 0 && n.junction() == 0);
+}
+
+/// The windowed search is the search over every segment within ±10 mm of path length of
+/// the reference, for points within 0.7 mm of the path taken in order along it. The global
+/// nearest point is never farther; it differs only where the path comes back near itself:
+/// on the star only near (0, 50), where the outline closes (the G0 from the origin and
+/// the last edge meet the first edge there); π retraces its bar.
+#[test]
+fn windowed_search_is_the_search_over_the_window() {
+    for (name, retraces) in [("star.nc", false), ("pi.nc", true)] {
+        let out = plan_text(&read(&shipped_path(name)), &Machine::paper());
+        let line = Polyline::of_plan(&out.plan);
+        let mut rng = Rng(7);
+        let w = 10.0;
+        let mut search = NearSearch::new(&line, w);
+        let total = *line.s_mm.last().unwrap();
+        let (mut s, mut b, mut differ) = (0.0, 0, 0);
+        while s < total {
+            while line.s_mm[b + 1] < s {
+                b += 1;
+            }
+            let u = (s - line.s_mm[b]) / (line.s_mm[b + 1] - line.s_mm[b]);
+            let (p0, p1) = (line.points[b], line.points[b + 1]);
+            let p = std::array::from_fn(|a| {
+                let on = p0[a] + u * (p1[a] - p0[a]);
+                if a < 2 {
+                    on + rng.range(-0.7, 0.7)
+                } else {
+                    on
+                }
+            });
+            let local = search.nearest(p, s);
+            let brute = (0..line.segments())
+                .filter(|&k| line.s_mm[k + 1] >= s - w && line.s_mm[k] <= s + w)
+                .map(|k| point_segment_distance(p, line.points[k], line.points[k + 1]).0)
+                .fold(f64::INFINITY, f64::min);
+            assert!(
+                (local.distance_mm - brute).abs() < 1e-12,
+                "{name} at s = {s}: {local:?} vs {brute}"
+            );
+            let global = line.nearest_global(p);
+            assert!(global.distance_mm <= local.distance_mm + 1e-12);
+            if (global.distance_mm - local.distance_mm).abs() > 1e-12 {
+                differ += 1;
+                if !retraces {
+                    let r = (p[0].powi(2) + (p[1] - 50.0).powi(2)).sqrt();
+                    assert!(r < 5.0, "{name}: differs at {p:?}");
+                }
+            }
+            s += rng.range(0.01, 0.2);
+        }
+        assert!(
+            differ > 0,
+            "{name}: the path comes back near itself somewhere"
+        );
+    }
+}
+
+/// `cornerplan simulate --json --plot DIR` writes one JSON object and nine SVG charts; the
+/// table names its units.
+#[test]
+fn simulate_command_prints_json_and_writes_the_charts() {
+    let dir = tempfile::tempdir().unwrap();
+    let star = shipped_path("star.nc");
+    let args = [
+        "simulate",
+        star.to_str().unwrap(),
+        "--json",
+        "--plot",
+        "plots",
+    ];
+    let out = cornerplan(dir.path(), &args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    assert_eq!(v["axes"].as_array().unwrap().len(), 2);
+    assert_eq!(v["variants"].as_array().unwrap().len(), 3);
+    assert_eq!(v["junctions"].as_array().unwrap().len(), 10);
+    let x = &v["axes"][0]["variants"][1];
+    assert_eq!(x["variant"], "shaped");
+    assert!(x["resonance_reduction_db"].as_f64().unwrap() < -30.0);
+    let files = std::fs::read_dir(dir.path().join("plots")).unwrap().count();
+    assert_eq!(files, 9);
+    let table = cornerplan(dir.path(), &["simulate", star.to_str().unwrap()]);
+    assert!(table.status.success());
+    let text = String::from_utf8_lossy(&table.stdout);
+    for header in [
+        "peak 0.95–1.05 f0 mm/s²",
+        "residual at settle µm",
+        "command max mm",
+        "RMS compensated µm",
+        "δ̂ mm²",
+    ] {
+        assert!(text.contains(header), "missing {header} in\n{text}");
+    }
+}
+
+/// `cornerplan identify` on a synthetic accelerometer recording of the FOH axis model
+/// (f0 = 31 Hz, ζ = 0.05; a move at 40 mm/s stopped within one sample, 1 kHz, 3 s, a DC
+/// offset and 1 % Gaussian noise of the peak): f0 within 0.5 % and ζ within 5 %
+/// (src/identify.rs states 0.25 % and 2.2 % at 1 % noise over its test axes), and the
+/// printed machine entry is JSON with the same numbers.
+#[test]
+fn identify_command_recovers_f0_and_zeta_from_a_noisy_recording() {
+    let (f0, zeta, t) = (31.0, 0.05, 1e-3);
+    let model = AxisModel::new(f0, zeta, t);
+    // Smooth start (raised-cosine velocity over 0.25 s), cruise 0.1 s, abrupt stop.
+    let v = 40.0;
+    let u: Vec<f64> = (0..400)
+        .map(|i| {
+            let tau = i as f64 * t;
+            let ramp = 0.25;
+            if tau < ramp {
+                0.5 * v
+                    * (tau
+                        - ramp / std::f64::consts::PI * (std::f64::consts::PI * tau / ramp).sin())
+            } else {
+                0.5 * v * ramp + v * (tau - ramp).min(0.1)
+            }
+        })
+        .collect();
+    let resp = model.simulate(&u, 2600);
+    let peak = resp.acceleration.iter().fold(0.0f64, |m, a| m.max(a.abs()));
+    let mut rng = Rng(11);
+    let mut csv = String::from("time_s,accel_mm_s2\n");
+    for (i, a) in resp.acceleration.iter().enumerate() {
+        // Box–Muller standard normal.
+        let (u1, u2) = (rng.uniform().max(1e-300), rng.uniform());
+        let g = (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos();
+        let value = a + 0.03 * peak + 0.01 * peak * g;
+        csv.push_str(&format!("{:.6},{value:.6}\n", i as f64 * t));
+    }
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("rec.csv"), csv).unwrap();
+    let out = cornerplan(dir.path(), &["identify", "rec.csv", "--json"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let j: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let (f, z) = (j["f0_hz"].as_f64().unwrap(), j["zeta"].as_f64().unwrap());
+    eprintln!(
+        "identify: f0 {f} Hz ({:+.3} %), zeta {z} ({:+.2} %)",
+        100.0 * (f / f0 - 1.0),
+        100.0 * (z / zeta - 1.0)
+    );
+    assert!((f / f0 - 1.0).abs() < 5e-3, "f0 {f} Hz");
+    assert!((z / zeta - 1.0).abs() < 5e-2, "zeta {z}");
+    assert_eq!(j["machine_axis"]["f0_hz"].as_f64(), Some(f));
+    let text = cornerplan(dir.path(), &["identify", "rec.csv"]);
+    assert!(text.status.success());
+    let stdout = String::from_utf8_lossy(&text.stdout);
+    let entry: serde_json::Value =
+        serde_json::from_str(stdout.lines().last().unwrap()).expect("last line is the entry");
+    assert_eq!(entry["zeta"].as_f64(), Some(z));
+    assert!(stdout.contains("ζ half-power"));
+    // A broken recording fails with exit code 1 and names the line.
+    std::fs::write(dir.path().join("bad.csv"), "0,1\n0.001,x\n").unwrap();
+    let bad = cornerplan(dir.path(), &["identify", "bad.csv"]);
+    assert_eq!(bad.status.code(), Some(1));
+}
