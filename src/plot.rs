@@ -150,7 +150,6 @@ fn path_chart(sim: &Simulation, zoom: Option<([f64; 3], f64, usize)>) -> Result<
             ),
         };
         let (xr, yr) = equal_aspect(xr, yr);
-        let inside = |p: &[f64; 3]| p[0] >= xr.0 && p[0] <= xr.1 && p[1] >= yr.0 && p[1] <= yr.1;
         let caption = match zoom {
             Some((c, _, j)) => format!(
                 "Corner close-up at junction {j} ({:.3}, {:.3}) mm (equal scales)",
@@ -171,18 +170,27 @@ fn path_chart(sim: &Simulation, zoom: Option<([f64; 3], f64, usize)>) -> Result<
             .label_style((FONT, 15))
             .axis_desc_style((FONT, 17))
             .draw()?;
-        // Keep only the samples near the window (with one neighbour, so lines reach the edge).
+        // Cut every line at the window's edge (plotters does not clip lines whose ends
+        // lie outside the chart: it would bend them).
         let clip = |rows: &[[f64; 3]]| -> Vec<Vec<(f64, f64)>> {
-            let mut parts = Vec::new();
+            let mut parts: Vec<Vec<(f64, f64)>> = Vec::new();
             let mut cur: Vec<(f64, f64)> = Vec::new();
-            for (i, p) in rows.iter().enumerate() {
-                let near = inside(p)
-                    || rows.get(i + 1).is_some_and(inside)
-                    || (i > 0 && inside(&rows[i - 1]));
-                if near {
-                    cur.push((p[0], p[1]));
-                } else if !cur.is_empty() {
-                    parts.push(std::mem::take(&mut cur));
+            for w in rows.windows(2) {
+                match clip_segment((w[0][0], w[0][1]), (w[1][0], w[1][1]), xr, yr) {
+                    Some((p, q)) => {
+                        if cur.last() != Some(&p) {
+                            if !cur.is_empty() {
+                                parts.push(std::mem::take(&mut cur));
+                            }
+                            cur.push(p);
+                        }
+                        cur.push(q);
+                    }
+                    None => {
+                        if !cur.is_empty() {
+                            parts.push(std::mem::take(&mut cur));
+                        }
+                    }
                 }
             }
             if !cur.is_empty() {
@@ -244,6 +252,41 @@ fn path_chart(sim: &Simulation, zoom: Option<([f64; 3], f64, usize)>) -> Result<
         legend(&mut chart, pos)?;
         Ok(())
     })
+}
+
+/// The part of the segment p–q inside the rectangle xr × yr (Liang–Barsky), if any.
+fn clip_segment(
+    p: (f64, f64),
+    q: (f64, f64),
+    xr: (f64, f64),
+    yr: (f64, f64),
+) -> Option<((f64, f64), (f64, f64))> {
+    let (dx, dy) = (q.0 - p.0, q.1 - p.1);
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for (den, num) in [
+        (-dx, p.0 - xr.0),
+        (dx, xr.1 - p.0),
+        (-dy, p.1 - yr.0),
+        (dy, yr.1 - p.1),
+    ] {
+        if den == 0.0 {
+            if num < 0.0 {
+                return None;
+            }
+        } else {
+            let t = num / den;
+            if den < 0.0 {
+                t0 = t0.max(t);
+            } else {
+                t1 = t1.min(t);
+            }
+        }
+    }
+    if t0 > t1 {
+        return None;
+    }
+    let at = |t: f64| (p.0 + t * dx, p.1 + t * dy);
+    Some((at(t0), at(t1)))
 }
 
 /// The close-up at the corner the shaped command cuts most.
