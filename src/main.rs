@@ -25,6 +25,10 @@ enum Sub {
     Check(cli::check::CheckArgs),
     /// Every shaper's impulses, delay and residual vibration for the machine's shaped axes.
     Shapers(cli::shapers::ShapersArgs),
+    /// Simulate the planned command on the axis models: vibration, contour, distortion.
+    Simulate(cli::simulate::SimulateArgs),
+    /// Identify one axis's f0 and ζ from an accelerometer recording (CSV).
+    Identify(cli::identify::IdentifyArgs),
 }
 
 fn main() -> ExitCode {
@@ -44,6 +48,8 @@ fn main() -> ExitCode {
         None => cli::plan::run(parsed.plan),
         Some(Sub::Check(args)) => cli::check::run(args),
         Some(Sub::Shapers(args)) => cli::shapers::run(args),
+        Some(Sub::Simulate(args)) => cli::simulate::run(args),
+        Some(Sub::Identify(args)) => cli::identify::run(args),
     };
     match result {
         Ok(code) => ExitCode::from(code as u8),

@@ -2,8 +2,10 @@
 //! Each subcommand lives in its own file; main.rs only parses and dispatches.
 
 pub mod check;
+pub mod identify;
 pub mod plan;
 pub mod shapers;
+pub mod simulate;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};

@@ -2,4 +2,5 @@ pub mod cli;
 pub mod common;
 pub mod invariants;
 pub mod regression;
+pub mod simulate;
 pub mod vibration;
