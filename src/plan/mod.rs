@@ -140,6 +140,38 @@ fn z_only(b: &Block) -> bool {
     b.dir[0].abs() < 1e-12 && b.dir[1].abs() < 1e-12
 }
 
+/// Feeds above the machine's maximum, gathered into one warning: posts that write an
+/// absurd feed write it on hundreds of lines (LHchips4: 553 feed changes).
+struct Clamped {
+    line: usize,
+    first_mm_s: f64,
+    max_mm_s: f64,
+    blocks: usize,
+    /// Where the warning sits in the list.
+    index: usize,
+}
+
+impl Clamped {
+    fn message(&self, max_mm_s: f64) -> String {
+        // mm/min rounded to 1e-6: F999800 is 16663.33.. mm/s, which ×60 is not exactly 999800.
+        let per_min = |v: f64| (v * 60.0 * 1e6).round() / 1e6;
+        let mut m = format!(
+            "feed {} mm/min is above the machine's maximum {} mm/min: clamped",
+            per_min(self.first_mm_s),
+            per_min(max_mm_s)
+        );
+        if self.blocks > 1 {
+            m.push_str(&format!(
+                ", as are all {} blocks programmed above the maximum from line {} on (highest {} mm/min)",
+                self.blocks,
+                self.line,
+                per_min(self.max_mm_s)
+            ));
+        }
+        m
+    }
+}
+
 /// Turns commands into blocks and junction rules. `pause_s` is the safety pause of the
 /// shaping in use ([`AxisShaping::safety_pause_s`]).
 pub fn build_path(
@@ -153,7 +185,7 @@ pub fn build_path(
     let mut warnings = Vec::new();
     let mut pos = start_mm;
     let mut exact_stop = false;
-    let mut clamped_feed_warned: Option<f64> = None;
+    let mut clamped: Option<Clamped> = None;
     for cmd in commands {
         match *cmd {
             Command::Move {
@@ -170,16 +202,27 @@ pub fn build_path(
                 let feed = if rapid {
                     machine.rapid_speed()
                 } else {
-                    if feed_mm_s > machine.max_feed_mm_s && clamped_feed_warned != Some(feed_mm_s) {
-                        clamped_feed_warned = Some(feed_mm_s);
-                        warnings.push(PlanWarning {
-                            line,
-                            message: format!(
-                                "feed F{} (mm/min) is above the machine's maximum {} mm/min; clamped",
-                                feed_mm_s * 60.0,
-                                machine.max_feed_mm_s * 60.0
-                            ),
-                        });
+                    if feed_mm_s > machine.max_feed_mm_s {
+                        match &mut clamped {
+                            None => {
+                                clamped = Some(Clamped {
+                                    line,
+                                    first_mm_s: feed_mm_s,
+                                    max_mm_s: feed_mm_s,
+                                    blocks: 1,
+                                    index: warnings.len(),
+                                });
+                                // Placeholder, filled in once all blocks are seen.
+                                warnings.push(PlanWarning {
+                                    line,
+                                    message: String::new(),
+                                });
+                            }
+                            Some(c) => {
+                                c.max_mm_s = c.max_mm_s.max(feed_mm_s);
+                                c.blocks += 1;
+                            }
+                        }
                     }
                     feed_mm_s.min(machine.max_feed_mm_s)
                 };
@@ -262,6 +305,9 @@ pub fn build_path(
                 }
             }
         }
+    }
+    if let Some(c) = clamped {
+        warnings[c.index].message = c.message(machine.max_feed_mm_s);
     }
     junctions[0].stop = Some(StopReason::ProgramStart);
     let n = blocks.len();
