@@ -1,6 +1,7 @@
 //! cornerplan: offline corner-rounding trajectory planner by input shaping
 //! (Cho, Song, Lee & Kim 2018). See README.md and DESIGN.md.
 
+pub mod batch;
 pub mod compensate;
 pub mod identify;
 pub mod machine;

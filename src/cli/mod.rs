@@ -48,6 +48,16 @@ pub struct PlanningArgs {
     /// Where the machine is before the program starts, mm.
     #[arg(long, value_name = "X,Y,Z", value_parser = parse_point)]
     pub start: Option<[f64; 3]>,
+
+    /// Largest distance (sagitta) of an arc's chords from the arc, mm: G2/G3 are cut into
+    /// chords within it before planning.
+    #[arg(long, value_name = "MM", default_value_t = 0.001, value_parser = parse_positive)]
+    pub arc_tolerance: f64,
+
+    /// Drop the words of axes the machine lacks (A B C U V W, a 3D printer's E), with one
+    /// warning per letter, instead of rejecting the file.
+    #[arg(long)]
+    pub ignore_extra_axes: bool,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -60,6 +70,14 @@ pub enum ShaperArg {
 pub enum ModeArg {
     PerAxis,
     Common,
+}
+
+fn parse_positive(s: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v),
+        Ok(_) => Err(format!("expected a positive number of mm, got '{s}'")),
+        Err(e) => Err(format!("'{s}' is not a number: {e}")),
+    }
 }
 
 fn parse_point(s: &str) -> Result<[f64; 3], String> {
@@ -129,18 +147,14 @@ impl PlanningArgs {
     pub fn parse_options(&self) -> ParseOptions {
         ParseOptions {
             start_mm: self.start.unwrap_or([0.0; 3]),
-            ..ParseOptions::default()
+            arc_tolerance_mm: self.arc_tolerance,
+            ignore_extra_axes: self.ignore_extra_axes,
         }
     }
 }
 
 /// Exit codes: 0 all good, 1 an input failed, 2 usage or configuration error.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Exit {
-    Ok = 0,
-    InputFailed = 1,
-    Usage = 2,
-}
+pub use cornerplan::batch::Exit;
 
 /// Writes `bytes` to `target` through a temporary file beside it, renamed on success,
 /// so that a failed run never leaves a partial file.
@@ -185,7 +199,6 @@ pub fn write_atomically(
     result
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -196,5 +209,9 @@ mod tests {
         assert!(parse_point("1,2").is_err());
         assert!(parse_point("1,x,3").is_err());
         assert!(parse_point("1,inf,3").is_err());
+        assert_eq!(parse_positive("0.01").unwrap(), 0.01);
+        for bad in ["0", "-1", "nan", "inf", "x"] {
+            assert!(parse_positive(bad).is_err(), "{bad}");
+        }
     }
 }

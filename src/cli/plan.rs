@@ -1,27 +1,57 @@
-//! `cornerplan INPUT -o OUT`: plan one program into samples.
+//! `cornerplan INPUT... -o OUT`: plan one program into samples, or a batch of them.
+//!
+//! One file input writes to `-o FILE` (or `-`, standard output). Several inputs or any
+//! folder is a batch: `-o` is a folder, each file's samples go to its relative path under
+//! it with the extension `.csv`, files run in parallel, and a summary table ends the run.
 
 use super::{write_atomically, Exit, PlanningArgs};
 use anyhow::{Context, Result};
-use clap::Args;
-use cornerplan::pipeline;
+use clap::{Args, ValueEnum};
+use cornerplan::batch::{self, Job, Row, SummaryFormat};
+use cornerplan::machine::Machine;
+use cornerplan::parse::ParseOptions;
+use cornerplan::pipeline::{self, Output};
 use cornerplan::write::write_csv;
-use std::io::{self, Write};
-use std::path::PathBuf;
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use rayon::prelude::*;
+use std::io::{self, IsTerminal, Write};
+use std::path::{Path, PathBuf};
 
 /// Arguments of the main job.
 #[derive(Debug, Args)]
 pub struct PlanArgs {
-    /// G-code program to plan (.nc, .ngc, .gcode, ...).
-    #[arg(required = true)]
-    pub input: Option<PathBuf>,
+    /// G-code programs or folders to plan. Folders are walked for
+    /// .nc .ngc .gcode .tap .cnc files; several inputs or a folder mean batch mode.
+    #[arg(required = true, value_name = "INPUT")]
+    pub inputs: Vec<PathBuf>,
 
-    /// Where to write the samples (CSV); `-` is standard output.
-    #[arg(short, long, value_name = "FILE", default_value = "-")]
-    pub output: PathBuf,
+    /// Where to write the samples (CSV): a file or `-` (standard output) for one input;
+    /// in batch mode a folder (created if missing) that mirrors the inputs' layout.
+    #[arg(short, long, value_name = "OUT")]
+    pub output: Option<PathBuf>,
 
-    /// Write a JSON report (junctions, stops, totals) to FILE.
-    #[arg(long, value_name = "FILE")]
+    /// Write a JSON report (junctions, stops, totals) to FILE; in batch mode a folder
+    /// laid out like the output one, one `.json` per file.
+    #[arg(long, value_name = "FILE|DIR")]
     pub report: Option<PathBuf>,
+
+    /// Write the run's summary (file, status, blocks, samples, cycle time, max δ̂,
+    /// warnings, error) to FILE, as JSON or CSV by its extension.
+    #[arg(long, value_name = "FILE")]
+    pub summary: Option<PathBuf>,
+
+    /// Format of the `--summary` file, whatever its extension.
+    #[arg(long, value_enum, value_name = "FORMAT", requires = "summary")]
+    pub summary_format: Option<SummaryFormatArg>,
+
+    /// Files planned at once in batch mode (default: one per CPU). The output is the
+    /// same whatever the number.
+    #[arg(short, long, value_name = "N", value_parser = clap::value_parser!(u16).range(1..))]
+    pub jobs: Option<u16>,
+
+    /// No warnings and no progress bar on standard error (errors are still shown).
+    #[arg(short, long)]
+    pub quiet: bool,
 
     /// Decimals of the written numbers (0–9).
     #[arg(long, value_name = "N", default_value_t = 6, value_parser = clap::value_parser!(u8).range(0..=9))]
@@ -31,37 +61,103 @@ pub struct PlanArgs {
     pub planning: PlanningArgs,
 }
 
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum SummaryFormatArg {
+    Json,
+    Csv,
+}
+
+/// What every file of a run is planned with.
+struct Settings {
+    machine: Machine,
+    opts: ParseOptions,
+    precision: usize,
+    quiet: bool,
+}
+
+fn usage(message: impl std::fmt::Display) -> Result<Exit> {
+    eprintln!("cornerplan: {message}");
+    Ok(Exit::Usage)
+}
+
 pub fn run(args: PlanArgs) -> Result<Exit> {
     let machine = match args.planning.machine() {
         Ok(m) => m,
-        Err(e) => {
-            eprintln!("cornerplan: {e:#}");
-            return Ok(Exit::Usage);
-        }
+        Err(e) => return usage(format!("{e:#}")),
     };
-    let input = args.input.expect("clap requires the input");
+    let summary_format = match (&args.summary, args.summary_format) {
+        (None, _) => None,
+        (Some(_), Some(SummaryFormatArg::Json)) => Some(SummaryFormat::Json),
+        (Some(_), Some(SummaryFormatArg::Csv)) => Some(SummaryFormat::Csv),
+        (Some(p), None) => match SummaryFormat::from_path(p) {
+            Some(f) => Some(f),
+            None => {
+                return usage(format!(
+                    "cannot tell the format of the summary file {} from its name: end it in .json or .csv, or give --summary-format",
+                    p.display()
+                ))
+            }
+        },
+    };
+    if let Some(p) = &args.summary {
+        if p.is_dir() {
+            return usage(format!(
+                "summary {} is a directory; give a file name such as {}/summary.json",
+                p.display(),
+                p.display()
+            ));
+        }
+    }
+    let settings = Settings {
+        machine,
+        opts: args.planning.parse_options(),
+        precision: args.precision as usize,
+        quiet: args.quiet,
+    };
+    let batch_mode = args.inputs.len() > 1 || args.inputs.iter().any(|p| p.is_dir());
+    let (rows, exit) = if batch_mode {
+        match run_batch(&args, &settings)? {
+            Ok(rows) => {
+                print!("{}", batch::table(&rows));
+                io::stdout().flush().ok();
+                let exit = batch::exit_of(&rows);
+                (rows, exit)
+            }
+            Err(exit) => return Ok(exit),
+        }
+    } else {
+        let (row, exit) = run_single(&args, &settings)?;
+        if exit == Exit::Usage {
+            return Ok(exit);
+        }
+        (vec![row], exit)
+    };
+    if let (Some(path), Some(format)) = (&args.summary, summary_format) {
+        write_atomically(path, |w| match format {
+            SummaryFormat::Json => batch::write_json(w, &rows),
+            SummaryFormat::Csv => batch::write_csv(w, &rows),
+        })?;
+    }
+    Ok(exit)
+}
+
+/// One input, as the command always worked: `-o FILE`, or `-` (the default) for stdout.
+fn run_single(args: &PlanArgs, s: &Settings) -> Result<(Row, Exit)> {
+    let input = &args.inputs[0];
     let file = input.display().to_string();
-    let src = match std::fs::read(&input) {
-        Ok(s) => s,
-        Err(e) => {
-            eprintln!("cornerplan: cannot read {file}: {e}");
-            return Ok(Exit::InputFailed);
-        }
-    };
-    let out = match pipeline::run(&src, &file, &machine, &args.planning.parse_options()) {
+    let output = args.output.clone().unwrap_or_else(|| PathBuf::from("-"));
+    let planned = match plan_file(input, &file, s) {
         Ok(o) => o,
         Err(e) => {
             eprintln!("{e}");
-            return Ok(Exit::InputFailed);
+            return Ok((Row::failed(file, &e, 0), Exit::InputFailed));
         }
     };
-    for w in &out.warnings {
-        eprintln!("{file}:{}: warning: {}", w.line, w.message);
-    }
-    let with_z = out.plan.path.moves_z;
-    let precision = args.precision as usize;
-    let write = |w: &mut dyn Write| write_csv(w, &out.trajectory, with_z, precision);
-    if args.output.as_os_str() == "-" {
+    print_warnings(&file, &planned, s.quiet, &mut |m| eprint!("{m}"));
+    let row = summary_row(&file, &planned, &s.machine);
+    let with_z = planned.plan.path.moves_z;
+    let write = |w: &mut dyn Write| write_csv(w, &planned.trajectory, with_z, s.precision);
+    if output.as_os_str() == "-" {
         let stdout = io::stdout();
         let mut lock = io::BufWriter::with_capacity(1 << 20, stdout.lock());
         if let Err(e) = write(&mut lock).and_then(|_| lock.flush()) {
@@ -70,14 +166,194 @@ pub fn run(args: PlanArgs) -> Result<Exit> {
             }
         }
     } else {
-        write_atomically(&args.output, write)?;
+        write_atomically(&output, write)?;
     }
     if let Some(path) = &args.report {
-        let report = pipeline::report(&out, &file, &machine);
-        write_atomically(path, |w| {
-            serde_json::to_writer_pretty(&mut *w, &report)?;
-            w.write_all(b"\n")
-        })?;
+        write_report(path, &planned, &file, &s.machine)?;
     }
-    Ok(Exit::Ok)
+    Ok((row, Exit::Ok))
+}
+
+/// Reads and plans one file; the error is the message to show (possibly several lines).
+fn plan_file(input: &Path, file: &str, s: &Settings) -> Result<Output, String> {
+    let src = std::fs::read(input).map_err(|e| format!("{file}: cannot read: {e}"))?;
+    pipeline::run(&src, file, &s.machine, &s.opts).map_err(|e| e.to_string())
+}
+
+fn print_warnings(file: &str, out: &Output, quiet: bool, emit: &mut dyn FnMut(&str)) {
+    if quiet || out.warnings.is_empty() {
+        return;
+    }
+    let mut text = String::new();
+    for w in &out.warnings {
+        text.push_str(&format!("{file}:{}: warning: {}\n", w.line, w.message));
+    }
+    emit(&text);
+}
+
+fn summary_row(file: &str, out: &Output, machine: &Machine) -> Row {
+    let report = pipeline::report(out, file, machine);
+    Row::ok(
+        file.to_string(),
+        report.totals.blocks,
+        report.totals.samples,
+        report.totals.cycle_time_programmed_s,
+        report.totals.max_delta_mm2,
+        out.warnings.len(),
+    )
+}
+
+fn write_report(path: &Path, out: &Output, file: &str, machine: &Machine) -> Result<()> {
+    let report = pipeline::report(out, file, machine);
+    write_atomically(path, |w| {
+        serde_json::to_writer_pretty(&mut *w, &report)?;
+        w.write_all(b"\n")
+    })
+}
+
+/// Several inputs or a folder. `Err(exit)` when the run cannot start (the message is shown).
+fn run_batch(args: &PlanArgs, s: &Settings) -> Result<Result<Vec<Row>, Exit>> {
+    let Some(out_dir) = args.output.as_deref().filter(|o| o.as_os_str() != "-") else {
+        usage(
+            "several inputs or a folder need an output folder: add -o OUTDIR (standard output takes one file only)",
+        )?;
+        return Ok(Err(Exit::Usage));
+    };
+    for (what, dir) in [
+        ("output", Some(out_dir)),
+        ("report", args.report.as_deref()),
+    ] {
+        if let Some(dir) = dir {
+            if dir.exists() && !dir.is_dir() {
+                usage(format!(
+                    "{what} {} is a file, but several inputs or a folder need a {what} folder",
+                    dir.display()
+                ))?;
+                return Ok(Err(Exit::Usage));
+            }
+        }
+    }
+    let jobs = batch::discover(&args.inputs);
+    if let Err(e) = batch::check_jobs(&jobs, &args.inputs, "csv") {
+        usage(e)?;
+        return Ok(Err(Exit::Usage));
+    }
+    for dir in [Some(out_dir), args.report.as_deref()]
+        .into_iter()
+        .flatten()
+    {
+        if let Err(e) = ensure_writable_dir(dir) {
+            eprintln!("cornerplan: {e:#}");
+            return Ok(Err(Exit::InputFailed));
+        }
+    }
+    let threads = args.jobs.map_or_else(
+        || std::thread::available_parallelism().map_or(1, |n| n.get()),
+        usize::from,
+    );
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .context("cannot start the worker threads")?;
+    let bar = if !s.quiet && io::stderr().is_terminal() {
+        let bar =
+            ProgressBar::with_draw_target(Some(jobs.len() as u64), ProgressDrawTarget::stderr());
+        if let Ok(style) =
+            ProgressStyle::with_template("{bar:30} {pos}/{len} files  {elapsed}  {wide_msg}")
+        {
+            bar.set_style(style);
+        }
+        bar
+    } else {
+        ProgressBar::hidden()
+    };
+    // The largest files start first, so that one big file does not finish alone at the end;
+    // rows are put back in discovery order.
+    let mut order: Vec<usize> = (0..jobs.len()).collect();
+    let size = |j: &Job| std::fs::metadata(&j.input).map_or(0, |m| m.len());
+    order.sort_by_key(|&i| std::cmp::Reverse(size(&jobs[i])));
+    let done: Vec<(usize, Row)> = pool.install(|| {
+        order
+            .par_iter()
+            .with_max_len(1)
+            .map(|&i| {
+                let job = &jobs[i];
+                let row = run_job(job, out_dir, args.report.as_deref(), s, &bar);
+                bar.inc(1);
+                bar.set_message(job.display());
+                (i, row)
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    let mut rows: Vec<Option<Row>> = vec![None; jobs.len()];
+    for (i, row) in done {
+        rows[i] = Some(row);
+    }
+    Ok(Ok(rows.into_iter().flatten().collect()))
+}
+
+/// Creates `dir` if needed and checks that a file can be made in it.
+fn ensure_writable_dir(dir: &Path) -> Result<()> {
+    std::fs::create_dir_all(dir)
+        .with_context(|| format!("cannot create the folder {}", dir.display()))?;
+    let probe = dir.join(format!(".cornerplan-probe.{}.tmp", std::process::id()));
+    std::fs::File::create(&probe)
+        .with_context(|| format!("cannot write in the folder {}", dir.display()))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+/// Plans one file of a batch and writes its outputs; every failure becomes a row.
+fn run_job(
+    job: &Job,
+    out_dir: &Path,
+    report_dir: Option<&Path>,
+    s: &Settings,
+    bar: &ProgressBar,
+) -> Row {
+    let file = job.display();
+    let fail = |message: String, warnings: usize| {
+        bar.suspend(|| eprintln!("{message}"));
+        Row::failed(file.clone(), &message, warnings)
+    };
+    if let Some(problem) = &job.problem {
+        return fail(problem.clone(), 0);
+    }
+    let planned = match plan_file(&job.input, &file, s) {
+        Ok(o) => o,
+        Err(e) => return fail(e, 0),
+    };
+    print_warnings(&file, &planned, s.quiet, &mut |m| {
+        bar.suspend(|| eprint!("{m}"))
+    });
+    let n_warn = planned.warnings.len();
+    let csv_path = out_dir.join(batch::output_rel(&job.rel, "csv"));
+    let with_z = planned.plan.path.moves_z;
+    let written = create_parent(&csv_path).and_then(|_| {
+        write_atomically(&csv_path, |w| {
+            write_csv(w, &planned.trajectory, with_z, s.precision)
+        })
+    });
+    if let Err(e) = written {
+        return fail(format!("{file}: {e:#}"), n_warn);
+    }
+    if let Some(dir) = report_dir {
+        let path = dir.join(batch::output_rel(&job.rel, "json"));
+        let r = create_parent(&path).and_then(|_| write_report(&path, &planned, &file, &s.machine));
+        if let Err(e) = r {
+            // A failed file leaves no output of this run behind.
+            let _ = std::fs::remove_file(&csv_path);
+            return fail(format!("{file}: {e:#}"), n_warn);
+        }
+    }
+    summary_row(&file, &planned, &s.machine)
+}
+
+fn create_parent(path: &Path) -> Result<()> {
+    if let Some(parent) = path.parent() {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("cannot create the folder {}", parent.display()))?;
+    }
+    Ok(())
 }
