@@ -569,12 +569,28 @@ impl<'a> Interp<'a> {
                 "rotary or extra axis"
             };
             if !self.opts.ignore_extra_axes {
+                // `X1e309` lexes as X1 E309: say so, since an exponent was likely meant.
+                let k = slot[s];
+                let glued = letter == b'E'
+                    && k > 0
+                    && words[k - 1].end == w.start
+                    && w.start > 0
+                    && (line[w.start - 1].is_ascii_digit() || line[w.start - 1] == b'.');
+                let hint = if glued {
+                    format!(
+                        "; if {}{} was meant as one number: G-code numbers have no exponent, write it out in digits",
+                        lex::compact(&line[words[k - 1].start..words[k - 1].end]),
+                        lex::compact(&line[w.start..w.end]).to_ascii_lowercase()
+                    )
+                } else {
+                    String::new()
+                };
                 return Err(self.error_word(
                     line,
                     no,
                     &w,
                     format!(
-                        "unsupported word {} ({what}): cornerplan plans X Y Z only; turn on the option to ignore extra axes to drop these words",
+                        "unsupported word {} ({what}): cornerplan plans X Y Z only; turn on the option to ignore extra axes to drop these words{hint}",
                         lex::compact(&line[w.start..w.end])
                     ),
                 ));

@@ -936,3 +936,19 @@ fn corpus_files_parse_once_the_reported_word_is_removed() {
         }
     }
 }
+
+/// `X1e309` is X1 then E309 (no exponents, as in LinuxCNC); the error says so, and a
+/// separate E word gets no such hint.
+#[test]
+fn exponent_looking_numbers_are_explained() {
+    let e = fail("G1 F600 X1e309\n");
+    assert_eq!((e.line, e.column, e.word.as_str()), (1, 11, "e309"));
+    assert!(
+        e.message
+            .ends_with("if X1e309 was meant as one number: G-code numbers have no exponent, write it out in digits"),
+        "{}",
+        e.message
+    );
+    let e = fail("G1 F600 X1 E3\n");
+    assert!(!e.message.contains("exponent"), "{}", e.message);
+}
