@@ -590,7 +590,7 @@ impl<'a> Interp<'a> {
                     no,
                     &w,
                     format!(
-                        "unsupported word {} ({what}): cornerplan plans X Y Z only; turn on the option to ignore extra axes to drop these words{hint}",
+                        "unsupported word {} ({what}): cornerplan plans X Y Z only; turn on the option to ignore extra axes (cornerplan --ignore-extra-axes) to drop these words{hint}",
                         lex::compact(&line[w.start..w.end])
                     ),
                 ));
