@@ -409,12 +409,21 @@ fn check_checksum(line: &[u8], star: usize) -> Result<(), LexError> {
     Ok(())
 }
 
-/// A word as written, blanks removed and letter upper-cased (for messages).
+/// Longest word quoted whole in a message; a longer one (a megabyte of digits) is cut.
+const MAX_QUOTED: usize = 40;
+
+/// A word as written, blanks removed and letter upper-cased (for messages); a word
+/// longer than 40 characters is cut to its first 32 and `...` with its length.
 pub(crate) fn compact(text: &[u8]) -> String {
-    let mut s = String::with_capacity(text.len());
+    let mut s = String::with_capacity(text.len().min(MAX_QUOTED + 24));
+    let shown = text.iter().filter(|&&b| !is_blank(b)).count();
     for (k, &b) in text.iter().enumerate() {
         if is_blank(b) {
             continue;
+        }
+        if shown > MAX_QUOTED && s.len() >= 32 {
+            s.push_str(&format!("... ({shown} characters)"));
+            break;
         }
         if k == 0 {
             s.push(b.to_ascii_uppercase() as char);

@@ -952,3 +952,20 @@ fn exponent_looking_numbers_are_explained() {
     let e = fail("G1 F600 X1 E3\n");
     assert!(!e.message.contains("exponent"), "{}", e.message);
 }
+
+/// A megabyte-long number is reported with a short message: the word is cut.
+#[test]
+fn huge_words_are_cut_in_messages() {
+    let src = format!("G1 F600 X{}\n", "9".repeat(1 << 20));
+    let e = fail(&src);
+    assert_eq!((e.line, e.column), (1, 9));
+    assert!(
+        e.message.starts_with(&format!(
+            "number out of range in X{}... (1048577 characters)",
+            "9".repeat(31)
+        )),
+        "{}",
+        &e.message[..e.message.len().min(200)]
+    );
+    assert!(e.to_string().len() < 1000);
+}
