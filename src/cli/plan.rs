@@ -85,6 +85,15 @@ pub fn run(args: PlanArgs) -> Result<Exit> {
         Ok(m) => m,
         Err(e) => return usage(format!("{e:#}")),
     };
+    if let Some(p) = &args.summary {
+        if p.is_dir() {
+            return usage(format!(
+                "summary {} is a directory; give a file name such as {}/summary.json",
+                p.display(),
+                p.display()
+            ));
+        }
+    }
     let summary_format = match (&args.summary, args.summary_format) {
         (None, _) => None,
         (Some(_), Some(SummaryFormatArg::Json)) => Some(SummaryFormat::Json),
@@ -99,15 +108,6 @@ pub fn run(args: PlanArgs) -> Result<Exit> {
             }
         },
     };
-    if let Some(p) = &args.summary {
-        if p.is_dir() {
-            return usage(format!(
-                "summary {} is a directory; give a file name such as {}/summary.json",
-                p.display(),
-                p.display()
-            ));
-        }
-    }
     let settings = Settings {
         machine,
         opts: args.planning.parse_options(),
@@ -169,7 +169,13 @@ fn run_single(args: &PlanArgs, s: &Settings) -> Result<(Row, Exit)> {
         write_atomically(&output, write)?;
     }
     if let Some(path) = &args.report {
-        write_report(path, &planned, &file, &s.machine)?;
+        if let Err(e) = write_report(path, &planned, &file, &s.machine) {
+            // A failed run leaves no output of its own behind.
+            if output.as_os_str() != "-" {
+                let _ = std::fs::remove_file(&output);
+            }
+            return Err(e);
+        }
     }
     Ok((row, Exit::Ok))
 }
