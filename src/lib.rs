@@ -1,5 +1,6 @@
 #![doc = include_str!("../README.md")]
 
+pub mod batch;
 pub mod compensate;
 pub mod identify;
 pub mod machine;

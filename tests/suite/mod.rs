@@ -1,5 +1,8 @@
+pub mod batch;
 pub mod cli;
 pub mod common;
+pub mod corpus;
+pub mod hostile;
 pub mod invariants;
 pub mod regression;
 pub mod simulate;
