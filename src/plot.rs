@@ -634,3 +634,74 @@ fn distortion_chart(sim: &Simulation, k: usize) -> Result<Chart, PlotError> {
         Ok(())
     })
 }
+
+/// Residual vibration V(f, ζ) of every shaper against frequency for one axis
+/// (`cornerplan shapers --plot DIR`), in per cent on a log scale, with the 5 % level.
+pub fn shaper_chart(
+    axis: &str,
+    dynamics: crate::machine::AxisDynamics,
+    shapers: &[(String, crate::shape::Shaper)],
+) -> Result<Chart, PlotError> {
+    const PALETTE: [RGBColor; 12] = [
+        RGBColor(31, 119, 180),
+        RGBColor(255, 127, 14),
+        RGBColor(44, 160, 44),
+        RGBColor(214, 39, 40),
+        RGBColor(148, 103, 189),
+        RGBColor(140, 86, 75),
+        RGBColor(227, 119, 194),
+        RGBColor(127, 127, 127),
+        RGBColor(188, 189, 34),
+        RGBColor(23, 190, 207),
+        RGBColor(0, 0, 0),
+        RGBColor(120, 60, 0),
+    ];
+    let name = format!("shapers_{}.svg", axis.to_lowercase());
+    render(&name, |root| {
+        let (lo, hi) = (0.3 * dynamics.f0_hz, 2.0 * dynamics.f0_hz);
+        let (floor, top) = (1e-3, 150.0);
+        let mut chart = ChartBuilder::on(root)
+            .caption(
+                format!(
+                    "{axis} axis (f0 = {:.2} Hz, ζ = {:.4}): residual vibration of each shaper",
+                    dynamics.f0_hz, dynamics.zeta
+                ),
+                (FONT, 22),
+            )
+            .margin(15)
+            .x_label_area_size(50)
+            .y_label_area_size(80)
+            .build_cartesian_2d(lo..hi, (floor..top).log_scale())?;
+        chart
+            .configure_mesh()
+            .x_desc("frequency (Hz)")
+            .y_desc("residual vibration V (% of unshaped, log scale)")
+            .y_label_formatter(&|v| format!("{v}"))
+            .label_style((FONT, 15))
+            .axis_desc_style((FONT, 17))
+            .draw()?;
+        let five = ShapeStyle::from(&BLACK.mix(0.5)).stroke_width(1);
+        chart
+            .draw_series(LineSeries::new(vec![(lo, 5.0), (hi, 5.0)], five))?
+            .label("5 %")
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], five));
+        for (i, (label, s)) in shapers.iter().enumerate() {
+            let style = ShapeStyle::from(&PALETTE[i % PALETTE.len()]).stroke_width(2);
+            let points: Vec<(f64, f64)> = (0..=1400)
+                .map(|k| lo + (hi - lo) * k as f64 / 1400.0)
+                .map(|f| {
+                    (
+                        f,
+                        (100.0 * s.residual_vibration(f, dynamics.zeta)).clamp(floor, top),
+                    )
+                })
+                .collect();
+            chart
+                .draw_series(LineSeries::new(points, style))?
+                .label(label.clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
+        }
+        legend(&mut chart, SeriesLabelPosition::LowerRight)?;
+        Ok(())
+    })
+}

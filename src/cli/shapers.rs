@@ -2,7 +2,7 @@
 //! machine's shaped axes.
 
 use super::{Exit, PlanningArgs};
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::Args;
 use cornerplan::machine::ShaperSpec;
 use cornerplan::shape::Shaper;
@@ -14,6 +14,10 @@ pub struct ShapersArgs {
     /// Print one JSON object instead of the tables.
     #[arg(long)]
     pub json: bool,
+
+    /// Write an SVG chart of V against frequency for every shaper, one per axis, into DIR.
+    #[arg(long, value_name = "DIR")]
+    pub plot: Option<std::path::PathBuf>,
 
     #[command(flatten)]
     pub planning: PlanningArgs,
@@ -64,6 +68,32 @@ pub fn run(args: ShapersArgs) -> Result<Exit> {
                 custom.as_ref(),
             ),
         });
+    }
+    if let Some(dir) = &args.plot {
+        std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+        for t in &tables {
+            let d = cornerplan::machine::AxisDynamics {
+                f0_hz: t.f0_hz,
+                zeta: t.zeta,
+            };
+            let list: Vec<(String, Shaper)> = t
+                .shapers
+                .iter()
+                .map(|s| {
+                    (
+                        s.shaper.clone(),
+                        Shaper {
+                            amplitudes: s.amplitudes.clone(),
+                            times_s: s.times_s.clone(),
+                        },
+                    )
+                })
+                .collect();
+            let chart = cornerplan::plot::shaper_chart(&t.axis.to_uppercase(), d, &list)?;
+            let path = dir.join(&chart.file_name);
+            super::write_atomically(&path, |w| w.write_all(chart.svg.as_bytes()))?;
+            eprintln!("wrote {}", path.display());
+        }
     }
     if args.json {
         println!(

@@ -284,6 +284,21 @@ fn shapers_table_and_every_shaper_name() {
             "{name} in\n{text}"
         );
     }
+    let out = cornerplan(dir.path(), &["shapers", "--plot", "charts"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        describe(&["shapers", "--plot", "charts"], &out)
+    );
+    for axis in ["x", "y"] {
+        let svg =
+            std::fs::read_to_string(dir.path().join(format!("charts/shapers_{axis}.svg"))).unwrap();
+        assert!(
+            svg.starts_with("<svg")
+                && svg.contains("zvd-sampled")
+                && svg.contains("frequency (Hz)")
+        );
+    }
     let out = cornerplan(dir.path(), &["shapers", "--json"]);
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["axes"].as_array().unwrap().len(), 2);
