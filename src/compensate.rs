@@ -162,7 +162,7 @@ pub fn compensate_run(
     let mut lo = 0i64;
     let mut hi = n_end as i64;
     let mut filtered: [Option<(usize, Vec<f64>)>; 3] = [None, None, None];
-    for a in (0..3).filter(|&a| shaping.shaped[a]) {
+    for a in (0..3).filter(|&a| shaping.compensated[a]) {
         let mut cursor = Cursor::default();
         let d: Vec<f64> = (0..=n_end)
             .map(|n| {

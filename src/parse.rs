@@ -653,7 +653,6 @@ impl<'a> Interp<'a> {
         let cancel_word = has_g(&|g| g == G::CancelCycle);
         let dwell_word = has_g(&|g| g == G::Dwell);
         let g92_word = has_g(&|g| g == G::Offset92);
-        let g43 = has_g(&|g| g == G::LengthOn).is_some();
         let blend_word = has_g(&|g| g == G::Blend);
         let printer = ms.iter().any(|(m, _)| matches!(m, M::Printer(_)));
         let output = ms.iter().any(|(m, _)| *m == M::Output);
@@ -688,14 +687,13 @@ impl<'a> Interp<'a> {
             || output
             || printer
             || (arc_line && has_axes);
-        let checks: [(u8, bool, &str); 8] = [
+        let checks: [(u8, bool, &str); 7] = [
             (b'I', arc_line, "I is an arc centre word: it needs G2 or G3"),
             (b'J', arc_line, "J is an arc centre word: it needs G2 or G3"),
             (b'K', arc_line, "K is an arc centre word: it needs G2 or G3"),
             (b'R', arc_line || printer, "R is an arc radius word: it needs G2 or G3"),
             (b'P', p_ok, "P word with no code that uses it: P goes with G4, G64, G2/G3 (turns) and M62-M65"),
             (b'Q', blend_word.is_some() || printer, "Q word with no code that uses it: Q goes with G64"),
-            (b'H', g43 || printer, "H word without G43: H selects the tool length offset of G43"),
             (b'L', false, "L word: it belongs to G10 and canned cycles, which cornerplan does not support; remove it"),
         ];
         for (letter, ok, msg) in checks {
@@ -718,15 +716,10 @@ impl<'a> Interp<'a> {
                 ));
             }
         }
-        let d = slot[slot_of(b'D')];
-        if d != NONE && !printer {
-            return Err(self.error_word(
-                line,
-                no,
-                &words[d],
-                "D word (cutter compensation diameter): cutter compensation is not supported; remove it".to_string(),
-            ));
-        }
+        // H (a tool length offset register) and D (a cutter radius register) select values
+        // that only G43 and G41/G42 use; without those they do nothing, and G41/G42 are
+        // refused, so both are accepted and ignored (issue 5's list of words that do not
+        // move the machine).
 
         // Feed.
         let f = slot[slot_of(b'F')];

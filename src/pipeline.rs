@@ -18,6 +18,63 @@ pub enum Error {
         "{file}: the program has no motion (no move that changes the position); nothing to plan"
     )]
     NoMotion { file: String },
+    #[error(
+        "{file}: the command would have about {samples} samples ({hours:.1} h at the sample period), more than \
+         the {limit} this in-memory run holds; check for a tiny feed or a huge G4 dwell (the longest \
+         block or dwell is near line {line}), or plan it with the streaming output of a plain `cornerplan FILE -o OUT`"
+    )]
+    TooLong {
+        file: String,
+        samples: u64,
+        hours: f64,
+        limit: u64,
+        line: usize,
+    },
+}
+
+/// The most samples an in-memory run builds (about 5 GB of working memory; 14 h at 1 kHz).
+pub const MAX_IN_MEMORY_SAMPLES: u64 = 50_000_000;
+
+/// Refuses plans whose command would not fit in memory, before any sample is made.
+fn check_size(
+    plan: &Plan,
+    machine: &Machine,
+    shaping: &AxisShaping,
+    file: &str,
+) -> Result<(), Error> {
+    let runs = crate::profile::runs(plan);
+    // every run: its motion, the shaper's settle and a generous lead-in and tail
+    let per_run = shaping.settle_s() + 10.0;
+    let dwell: f64 = plan.path.junctions.iter().map(|j| j.dwell_s).sum();
+    let total_s: f64 = runs.iter().map(|r| r.end_s + per_run).sum::<f64>() + dwell;
+    let samples = (total_s / machine.sample_period_s).min(1e18) as u64;
+    if samples <= MAX_IN_MEMORY_SAMPLES {
+        return Ok(());
+    }
+    // the longest block or dwell, to point at
+    let mut line = 0;
+    let mut longest = 0.0;
+    for r in &runs {
+        for (i, ph) in r.phases.iter().enumerate() {
+            if ph.duration() > longest {
+                longest = ph.duration();
+                line = plan.path.blocks[r.first_block + i].line;
+            }
+        }
+    }
+    for j in &plan.path.junctions {
+        if j.dwell_s > longest {
+            longest = j.dwell_s;
+            line = j.line;
+        }
+    }
+    Err(Error::TooLong {
+        file: file.to_string(),
+        samples,
+        hours: total_s / 3600.0,
+        limit: MAX_IN_MEMORY_SAMPLES,
+        line,
+    })
 }
 
 /// A planned and rendered program.
@@ -75,6 +132,7 @@ pub fn run(
             file: file.to_string(),
         });
     }
+    check_size(&plan, machine, &shaping, file)?;
     let trajectory = render_plan(&plan, machine, &shaping);
     let mut warnings: Vec<PlanWarning> = program
         .warnings
@@ -119,7 +177,7 @@ pub fn shaper_name(machine: &Machine) -> String {
 pub fn report(out: &Output, file: &str, machine: &Machine) -> Report {
     Report::new(
         file,
-        &machine.name,
+        machine,
         &shaper_name(machine),
         compensation_filter(machine, &out.shaping).is_some(),
         out.shaping.tau_s,

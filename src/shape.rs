@@ -126,8 +126,11 @@ impl Shaper {
 pub struct AxisShaping {
     pub shapers: [Shaper; 3],
     pub delays_s: [f64; 3],
-    /// Which axes are shaped (they get a deviation estimate and compensation).
+    /// Which axes are shaped for their own dynamics (they get a deviation estimate).
     pub shaped: [bool; 3],
+    /// Which axes get the distortion compensation: the shaped ones, and in common mode
+    /// every axis (all are filtered alike).
+    pub compensated: [bool; 3],
     /// The common delay τ.
     pub tau_s: f64,
 }
@@ -139,6 +142,7 @@ impl AxisShaping {
             shapers: [Shaper::identity(), Shaper::identity(), Shaper::identity()],
             delays_s: [0.0; 3],
             shaped: [false; 3],
+            compensated: [false; 3],
             tau_s: 0.0,
         }
     }
@@ -188,14 +192,16 @@ impl AxisShaping {
                     .iter()
                     .flatten()
                     .fold(Shaper::identity(), |acc, s| acc.convolve(s));
-                std::array::from_fn(|a| {
-                    if shaped[a] {
-                        common.clone()
-                    } else {
-                        Shaper::identity()
-                    }
-                })
+                // every axis, Z included, filtered the same way (DESIGN.md, "Common mode"):
+                // lines stay exactly on their lines in 3-D too
+                std::array::from_fn(|_| common.clone())
             }
+        };
+        // Compensation follows the shaper: in common mode every axis gets the same
+        // correction, so a 3-D line stays on its line after compensation as well.
+        let compensated = match machine.shaper_mode {
+            ShaperMode::PerAxis => shaped,
+            ShaperMode::Common => [true; 3],
         };
         let tau = (0..3)
             .filter(|&a| shaped[a])
@@ -206,6 +212,7 @@ impl AxisShaping {
             shapers,
             delays_s,
             shaped,
+            compensated,
             tau_s: tau,
         }
     }
@@ -420,6 +427,10 @@ mod tests {
         let c = AxisShaping::for_machine(&m);
         assert_eq!(c.delays_s[0], 0.0);
         assert_eq!(c.delays_s[1], 0.0);
-        assert_relative_eq!(c.delays_s[2], c.tau_s);
+        assert_eq!(
+            c.delays_s[2], 0.0,
+            "common mode: Z gets the common shaper, no extra delay"
+        );
+        assert_eq!(c.shapers[2], c.shapers[0]);
     }
 }

@@ -35,6 +35,10 @@ pub struct StopInfo {
     pub reason: StopReason,
     /// Global sample index at which the programmed motion arrives.
     pub sample: i64,
+    /// At a rest between runs (G4, M0/M1, program end): the global sample index from which
+    /// the written command is at rest there (after the shaper's settle and the
+    /// compensation's tail) — where a controller may really pause.
+    pub rest_sample: Option<i64>,
     /// Safety pause held there, s.
     pub pause_s: f64,
     /// Dwell time (G4), s.
@@ -117,6 +121,7 @@ pub fn render(
                     line: junctions[j].line,
                     reason,
                     sample: offset + (t / period_s).round() as i64,
+                    rest_sample: (j == run.end_block).then_some(offset + last_local),
                     pause_s: junctions[j].pause_s,
                     dwell_s: junctions[j].dwell_s,
                 });

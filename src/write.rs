@@ -149,9 +149,27 @@ pub struct Totals {
 /// The machine limits the command is compared against.
 #[derive(Debug, Clone, Serialize)]
 pub struct Limits {
+    /// Vmax, the path speed limit.
     pub max_feed_mm_s: f64,
+    /// The G0 speed.
+    pub rapid_mm_s: f64,
+    /// A, the path acceleration.
     pub accel_mm_s2: f64,
     pub tolerance_mm2: f64,
+    /// Per-axis limits, where the machine has them.
+    pub axis_limits: crate::machine::AxisLimitsSet,
+}
+
+impl Limits {
+    pub fn of(machine: &crate::machine::Machine) -> Self {
+        Limits {
+            max_feed_mm_s: machine.max_feed_mm_s,
+            rapid_mm_s: machine.rapid_speed(),
+            accel_mm_s2: machine.accel_mm_s2,
+            tolerance_mm2: machine.tolerance_mm2,
+            axis_limits: machine.axis_limits,
+        }
+    }
 }
 
 /// The JSON report of `--report`.
@@ -183,7 +201,7 @@ impl Report {
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         file: &str,
-        machine_name: &str,
+        machine: &crate::machine::Machine,
         shaper: &str,
         compensation: bool,
         tau_s: f64,
@@ -245,17 +263,13 @@ impl Report {
             lead_in_s: traj.runs.first().map_or(0.0, |r| r.lead_in_s),
             tail_s: last_run.map_or(0.0, |r| r.tail_s),
             command: traj.stats(),
-            limits: Limits {
-                max_feed_mm_s: blocks.iter().map(|b| b.feed_mm_s).fold(0.0, f64::max),
-                accel_mm_s2: plan.accel_mm_s2,
-                tolerance_mm2: plan.tolerance_mm2,
-            },
+            limits: Limits::of(machine),
             regulation_passes: plan.passes,
             warnings: warnings.len(),
         };
         Report {
             file: file.to_string(),
-            machine: machine_name.to_string(),
+            machine: machine.name.clone(),
             shaper: shaper.to_string(),
             compensation,
             period_s: traj.period_s,

@@ -367,8 +367,6 @@ fn unsupported_codes_name_the_fix() {
         ("G1 X1 E5 F60", "E5", "3D printer"),
         ("G0 X1 I1", "I1", "G2 or G3"),
         ("G0 X1 P1", "P1", "G4"),
-        ("G0 X1 H1", "H1", "G43"),
-        ("G0 D1", "D1", "compensation"),
         ("G0 L1", "L1", "G10"),
         ("o100 sub", "o100 sub", "flow control"),
         ("o<probe> call", "o<probe>", "flow control"),
@@ -379,6 +377,22 @@ fn unsupported_codes_name_the_fix() {
         assert_eq!(e.word, word, "{src}: {e}");
         assert!(e.message.contains(what), "{src}: {}", e.message);
     }
+}
+
+/// H and D registers do nothing without G43 / G41–G42: accepted and ignored.
+#[test]
+fn h_and_d_words_are_ignored() {
+    let p = parse(
+        b"G0 X1 H1\nG1 X2 D1 F60\nG43 H2 G1 X3",
+        "t",
+        &ParseOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(
+        ends(&p),
+        vec![[1.0, 0.0, 0.0], [2.0, 0.0, 0.0], [3.0, 0.0, 0.0]]
+    );
+    assert!(p.warnings.is_empty());
 }
 
 #[test]

@@ -437,3 +437,33 @@ proptest! {
         }
     }
 }
+
+/// A tiny feed or a huge dwell would make an in-memory command of billions of samples:
+/// refused before any is made, with the size and the line, not an out-of-memory abort.
+#[test]
+fn absurdly_long_commands_are_refused_in_memory() {
+    for (text, what) in [
+        ("G1 X1 F0.0001\n", "600010"),
+        ("G1 X10 F600\nG4 P99999999\nG1 X0\n", "1000000"),
+    ] {
+        let err = pipeline::run(
+            text.as_bytes(),
+            "long.nc",
+            &Machine::paper(),
+            &ParseOptions::default(),
+        )
+        .unwrap_err();
+        let msg = err.to_string();
+        assert!(
+            msg.starts_with("long.nc: the command would have about") && msg.contains(what),
+            "{msg}"
+        );
+        assert!(msg.contains("line 1"), "{msg}");
+    }
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("slow.nc"), "G1 X1 F0.0001\n").unwrap();
+    let args = ["simulate", "slow.nc"];
+    let out = cornerplan(dir.path(), &args);
+    assert_eq!(out.status.code(), Some(1), "{}", describe(&args, &out));
+    no_panic(&String::from_utf8_lossy(&out.stderr));
+}

@@ -23,6 +23,45 @@ fn collinear_line(deg: f64) -> (String, f64, f64) {
     (text, c, s)
 }
 
+/// In common mode Z is filtered like X and Y: an XZ and an XYZ line of collinear pieces
+/// stay on their lines (to 1e-6 mm, compensated or not).
+#[test]
+fn three_d_lines_stay_on_their_lines_in_common_mode() {
+    let dirs: [[f64; 3]; 2] = [[0.6, 0.0, -0.8], [0.48, 0.6, -0.64]];
+    for u in dirs {
+        let mut text = String::from("G21 G90\nG1 F6000\n");
+        let mut d = 0.0;
+        for i in 0..30 {
+            d += 2.0 + 9.0 * ((i * 7) % 5) as f64 / 4.0;
+            text.push_str(&format!(
+                "X{:.6} Y{:.6} Z{:.6}\n",
+                d * u[0],
+                d * u[1],
+                d * u[2]
+            ));
+        }
+        for comp in [true, false] {
+            let mut m = paper_with(ShaperMode::Common, 10.0);
+            m.compensation.enabled = comp;
+            let out = plan_text(&text, &m);
+            // distance from the line through the origin along u
+            let worst = out
+                .trajectory
+                .rows
+                .iter()
+                .map(|p| {
+                    let along = p[0] * u[0] + p[1] * u[1] + p[2] * u[2];
+                    ((p[0] - along * u[0]).powi(2)
+                        + (p[1] - along * u[1]).powi(2)
+                        + (p[2] - along * u[2]).powi(2))
+                    .sqrt()
+                })
+                .fold(0.0, f64::max);
+            assert!(worst < 1e-6, "{u:?} comp={comp}: {worst} mm off the line");
+        }
+    }
+}
+
 /// DESIGN.md: in common mode every axis is filtered the same way, so a straight line made
 /// of collinear pieces stays exactly on its line (to 1e-6 mm, compensated or not).
 #[test]

@@ -115,8 +115,10 @@ fn simulate_meets_the_issue_bar_on_star_pi_and_mu() {
 }
 
 /// The unshaped variant runs the shaped plan's junction speeds: its rows are p(nT) of that
-/// plan, and the speed over the sample interval holding each junction's passage is the
-/// planned V_j within A·T (the most the path speed changes within one sample).
+/// plan (to 1e-9 mm), and the chord speed over the sample interval holding each junction's
+/// passage is at most the planned V_j + A·T and at least V_j·cos(q/2) − A·T (the path turns
+/// by q inside that interval, so the chord is shorter than the arc; at the star's 144°
+/// corners that lower bound is only 31 % of V_j — the upper bound is the sharp part).
 #[test]
 fn unshaped_variant_runs_the_shaped_plans_junction_speeds() {
     let m = Machine::paper();
