@@ -185,7 +185,6 @@ pub fn write_atomically(
     result
 }
 
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -8,12 +8,14 @@
 //!   can reach.
 
 pub mod deviation;
+pub mod regulate;
 
 use crate::machine::Machine;
 use crate::parse::{Command, StopKind};
 use crate::profile::Phases;
 use crate::shape::AxisShaping;
 use deviation::{AxisIntegrals, Estimator, Event};
+use regulate::Regulator;
 use serde::Serialize;
 use std::f64::consts::PI;
 
@@ -148,13 +150,98 @@ pub fn build_path(
     machine: &Machine,
     pause_s: f64,
 ) -> Path {
-    let mut blocks: Vec<Block> = Vec::new();
-    let mut junctions = vec![Junction::free(0)];
-    let mut warnings = Vec::new();
-    let mut pos = start_mm;
-    let mut exact_stop = false;
-    let mut clamped_feed_warned: Option<f64> = None;
+    let mut builder = PathBuilder::new(start_mm, machine, pause_s);
     for cmd in commands {
+        if !builder.push(cmd) {
+            break;
+        }
+    }
+    builder.finish()
+}
+
+/// [`build_path`] one command at a time, so a stream of commands can be cut into blocks
+/// without holding the program: blocks `..completed()` and their junctions are final, and
+/// [`PathBuilder::take`] hands them out.
+pub struct PathBuilder {
+    rapid_speed: f64,
+    max_feed: f64,
+    pause_s: f64,
+    /// Global index of `blocks[0]` and `junctions[0]`.
+    base: usize,
+    blocks: Vec<Block>,
+    junctions: Vec<Junction>,
+    warnings: Vec<PlanWarning>,
+    start_mm: [f64; 3],
+    pos: [f64; 3],
+    exact_stop: bool,
+    clamped_feed_warned: Option<f64>,
+    moves_z: bool,
+    ended: bool,
+    last_block: Option<Block>,
+}
+
+impl PathBuilder {
+    pub fn new(start_mm: [f64; 3], machine: &Machine, pause_s: f64) -> Self {
+        PathBuilder {
+            rapid_speed: machine.rapid_speed(),
+            max_feed: machine.max_feed_mm_s,
+            pause_s,
+            base: 0,
+            blocks: Vec::new(),
+            junctions: vec![Junction::free(0)],
+            warnings: Vec::new(),
+            start_mm,
+            pos: start_mm,
+            exact_stop: false,
+            clamped_feed_warned: None,
+            moves_z: false,
+            ended: false,
+            last_block: None,
+        }
+    }
+
+    /// Number of blocks pushed so far.
+    pub fn len(&self) -> usize {
+        self.base + self.blocks.len()
+    }
+
+    /// Whether no block was pushed.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Whether the program ended (M2/M30); later commands are ignored.
+    pub fn ended(&self) -> bool {
+        self.ended
+    }
+
+    /// Whether any block so far moves Z.
+    pub fn moves_z(&self) -> bool {
+        self.moves_z
+    }
+
+    /// Takes the blocks pushed since the last call and the junctions that are complete:
+    /// `(blocks, junctions)` where junction i of the slice starts block i; the junction at
+    /// the end of the last taken block stays open (a later dwell or stop may still land on
+    /// it) and is handed out with the next call.
+    pub fn take(&mut self) -> (Vec<Block>, Vec<Junction>) {
+        let blocks = std::mem::take(&mut self.blocks);
+        let open = self.junctions.pop().expect("the open junction");
+        let junctions = std::mem::replace(&mut self.junctions, vec![open]);
+        self.base += blocks.len();
+        (blocks, junctions)
+    }
+
+    /// Takes the warnings so far.
+    pub fn take_warnings(&mut self) -> Vec<PlanWarning> {
+        std::mem::take(&mut self.warnings)
+    }
+
+    /// Adds one command; false once the program has ended.
+    pub fn push(&mut self, cmd: &Command) -> bool {
+        if self.ended {
+            return false;
+        }
         match *cmd {
             Command::Move {
                 end_mm,
@@ -162,29 +249,29 @@ pub fn build_path(
                 feed_mm_s,
                 line,
             } => {
-                let delta = sub(end_mm, pos);
+                let delta = sub(end_mm, self.pos);
                 let length = norm(delta);
                 if length < MIN_LENGTH_MM {
-                    continue;
+                    return true;
                 }
                 let feed = if rapid {
-                    machine.rapid_speed()
+                    self.rapid_speed
                 } else {
-                    if feed_mm_s > machine.max_feed_mm_s && clamped_feed_warned != Some(feed_mm_s) {
-                        clamped_feed_warned = Some(feed_mm_s);
-                        warnings.push(PlanWarning {
+                    if feed_mm_s > self.max_feed && self.clamped_feed_warned != Some(feed_mm_s) {
+                        self.clamped_feed_warned = Some(feed_mm_s);
+                        self.warnings.push(PlanWarning {
                             line,
                             message: format!(
                                 "feed F{} (mm/min) is above the machine's maximum {} mm/min; clamped",
                                 feed_mm_s * 60.0,
-                                machine.max_feed_mm_s * 60.0
+                                self.max_feed * 60.0
                             ),
                         });
                     }
-                    feed_mm_s.min(machine.max_feed_mm_s)
+                    feed_mm_s.min(self.max_feed)
                 };
                 let block = Block {
-                    start_mm: pos,
+                    start_mm: self.pos,
                     end_mm,
                     length_mm: length,
                     dir: [delta[0] / length, delta[1] / length, delta[2] / length],
@@ -192,8 +279,9 @@ pub fn build_path(
                     rapid,
                     line,
                 };
-                let j = junctions.last_mut().unwrap();
-                if let Some(prev) = blocks.last() {
+                let first = self.is_empty();
+                let j = self.junctions.last_mut().unwrap();
+                if let Some(prev) = &self.last_block {
                     let safety = if prev.rapid != block.rapid {
                         Some(StopReason::RapidFeedChange)
                     } else if z_only(prev) != z_only(&block) {
@@ -205,7 +293,7 @@ pub fn build_path(
                     };
                     if let Some(reason) = safety {
                         j.add_stop(reason);
-                        j.pause_s = j.pause_s.max(pause_s);
+                        j.pause_s = j.pause_s.max(self.pause_s);
                     }
                     if turning_angle(prev.dir, block.dir) >= PI - 1e-9 {
                         j.add_stop(StopReason::Reversal);
@@ -213,35 +301,45 @@ pub fn build_path(
                 } else {
                     j.line = line;
                 }
-                pos = end_mm;
-                blocks.push(block);
-                junctions.push(Junction::free(line));
+                if first {
+                    j.stop = Some(StopReason::ProgramStart);
+                }
+                self.pos = end_mm;
+                self.moves_z |= block.dir[2] != 0.0;
+                self.last_block = Some(block.clone());
+                self.blocks.push(block);
+                self.junctions.push(Junction::free(line));
                 // G61 applies to the move just programmed: it ends in an exact stop.
-                if exact_stop {
-                    junctions
+                if self.exact_stop {
+                    self.junctions
                         .last_mut()
                         .unwrap()
                         .add_stop(StopReason::ExactStop);
                 }
             }
             Command::Dwell { seconds, line } => {
-                let j = junctions.last_mut().unwrap();
+                let first = self.is_empty();
+                let j = self.junctions.last_mut().unwrap();
                 j.add_stop(StopReason::Dwell);
                 j.dwell_s += seconds;
                 j.run_break = true;
-                if blocks.is_empty() {
+                if first {
                     j.line = line;
                 }
             }
             Command::Stop { kind, line } => {
-                let j = junctions.last_mut().unwrap();
+                let first = self.is_empty();
+                let j = self.junctions.last_mut().unwrap();
                 match kind {
                     StopKind::M0 => j.add_stop(StopReason::M0),
                     StopKind::M1 => j.add_stop(StopReason::M1),
-                    StopKind::M2 | StopKind::M30 => break,
+                    StopKind::M2 | StopKind::M30 => {
+                        self.ended = true;
+                        return false;
+                    }
                 }
                 j.run_break = true;
-                if blocks.is_empty() {
+                if first {
                     j.line = line;
                 }
             }
@@ -250,9 +348,9 @@ pub fn build_path(
                 tolerance_mm,
                 line,
             } => {
-                exact_stop = on;
+                self.exact_stop = on;
                 if let Some(p) = tolerance_mm {
-                    warnings.push(PlanWarning {
+                    self.warnings.push(PlanWarning {
                         line,
                         message: format!(
                             "G64 P{p} (a corner tolerance in mm) is accepted but not yet honoured: \
@@ -262,19 +360,37 @@ pub fn build_path(
                 }
             }
         }
+        true
     }
-    junctions[0].stop = Some(StopReason::ProgramStart);
-    let n = blocks.len();
-    if n > 0 {
-        junctions[n].stop = Some(StopReason::ProgramEnd);
+
+    /// Closes the program: the last junction is the program end (and the first the start).
+    /// Returns the whole path when nothing was taken.
+    pub fn finish(mut self) -> Path {
+        self.close();
+        let moves_z = self.moves_z;
+        Path {
+            blocks: self.blocks,
+            junctions: self.junctions,
+            start_mm: self.start_mm,
+            moves_z,
+            warnings: self.warnings,
+        }
     }
-    let moves_z = blocks.iter().any(|b| b.dir[2] != 0.0);
-    Path {
-        blocks,
-        junctions,
-        start_mm,
-        moves_z,
-        warnings,
+
+    /// Marks the start and end junctions; after this the open junction is complete.
+    pub fn close(&mut self) {
+        self.ended = true;
+        if self.base == 0 {
+            self.junctions[0].stop = Some(StopReason::ProgramStart);
+        }
+        if !self.is_empty() {
+            self.junctions.last_mut().unwrap().stop = Some(StopReason::ProgramEnd);
+        }
+    }
+
+    /// After [`PathBuilder::close`]: the final junction.
+    pub fn take_last_junction(&mut self) -> Junction {
+        self.junctions.pop().expect("the end junction")
     }
 }
 
@@ -317,80 +433,6 @@ pub struct Plan {
     pub warnings: Vec<PlanWarning>,
 }
 
-/// Working state of the look-ahead: caps, backward values W (V1 with caps) and speeds V.
-struct Lookahead {
-    lengths: Vec<f64>,
-    accel: f64,
-    cap: Vec<f64>,
-    w: Vec<f64>,
-    v: Vec<f64>,
-}
-
-impl Lookahead {
-    fn backward_at(&self, j: usize) -> f64 {
-        let n = self.lengths.len();
-        if j == n {
-            return 0.0;
-        }
-        let reach = (self.w[j + 1] * self.w[j + 1] + 2.0 * self.accel * self.lengths[j]).sqrt();
-        self.cap[j].min(reach)
-    }
-    fn forward_at(&self, j: usize) -> f64 {
-        if j == 0 {
-            return 0.0;
-        }
-        let reach = (self.v[j - 1] * self.v[j - 1] + 2.0 * self.accel * self.lengths[j - 1]).sqrt();
-        self.w[j].min(reach)
-    }
-    /// Eq. 22 over the whole program.
-    fn full(&mut self) {
-        let n = self.lengths.len();
-        for j in (0..=n).rev() {
-            self.w[j] = self.backward_at(j);
-        }
-        for j in 0..=n {
-            self.v[j] = self.forward_at(j);
-        }
-    }
-    /// Re-runs the backward pass from junction `j` down until W stops changing; returns the
-    /// lowest junction whose W changed (None if W[j] did not change).
-    fn backward_from(&mut self, j: usize) -> Option<usize> {
-        let mut lowest = None;
-        let mut i = j;
-        loop {
-            let new = self.backward_at(i);
-            if new == self.w[i] {
-                break;
-            }
-            self.w[i] = new;
-            lowest = Some(i);
-            if i == 0 {
-                break;
-            }
-            i -= 1;
-        }
-        lowest
-    }
-    /// Re-runs the forward pass from `lo` until past `hi` and V stops changing; returns the
-    /// range of junctions whose V changed.
-    fn forward_from(&mut self, lo: usize, hi: usize) -> Option<(usize, usize)> {
-        let n = self.lengths.len();
-        let mut changed: Option<(usize, usize)> = None;
-        for i in lo..=n {
-            let new = self.forward_at(i);
-            if new == self.v[i] {
-                if i > hi {
-                    break;
-                }
-                continue;
-            }
-            self.v[i] = new;
-            changed = Some(changed.map_or((i, i), |(a, _)| (a, i)));
-        }
-        changed
-    }
-}
-
 /// The planner's configuration derived from the machine and the shaping.
 pub struct Planner {
     pub machine: Machine,
@@ -414,10 +456,18 @@ impl Planner {
         }
     }
 
-    /// Events of the velocity command from junction `j` onward, within `window` s.
-    fn events(&self, path: &Path, speeds: &[f64], j: usize, window: f64, out: &mut Vec<Event>) {
+    /// Events of the velocity command from junction `j` onward, within `window` s. Junction
+    /// i of `junctions` starts block i; the one after the last block is an end.
+    fn events(
+        &self,
+        blocks: &[Block],
+        junctions: &[Junction],
+        speeds: &[f64],
+        j: usize,
+        window: f64,
+        out: &mut Vec<Event>,
+    ) {
         out.clear();
-        let blocks = &path.blocks;
         let n = blocks.len();
         let accel = self.machine.accel_mm_s2;
         let phases = |b: usize| {
@@ -441,7 +491,7 @@ impl Planner {
             let u_out = if jj < n { blocks[jj].dir } else { zero };
             let a_out = next.map_or(0.0, |p| p.first_accel());
             let v = speeds[jj];
-            let junction = &path.junctions[jj];
+            let junction = &junctions[jj];
             let step = std::array::from_fn(|a| v * (u_out[a] - u_in[a]));
             let rest_between = junction.pause_s > 0.0 || junction.run_break;
             if rest_between {
@@ -496,7 +546,8 @@ impl Planner {
     /// δ̂ at junction j (mm²) and δ̂ₐ per axis (mm).
     fn delta(
         &self,
-        path: &Path,
+        blocks: &[Block],
+        junctions: &[Junction],
         speeds: &[f64],
         j: usize,
         buf: &mut Vec<Event>,
@@ -504,161 +555,69 @@ impl Planner {
         let Some(est) = &self.estimator else {
             return (0.0, [0.0; 3]);
         };
-        self.events(path, speeds, j, est.window_s(), buf);
+        self.events(blocks, junctions, speeds, j, est.window_s(), buf);
         let per_axis = est.per_axis(buf);
         (per_axis.iter().map(|d| d * d).sum(), per_axis)
     }
 
-    /// Plans junction speeds: caps, look-ahead and regulation.
+    /// Plans junction speeds: caps, look-ahead and regulation (see [`regulate`] for the
+    /// order in which junctions are lowered).
     pub fn plan(&self, path: Path) -> Plan {
         let m = &self.machine;
-        let blocks = &path.blocks;
+        let Path {
+            blocks,
+            junctions,
+            start_mm,
+            moves_z,
+            warnings: path_warnings,
+        } = path;
         let n = blocks.len();
-        let vmax = m.max_feed_mm_s;
-        let eta0 = eta(0.0, m.eta_c);
-        let mut info = vec![
-            JunctionPlan {
-                q_rad: 0.0,
-                eta: 0.0,
-                k: 1.0,
+        let mut reg = Regulator::new(self);
+        reg.extend(blocks, junctions, true);
+        reg.settle();
+        let reg = reg.into_parts();
+        let path = Path {
+            blocks: reg.blocks,
+            junctions: reg.junctions,
+            start_mm,
+            moves_z,
+            warnings: path_warnings,
+        };
+        let blocks = &path.blocks;
+        let la_w = &reg.w;
+        let speeds = reg.v;
+        let delta = reg.delta;
+        let delta_axis = reg.delta_axis;
+        let passes = 1 + reg.ops;
+        let mut info: Vec<JunctionPlan> = (0..=n)
+            .map(|j| JunctionPlan {
+                q_rad: reg.q[j],
+                eta: reg.eta[j],
+                k: reg.k[j],
                 v1: 0.0,
                 v2: 0.0,
-                v3: 0.0,
-                cap: 0.0,
+                v3: reg.k[j] * reg.v3_unit[j],
+                cap: reg.cap[j],
                 speed: 0.0,
                 delta_mm2: 0.0,
-                delta_axis_mm: [0.0; 3]
-            };
-            n + 1
-        ];
-        // Static caps (everything but the k factor) and the k = 1 value of V3.
-        let mut static_cap = vec![0.0; n + 1];
-        let mut v3_unit = vec![0.0; n + 1];
-        for j in 1..n {
-            let (a, b) = (&blocks[j - 1], &blocks[j]);
-            let q = turning_angle(a.dir, b.dir);
-            let eta_n = eta(q, m.eta_c) / eta0;
-            info[j].q_rad = q;
-            info[j].eta = eta_n;
-            v3_unit[j] = vmax * eta_n;
-            if path.junctions[j].stop.is_some() {
-                continue;
-            }
-            let half = (q / 2.0).sin();
-            let curvature = if half > 0.0 {
-                (m.normal_accel() * a.length_mm.min(b.length_mm) / (2.0 * half)).sqrt()
-            } else {
-                f64::INFINITY
-            };
-            static_cap[j] = curvature.min(a.feed_mm_s).min(b.feed_mm_s).min(vmax);
-        }
-        let k_steps_max = ((1.0 / m.k_step) - 1e-9).ceil() as u32;
-        let k_of = |steps: u32| {
-            if steps >= k_steps_max {
-                0.0
-            } else {
-                (1.0 - steps as f64 * m.k_step).max(0.0)
-            }
-        };
-        let mut steps = vec![0u32; n + 1];
-        let mut la = Lookahead {
-            lengths: blocks.iter().map(|b| b.length_mm).collect(),
-            accel: m.accel_mm_s2,
-            cap: (0..=n).map(|j| static_cap[j].min(v3_unit[j])).collect(),
-            w: vec![0.0; n + 1],
-            v: vec![0.0; n + 1],
-        };
-        la.full();
-        let mut buf = Vec::new();
-        let mut delta = vec![0.0; n + 1];
-        let mut delta_axis = vec![[0.0; 3]; n + 1];
-        let mut passes = 1;
-        if let (Some(est), true) = (&self.estimator, n > 0) {
-            for j in 0..=n {
-                (delta[j], delta_axis[j]) = self.delta(&path, &la.v, j, &mut buf);
-            }
-            // A lowered junction's reach, as distance along the path: the braking distance
-            // from Vmax plus one estimate window at the fastest feed.
-            let window = est.window_s();
-            let fastest = blocks.iter().map(|b| b.feed_mm_s).fold(0.0, f64::max);
-            let reach_mm = fastest * window;
-            let mut candidates: Vec<usize> = (0..=n).collect();
-            let mut stamp = vec![0usize; n + 1];
-            loop {
-                let mut lowered = Vec::new();
-                for &j in &candidates {
-                    if delta[j] <= m.tolerance_mm2
-                        || path.junctions[j].stop.is_some()
-                        || steps[j] >= k_steps_max
-                    {
-                        continue;
-                    }
-                    // k may jump to the largest grid value whose V3 falls below the speed.
-                    let mut s = steps[j] + 1;
-                    if k_of(s) * v3_unit[j] >= la.v[j] && v3_unit[j] > 0.0 {
-                        let x = (1.0 - la.v[j] / v3_unit[j]) / m.k_step;
-                        s = s.max((x.floor() as u32).saturating_add(1));
-                    }
-                    steps[j] = s.min(k_steps_max);
-                    la.cap[j] = static_cap[j].min(k_of(steps[j]) * v3_unit[j]);
-                    lowered.push(j);
-                }
-                if lowered.is_empty() {
-                    break;
-                }
-                passes += 1;
-                lowered.sort_unstable();
-                let mut w_ranges = Vec::new();
-                for &j in lowered.iter().rev() {
-                    if let Some(lo) = la.backward_from(j) {
-                        w_ranges.push((lo, j));
-                    }
-                }
-                w_ranges.reverse();
-                let mut v_ranges: Vec<(usize, usize)> = Vec::new();
-                for (lo, hi) in w_ranges {
-                    if let Some(r) = la.forward_from(lo, hi) {
-                        v_ranges.push(r);
-                    }
-                }
-                // Re-estimate every junction whose window can see a changed speed.
-                candidates.clear();
-                for (lo, hi) in v_ranges {
-                    let mut first = lo.saturating_sub(1);
-                    let mut dist = 0.0;
-                    while first > 0 && dist < reach_mm {
-                        first -= 1;
-                        dist += blocks[first].length_mm;
-                    }
-                    for (j, st) in stamp.iter_mut().enumerate().take(hi.min(n) + 1).skip(first) {
-                        if *st != passes {
-                            *st = passes;
-                            candidates.push(j);
-                        }
-                    }
-                }
-                for &j in &candidates {
-                    (delta[j], delta_axis[j]) = self.delta(&path, &la.v, j, &mut buf);
-                }
-            }
-        }
+                delta_axis_mm: [0.0; 3],
+            })
+            .collect();
         let mut warnings = path.warnings.clone();
         for j in 0..=n {
             let ji = &mut info[j];
-            ji.k = k_of(steps[j]);
-            ji.v3 = ji.k * v3_unit[j];
-            ji.cap = la.cap[j];
             ji.v1 = if j < n {
-                (la.w[j + 1] * la.w[j + 1] + 2.0 * m.accel_mm_s2 * blocks[j].length_mm).sqrt()
+                (la_w[j + 1] * la_w[j + 1] + 2.0 * m.accel_mm_s2 * blocks[j].length_mm).sqrt()
             } else {
                 0.0
             };
             ji.v2 = if j > 0 {
-                (la.v[j - 1] * la.v[j - 1] + 2.0 * m.accel_mm_s2 * blocks[j - 1].length_mm).sqrt()
+                (speeds[j - 1] * speeds[j - 1] + 2.0 * m.accel_mm_s2 * blocks[j - 1].length_mm)
+                    .sqrt()
             } else {
                 0.0
             };
-            ji.speed = la.v[j];
+            ji.speed = speeds[j];
             ji.delta_mm2 = delta[j];
             ji.delta_axis_mm = delta_axis[j];
             if delta[j] > m.tolerance_mm2 {
@@ -672,7 +631,7 @@ impl Planner {
             }
         }
         Plan {
-            speeds: la.v,
+            speeds,
             junctions: info,
             accel_mm_s2: m.accel_mm_s2,
             tolerance_mm2: m.tolerance_mm2,

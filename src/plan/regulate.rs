@@ -1,0 +1,471 @@
+//! The regulation loop of section 4.1 as a worklist over a window of blocks, shared by the
+//! in-memory planner (one window: the whole program) and the streaming one.
+//!
+//! **The order.** k starts at 1 everywhere. While some junction's δ̂ exceeds the tolerance
+//! (and it is not a stop and its k is not yet 0), the one with the *lowest index* is
+//! lowered by the k step (or straight to the largest k on the grid whose V3 falls below its
+//! current speed: the jump rule of DESIGN.md); the look-ahead is re-run from it only as far
+//! as W and V change, and δ̂ is re-estimated exactly at the junctions whose window can see a
+//! changed speed. So the state is always the pure function of the k's: W the backward pass
+//! of the caps, V the forward pass of W, δ̂ the estimate of V. One junction is lowered at a
+//! time, so the result does not depend on how the program is cut into windows.
+//!
+//! **Why a window gives the whole-program result.** Let D = Vmax²/2A (braking distance) and
+//! S = 1.01·D + 1 µm. A window whose end is treated as a stop has W (and so V) equal to the
+//! whole program's, bit for bit, at every junction at least S before its end: the provisional
+//! W is never above the true one, and the first junction (going back from the end) where the
+//! provisional chain reaches its cap has W = cap in both; past S the chain is above Vmax ≥
+//! every cap, so such a junction exists. δ̂ of a junction reads speeds only up to one estimate
+//! window at the fastest feed (Vf·t_last) ahead, so it is exact wherever that stretch is
+//! exact. Lowering junction v changes W only behind v and V only up to S past v. Hence,
+//! with the whole program's ops made in order and all of them inside the exact prefix, the
+//! window holds the same state; the lowest violator of the exact prefix is the whole
+//! program's lowest violator. When it is too close to the window's end, more blocks are read.
+//!
+//! **Finality.** A later op can still walk back (lowering v can raise δ̂ up to S + Vf·t_last
+//! behind it). A junction is handed out once it lies [`Regulator::lag_mm`] behind the lowest
+//! junction that can still change; if an op ever reaches a handed-out junction, the window
+//! was too short and [`Regulator::overrun`] says so (the streaming pipeline fails rather than
+//! write a different plan).
+
+use super::{eta, turning_angle, Block, Junction, Planner};
+use crate::plan::deviation::Event;
+use std::collections::BTreeSet;
+
+/// The working state over blocks `base .. base + blocks.len()` of the program. Local index
+/// i is global junction/block `base + i`; junction `blocks.len()` is the window's end (the
+/// program's end once `ended`).
+pub struct Regulator<'p> {
+    planner: &'p Planner,
+    pub base: usize,
+    pub blocks: Vec<Block>,
+    pub junctions: Vec<Junction>,
+    ended: bool,
+    /// Distance from the window's start to each junction, mm.
+    pos: Vec<f64>,
+    pub q: Vec<f64>,
+    pub eta: Vec<f64>,
+    static_cap: Vec<f64>,
+    pub v3_unit: Vec<f64>,
+    steps: Vec<u32>,
+    pub cap: Vec<f64>,
+    pub w: Vec<f64>,
+    pub v: Vec<f64>,
+    pub delta: Vec<f64>,
+    pub delta_axis: Vec<[f64; 3]>,
+    /// Global indices of the junctions above the tolerance that can still be lowered.
+    violators: BTreeSet<usize>,
+    /// Local junctions `..frozen` have been handed out.
+    frozen: usize,
+    pub ops: usize,
+    pub overrun: bool,
+    buf: Vec<Event>,
+    k_steps_max: u32,
+    /// S of the module notes, mm.
+    settle_mm: f64,
+    /// Vf·t_last: how far ahead a δ̂ estimate reads, mm.
+    reach_mm: f64,
+}
+
+/// Everything the in-memory planner takes from a finished regulator.
+pub struct Parts {
+    pub blocks: Vec<Block>,
+    pub junctions: Vec<Junction>,
+    pub q: Vec<f64>,
+    pub eta: Vec<f64>,
+    pub k: Vec<f64>,
+    pub v3_unit: Vec<f64>,
+    pub cap: Vec<f64>,
+    pub w: Vec<f64>,
+    pub v: Vec<f64>,
+    pub delta: Vec<f64>,
+    pub delta_axis: Vec<[f64; 3]>,
+    pub ops: usize,
+}
+
+impl<'p> Regulator<'p> {
+    pub fn new(planner: &'p Planner) -> Self {
+        let m = &planner.machine;
+        let k_steps_max = ((1.0 / m.k_step) - 1e-9).ceil() as u32;
+        let vmax = m.max_feed_mm_s.max(m.rapid_speed());
+        let window = planner.estimator.as_ref().map_or(0.0, |e| e.window_s());
+        Regulator {
+            planner,
+            base: 0,
+            blocks: Vec::new(),
+            junctions: Vec::new(),
+            ended: false,
+            pos: Vec::new(),
+            q: Vec::new(),
+            eta: Vec::new(),
+            static_cap: Vec::new(),
+            v3_unit: Vec::new(),
+            steps: Vec::new(),
+            cap: Vec::new(),
+            w: Vec::new(),
+            v: Vec::new(),
+            delta: Vec::new(),
+            delta_axis: Vec::new(),
+            violators: BTreeSet::new(),
+            frozen: 0,
+            ops: 0,
+            overrun: false,
+            buf: Vec::new(),
+            k_steps_max,
+            settle_mm: 1.01 * vmax * vmax / (2.0 * m.accel_mm_s2) + 1e-3,
+            reach_mm: vmax * window,
+        }
+    }
+
+    /// How far behind the lowest junction that can still change a junction is final, mm.
+    pub fn lag_mm(&self) -> f64 {
+        4.0 * (self.settle_mm + self.reach_mm) + 1.0
+    }
+
+    fn k_of(&self, steps: u32) -> f64 {
+        if steps >= self.k_steps_max {
+            0.0
+        } else {
+            (1.0 - steps as f64 * self.planner.machine.k_step).max(0.0)
+        }
+    }
+
+    fn nb(&self) -> usize {
+        self.blocks.len()
+    }
+
+    /// Whether local junction j is a stop (the window's open end counts as one).
+    fn is_stop(&self, j: usize) -> bool {
+        j == self.nb() || self.junctions[j].stop.is_some()
+    }
+
+    /// Static caps of local junction j (everything but k) and the k = 1 value of V3.
+    fn set_static(&mut self, j: usize) {
+        let m = &self.planner.machine;
+        let (mut q, mut e, mut v3, mut sc) = (0.0, 0.0, 0.0, 0.0);
+        if j == 0 && self.base > 0 {
+            return;
+        }
+        if j > 0 && j < self.nb() {
+            let (a, b) = (&self.blocks[j - 1], &self.blocks[j]);
+            q = turning_angle(a.dir, b.dir);
+            e = eta(q, m.eta_c) / eta(0.0, m.eta_c);
+            v3 = m.max_feed_mm_s * e;
+            if self.junctions[j].stop.is_none() {
+                let half = (q / 2.0).sin();
+                let curvature = if half > 0.0 {
+                    (m.normal_accel() * a.length_mm.min(b.length_mm) / (2.0 * half)).sqrt()
+                } else {
+                    f64::INFINITY
+                };
+                sc = curvature
+                    .min(a.feed_mm_s)
+                    .min(b.feed_mm_s)
+                    .min(m.max_feed_mm_s);
+            }
+        }
+        self.q[j] = q;
+        self.eta[j] = e;
+        self.v3_unit[j] = v3;
+        self.static_cap[j] = sc;
+        self.cap[j] = sc.min(self.k_of(self.steps[j]) * v3);
+    }
+
+    fn backward_at(&self, j: usize) -> f64 {
+        if j == self.nb() {
+            return 0.0;
+        }
+        let reach = (self.w[j + 1] * self.w[j + 1]
+            + 2.0 * self.planner.machine.accel_mm_s2 * self.blocks[j].length_mm)
+            .sqrt();
+        self.cap[j].min(reach)
+    }
+
+    fn forward_at(&self, j: usize) -> f64 {
+        if j == 0 {
+            // The program start, or the last handed-out junction: fixed.
+            return if self.base == 0 { 0.0 } else { self.v[0] };
+        }
+        let reach = (self.v[j - 1] * self.v[j - 1]
+            + 2.0 * self.planner.machine.accel_mm_s2 * self.blocks[j - 1].length_mm)
+            .sqrt();
+        self.w[j].min(reach)
+    }
+
+    /// Re-runs the backward pass from local `j` down while W changes (always down to
+    /// `force_to`); returns the lowest junction whose W changed.
+    fn backward_from(&mut self, j: usize, force_to: usize) -> Option<usize> {
+        let mut lowest = None;
+        let mut i = j;
+        loop {
+            let new = self.backward_at(i);
+            if new != self.w[i] {
+                self.w[i] = new;
+                lowest = Some(i);
+            } else if i <= force_to {
+                break;
+            }
+            if i == 0 {
+                break;
+            }
+            i -= 1;
+        }
+        lowest
+    }
+
+    /// Re-runs the forward pass from `lo` until past `hi` and V stops changing; returns the
+    /// range of junctions whose V changed.
+    fn forward_from(&mut self, lo: usize, hi: usize) -> Option<(usize, usize)> {
+        let mut changed: Option<(usize, usize)> = None;
+        for i in lo..=self.nb() {
+            let new = self.forward_at(i);
+            if new == self.v[i] {
+                if i > hi {
+                    break;
+                }
+                continue;
+            }
+            self.v[i] = new;
+            changed = Some(changed.map_or((i, i), |(a, _)| (a, i)));
+        }
+        changed
+    }
+
+    /// Re-estimates δ̂ at local junctions `lo ..= hi` and keeps the violator set.
+    fn estimate(&mut self, lo: usize, hi: usize) {
+        let tol = self.planner.machine.tolerance_mm2;
+        for j in lo..=hi.min(self.nb()) {
+            let (d, da) =
+                self.planner
+                    .delta(&self.blocks, &self.junctions, &self.v, j, &mut self.buf);
+            self.delta[j] = d;
+            self.delta_axis[j] = da;
+            let g = self.base + j;
+            if d > tol && !self.is_stop(j) && self.steps[j] < self.k_steps_max {
+                self.violators.insert(g);
+            } else {
+                self.violators.remove(&g);
+            }
+        }
+    }
+
+    /// The first junction whose δ̂ window can see a speed at `lo`.
+    fn reach_back(&self, lo: usize) -> usize {
+        let mut first = lo.saturating_sub(1);
+        let target = self.pos[first] - self.reach_mm;
+        while first > 0 && self.pos[first] > target {
+            first -= 1;
+        }
+        first.saturating_sub(1)
+    }
+
+    /// After W or V changed at `[lo, hi]`: re-estimates every δ̂ that can see it.
+    fn after_change(&mut self, lo: usize, hi: usize) {
+        let first = self.reach_back(lo);
+        if self.frozen > 0 && first < self.frozen {
+            self.overrun = true;
+        }
+        self.estimate(first.max(self.frozen), hi + 1);
+    }
+
+    /// Appends blocks with their starting junctions (`junctions.len() == blocks.len()`, or
+    /// one more when `ended`: the end junction). The junction that starts the first new
+    /// block replaces the window's open end.
+    pub fn extend(&mut self, blocks: Vec<Block>, junctions: Vec<Junction>, ended: bool) {
+        let old = self.nb();
+        if self.junctions.len() > old {
+            self.junctions.pop();
+        }
+        let added = blocks.len();
+        self.blocks.extend(blocks);
+        self.junctions.extend(junctions);
+        if self.junctions.len() == self.blocks.len() {
+            // Open end: a placeholder until the next call.
+            self.junctions
+                .push(Junction::free(self.blocks.last().map_or(0, |b| b.line)));
+        }
+        debug_assert_eq!(self.junctions.len(), self.blocks.len() + 1);
+        self.ended = ended;
+        let n = self.nb();
+        let mut p = *self.pos.last().unwrap_or(&0.0);
+        if self.pos.is_empty() {
+            self.pos.push(0.0);
+        }
+        for b in &self.blocks[old..] {
+            p += b.length_mm;
+            self.pos.push(p);
+        }
+        for vec in [
+            &mut self.q,
+            &mut self.eta,
+            &mut self.static_cap,
+            &mut self.v3_unit,
+            &mut self.cap,
+            &mut self.w,
+            &mut self.v,
+            &mut self.delta,
+        ] {
+            vec.resize(n + 1, 0.0);
+        }
+        self.steps.resize(n + 1, 0);
+        self.delta_axis.resize(n + 1, [0.0; 3]);
+        if added == 0 && old == n && !ended {
+            return;
+        }
+        for j in old..=n {
+            self.set_static(j);
+        }
+        // W from the new end down, as far as it changes; V from there up.
+        let lo_w = self.backward_from(n, old).unwrap_or(old);
+        let lo_v = match self.forward_from(lo_w, n) {
+            Some((lo, _)) => lo.min(old),
+            None => old,
+        };
+        // The old end's flags changed too: everything that could see it is re-estimated.
+        let first = self.reach_back(lo_v);
+        if self.frozen > 0 && first < self.frozen {
+            self.overrun = true;
+        }
+        if self.planner.estimator.is_some() && n > 0 {
+            self.estimate(first.max(self.frozen), n);
+        }
+    }
+
+    /// Local index of the last junction whose speed is exact (see the module notes).
+    fn exact_speeds(&self) -> usize {
+        let n = self.nb();
+        if self.ended {
+            return n;
+        }
+        let end = self.pos[n];
+        self.pos
+            .partition_point(|&p| end - p >= self.settle_mm)
+            .saturating_sub(1)
+    }
+
+    /// Lowers junctions, lowest violator first, while the op is inside the exact prefix.
+    /// Returns the lowest local junction that can still change (None: no junction left
+    /// that may change).
+    pub fn settle(&mut self) -> Option<usize> {
+        let k_step = self.planner.machine.k_step;
+        loop {
+            let cs = self.exact_speeds();
+            let ok_until = if self.ended {
+                f64::INFINITY
+            } else {
+                self.pos[cs] - self.reach_mm.max(self.settle_mm)
+            };
+            let Some(&g) = self.violators.first() else {
+                return (!self.ended).then(|| self.first_uncertain(ok_until));
+            };
+            let j = g - self.base;
+            if self.pos[j] > ok_until {
+                return Some(self.first_uncertain(ok_until).min(j));
+            }
+            // k may jump to the largest grid value whose V3 falls below the speed.
+            let mut s = self.steps[j] + 1;
+            let v3 = self.v3_unit[j];
+            if self.k_of(s) * v3 >= self.v[j] && v3 > 0.0 {
+                let x = (1.0 - self.v[j] / v3) / k_step;
+                s = s.max((x.floor() as u32).saturating_add(1));
+            }
+            self.steps[j] = s.min(self.k_steps_max);
+            self.cap[j] = self.static_cap[j].min(self.k_of(self.steps[j]) * v3);
+            self.ops += 1;
+            let mut lo = j;
+            let mut hi = j;
+            if let Some(l) = self.backward_from(j, j) {
+                lo = l;
+                if let Some((a, b)) = self.forward_from(l, j) {
+                    lo = lo.min(a);
+                    hi = b;
+                }
+            }
+            self.after_change(lo, hi);
+            if self.steps[j] >= self.k_steps_max {
+                self.violators.remove(&g);
+            }
+        }
+    }
+
+    fn first_uncertain(&self, ok_until: f64) -> usize {
+        self.pos.partition_point(|&p| p <= ok_until)
+    }
+
+    /// How many junctions (global, from 0) are final, given the lowest local junction that
+    /// can still change (`settle`'s answer).
+    pub fn final_count(&self, lowest_open: Option<usize>) -> usize {
+        let local = match lowest_open {
+            None => self.nb() + 1,
+            Some(l) => {
+                let target = self.pos[l.min(self.nb())] - self.lag_mm();
+                self.pos.partition_point(|&p| p <= target)
+            }
+        };
+        self.base + local.max(self.frozen)
+    }
+
+    /// Marks the first `count` junctions (global) handed out, and drops what no later op
+    /// can need.
+    pub fn freeze(&mut self, count: usize) {
+        self.frozen = self.frozen.max(count - self.base);
+        let drop = self.frozen.saturating_sub(1);
+        if drop > 4096 && drop * 2 > self.nb() {
+            self.drain(drop);
+        }
+    }
+
+    fn drain(&mut self, k: usize) {
+        self.blocks.drain(..k);
+        self.junctions.drain(..k);
+        let shift = self.pos[k];
+        self.pos.drain(..k);
+        for p in &mut self.pos {
+            *p -= shift;
+        }
+        for vec in [
+            &mut self.q,
+            &mut self.eta,
+            &mut self.static_cap,
+            &mut self.v3_unit,
+            &mut self.cap,
+            &mut self.w,
+            &mut self.v,
+            &mut self.delta,
+        ] {
+            vec.drain(..k);
+        }
+        self.steps.drain(..k);
+        self.delta_axis.drain(..k);
+        self.base += k;
+        self.frozen -= k;
+    }
+
+    /// Global junction g's speed (it must still be in the window).
+    pub fn speed(&self, g: usize) -> f64 {
+        self.v[g - self.base]
+    }
+
+    /// Global junction g's δ̂ (it must still be in the window).
+    pub fn delta_at(&self, g: usize) -> f64 {
+        self.delta[g - self.base]
+    }
+
+    pub fn into_parts(self) -> Parts {
+        let k = self.steps.iter().map(|&s| self.k_of(s)).collect();
+        Parts {
+            blocks: self.blocks,
+            junctions: self.junctions,
+            q: self.q,
+            eta: self.eta,
+            k,
+            v3_unit: self.v3_unit,
+            cap: self.cap,
+            w: self.w,
+            v: self.v,
+            delta: self.delta,
+            delta_axis: self.delta_axis,
+            ops: self.ops,
+        }
+    }
+}
