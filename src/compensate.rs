@@ -9,7 +9,7 @@ use std::f64::consts::PI;
 
 /// Outputs below this (mm) count as settled when the filter runs on into the padding;
 /// four orders below the 1e-9 mm at which lead-in and tail are cut.
-const SETTLED_MM: f64 = 1e-13;
+pub const SETTLED_MM: f64 = 1e-13;
 
 /// A digital filter as second-order sections [b0 b1 b2 a0 a1 a2] (a0 = 1), scipy's layout.
 #[derive(Debug, Clone, PartialEq)]
@@ -92,7 +92,7 @@ impl Butterworth {
 
     /// Samples over which the impulse response rings at most one cutoff period: the run of
     /// settled outputs that proves the filter has decayed.
-    fn settle_run(&self) -> usize {
+    pub fn settle_run(&self) -> usize {
         (2.0 * self.sample_rate_hz / self.cutoff_hz).ceil() as usize + 1
     }
 
@@ -107,21 +107,51 @@ impl Butterworth {
         (lead, backward)
     }
 
+    /// One sample through the cascade (transposed direct form II per section).
+    #[inline]
+    pub fn step(&self, x: f64, state: &mut [[f64; 2]]) -> f64 {
+        let mut v = x;
+        for (s, c) in state.iter_mut().zip(&self.sections) {
+            let y = c[0] * v + s[0];
+            s[0] = c[1] * v - c[4] * y + s[1];
+            s[1] = c[2] * v - c[5] * y;
+            v = y;
+        }
+        v
+    }
+
+    /// Samples after which restarting the backward pass from zero state changes no kept
+    /// output by more than `tol_mm`, for an input bounded by `d_max_mm`: with h the impulse
+    /// response, |y_fwd| ≤ Σ|h|·d_max, and the dropped part of the backward sum at a kept
+    /// sample is at most |y_fwd|max · Σ_{m ≥ M} |h[m]|. The sums are taken numerically on
+    /// h until it has decayed below 1e-300 relative (the poles are inside the unit circle).
+    pub fn overlap(&self, d_max_mm: f64, tol_mm: f64) -> usize {
+        let mut state = vec![[0.0f64; 2]; self.sections.len()];
+        let mut h = Vec::new();
+        let mut x = 1.0;
+        let mut quiet = 0;
+        while quiet < self.settle_run() && h.len() < 50_000_000 {
+            let y = self.step(x, &mut state);
+            x = 0.0;
+            quiet = if y.abs() < 1e-300 { quiet + 1 } else { 0 };
+            h.push(y.abs());
+        }
+        let gain: f64 = h.iter().sum();
+        let mut tail = 0.0;
+        let mut m = h.len();
+        while m > 0 && gain * d_max_mm * (tail + h[m - 1]) < tol_mm {
+            tail += h[m - 1];
+            m -= 1;
+        }
+        m
+    }
+
     /// Runs the cascade over `input`, then over zeros until `settle_run` outputs in a row
     /// are below [`SETTLED_MM`].
     fn run_padded(&self, input: impl Iterator<Item = f64>) -> Vec<f64> {
         let mut state = vec![[0.0f64; 2]; self.sections.len()];
         let mut out = Vec::new();
-        let step = |x: f64, state: &mut [[f64; 2]]| {
-            let mut v = x;
-            for (s, c) in state.iter_mut().zip(&self.sections) {
-                let y = c[0] * v + s[0];
-                s[0] = c[1] * v - c[4] * y + s[1];
-                s[1] = c[2] * v - c[5] * y;
-                v = y;
-            }
-            v
-        };
+        let step = |x: f64, state: &mut [[f64; 2]]| self.step(x, state);
         for x in input {
             out.push(step(x, &mut state));
         }

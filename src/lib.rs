@@ -10,5 +10,6 @@ pub mod plan;
 pub mod profile;
 pub mod shape;
 pub mod sim;
+pub mod stream;
 pub mod trajectory;
 pub mod write;

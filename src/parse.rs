@@ -123,6 +123,113 @@ pub struct Program {
 /// columns are 1-based byte offsets of a word's first character in its line.
 /// Runs in time linear in the input and never panics.
 pub fn parse(src: &[u8], file: &str, opts: &ParseOptions) -> Result<Program, ParseError> {
+    check_options(file, opts)?;
+    // A UTF-8 byte-order mark (Windows editors) is not part of line 1's columns.
+    let src = src.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(src);
+    let mut it = Interp::new(file, opts);
+    let mut pos = 0;
+    let mut line_no = 0;
+    while pos < src.len() {
+        let (end, next) = lex::next_line(src, pos);
+        line_no += 1;
+        if it.line(&src[pos..end], line_no)? == Flow::End {
+            break;
+        }
+        pos = next;
+    }
+    Ok(Program {
+        commands: it.commands,
+        warnings: it.warnings,
+        lines: line_no,
+    })
+}
+
+/// Why a streamed program could not be read.
+#[derive(Debug, thiserror::Error)]
+pub enum ReadError {
+    #[error("{0}")]
+    Parse(#[from] ParseError),
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        file: String,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+/// [`parse`] over a reader, a chunk of lines at a time: the same lines, numbers, commands,
+/// warnings and errors, without holding the program.
+pub struct Reader<'a, R> {
+    interp: Interp<'a>,
+    src: R,
+    buf: Vec<u8>,
+    line_no: usize,
+    started: bool,
+    done: bool,
+}
+
+impl<'a, R: std::io::BufRead> Reader<'a, R> {
+    pub fn new(src: R, file: &'a str, opts: &'a ParseOptions) -> Result<Self, ParseError> {
+        check_options(file, opts)?;
+        Ok(Reader {
+            interp: Interp::new(file, opts),
+            src,
+            buf: Vec::with_capacity(256),
+            line_no: 0,
+            started: false,
+            done: false,
+        })
+    }
+
+    /// Reads lines until at least `min` commands are in `out` (appended) or the program
+    /// ends; returns false once it has ended.
+    pub fn read_into(&mut self, out: &mut Vec<Command>, min: usize) -> Result<bool, ReadError> {
+        while !self.done && out.len() < min {
+            self.buf.clear();
+            let n = self
+                .src
+                .read_until(b'\n', &mut self.buf)
+                .map_err(|source| ReadError::Io {
+                    file: self.interp.file.to_string(),
+                    source,
+                })?;
+            if n == 0 {
+                self.done = true;
+                break;
+            }
+            let mut chunk: &[u8] = &self.buf;
+            if !self.started {
+                self.started = true;
+                chunk = chunk.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(chunk);
+            }
+            let mut pos = 0;
+            while pos < chunk.len() {
+                let (end, next) = lex::next_line(chunk, pos);
+                self.line_no += 1;
+                if self.interp.line(&chunk[pos..end], self.line_no)? == Flow::End {
+                    self.done = true;
+                    break;
+                }
+                pos = next;
+            }
+            out.append(&mut self.interp.commands);
+        }
+        out.append(&mut self.interp.commands);
+        Ok(!self.done)
+    }
+
+    /// The warnings so far (taken).
+    pub fn take_warnings(&mut self) -> Vec<Warning> {
+        std::mem::take(&mut self.interp.warnings)
+    }
+
+    /// Source lines seen so far.
+    pub fn lines(&self) -> usize {
+        self.line_no
+    }
+}
+
+fn check_options(file: &str, opts: &ParseOptions) -> Result<(), ParseError> {
     let bad_option = |message: String| ParseError {
         file: file.to_string(),
         line: 0,
@@ -143,24 +250,7 @@ pub fn parse(src: &[u8], file: &str, opts: &ParseOptions) -> Result<Program, Par
             opts.start_mm
         )));
     }
-    // A UTF-8 byte-order mark (Windows editors) is not part of line 1's columns.
-    let src = src.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(src);
-    let mut it = Interp::new(file, opts);
-    let mut pos = 0;
-    let mut line_no = 0;
-    while pos < src.len() {
-        let (end, next) = lex::next_line(src, pos);
-        line_no += 1;
-        if it.line(&src[pos..end], line_no)? == Flow::End {
-            break;
-        }
-        pos = next;
-    }
-    Ok(Program {
-        commands: it.commands,
-        warnings: it.warnings,
-        lines: line_no,
-    })
+    Ok(())
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

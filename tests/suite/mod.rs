@@ -1,4 +1,5 @@
 pub mod cli;
 pub mod common;
 pub mod invariants;
+pub mod stream;
 pub mod vibration;

@@ -1,0 +1,306 @@
+//! The streaming pipeline: the same numbers as [`crate::pipeline::run`] followed by
+//! [`crate::trajectory::render`], in memory that does not grow with the program.
+//!
+//! - G-code is read a chunk of lines at a time ([`crate::parse::Reader`]) and cut into
+//!   blocks ([`crate::plan::PathBuilder`]).
+//! - Junction speeds come from a window of blocks ([`crate::plan::regulate`]): the window's
+//!   end is treated as a stop, which leaves the speeds exact from S = 1.01·Vmax²/2A + 1 µm
+//!   before it; a junction is handed out once it lies a few S + Vf·t_last behind the
+//!   lowest junction the regulation may still lower.
+//! - Each run is rendered on a sliding window of its blocks with compensation in chunks
+//!   ([`render`]); rows go to a [`RowSink`] in batches as they become final.
+//!
+//! The in-memory pipeline stays the oracle: tests/suite/stream.rs checks that both give the
+//! same rows (1e-9 mm, same count) on random paths.
+
+pub mod render;
+
+use crate::machine::Machine;
+use crate::parse::{Command, ParseOptions, ReadError, Reader};
+use crate::pipeline::compensation_filter;
+use crate::plan::regulate::Regulator;
+use crate::plan::{Block, Junction, PathBuilder, PlanWarning, Planner};
+use crate::profile::Phases;
+use crate::shape::AxisShaping;
+use render::RunRender;
+use std::io::{self, BufRead};
+
+/// Where rows go: batches in order, `first_index` the global sample index of `rows[0]`.
+pub trait RowSink {
+    fn rows(&mut self, first_index: i64, rows: &[[f64; 3]]) -> io::Result<()>;
+}
+
+/// Collects rows in memory (tests).
+#[derive(Debug, Default)]
+pub struct Collect {
+    pub first_index: Option<i64>,
+    pub rows: Vec<[f64; 3]>,
+}
+
+impl RowSink for Collect {
+    fn rows(&mut self, first_index: i64, rows: &[[f64; 3]]) -> io::Result<()> {
+        self.first_index.get_or_insert(first_index);
+        self.rows.extend_from_slice(rows);
+        Ok(())
+    }
+}
+
+/// Why a program could not be streamed.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error("{0}")]
+    Read(#[from] ReadError),
+    #[error(
+        "{file}: the program has no motion (no move that changes the position); nothing to plan"
+    )]
+    NoMotion { file: String },
+    #[error("{file}: the regulation reached back past the look-ahead window near line {line}; the streamed plan would differ from the whole-program plan")]
+    WindowOverrun { file: String, line: usize },
+    #[error("cannot write the samples: {0}")]
+    Write(#[from] io::Error),
+}
+
+/// What a streamed run produced.
+#[derive(Debug, Clone, Default)]
+pub struct Summary {
+    pub blocks: usize,
+    pub samples: u64,
+    pub first_index: i64,
+    pub moves_z: bool,
+    pub regulation_ops: usize,
+    /// Largest number of blocks held by the look-ahead window.
+    pub max_window_blocks: usize,
+    pub warnings: Vec<PlanWarning>,
+}
+
+/// Rows are handed to the sink in batches of about this many.
+pub const BATCH_ROWS: usize = 1 << 16;
+
+/// Lays runs end to end on the global grid, as `trajectory::render` does.
+struct Assembler<'s, S: RowSink> {
+    sink: &'s mut S,
+    out: Vec<[f64; 3]>,
+    /// Global index of `out[0]`.
+    out_first: i64,
+    started: bool,
+    lead_hold: i64,
+    /// Rows of the current run still to skip (the shared rest row between runs).
+    skip: usize,
+    samples: u64,
+    period_s: f64,
+    last_row: [f64; 3],
+}
+
+fn hold_samples(seconds: f64, period_s: f64) -> i64 {
+    if seconds <= 0.0 {
+        0
+    } else {
+        (seconds / period_s - 1e-9).ceil().max(1.0) as i64
+    }
+}
+
+impl<S: RowSink> Assembler<'_, S> {
+    fn flush(&mut self, force: bool) -> io::Result<()> {
+        if self.out.len() >= BATCH_ROWS || (force && !self.out.is_empty()) {
+            self.sink.rows(self.out_first, &self.out)?;
+            self.out_first += self.out.len() as i64;
+            self.samples += self.out.len() as u64;
+            self.out.clear();
+        }
+        Ok(())
+    }
+
+    /// Takes the rows a run has ready.
+    fn take(&mut self, run: &mut RunRender, buf: &mut Vec<[f64; 3]>) -> io::Result<()> {
+        buf.clear();
+        run.drain(buf);
+        if buf.is_empty() {
+            return Ok(());
+        }
+        if !self.started {
+            self.started = true;
+            let first = run.first.expect("first rows set it");
+            self.out_first = first - self.lead_hold;
+            self.out
+                .extend(std::iter::repeat_n(run.start_mm, self.lead_hold as usize));
+        }
+        let skip = self.skip.min(buf.len());
+        self.skip -= skip;
+        self.out.extend_from_slice(&buf[skip..]);
+        self.last_row = *buf.last().unwrap();
+        self.flush(false)
+    }
+
+    /// Starts a later run: `dwell_s` held at its start.
+    fn next_run(&mut self, start_mm: [f64; 3], dwell_s: f64) {
+        let h = hold_samples(dwell_s, self.period_s);
+        if h == 0 {
+            self.skip = 1;
+        } else {
+            self.out
+                .extend(std::iter::repeat_n(start_mm, h as usize - 1));
+        }
+    }
+}
+
+/// Streams one program from `src` to `sink`.
+pub fn run<R: BufRead, S: RowSink>(
+    src: R,
+    file: &str,
+    machine: &Machine,
+    opts: &ParseOptions,
+    sink: &mut S,
+) -> Result<Summary, Error> {
+    let mut reader = Reader::new(src, file, opts).map_err(ReadError::from)?;
+    let shaping = AxisShaping::for_machine(machine);
+    let planner = Planner::new(machine, &shaping);
+    let filter = compensation_filter(machine, &shaping);
+    let period = machine.sample_period_s;
+    // |d| ≤ Vf·max(τ, settle) (each impulse is at most that far from the mean delay).
+    let vfast = machine.max_feed_mm_s.max(machine.rapid_speed());
+    let overlap = filter.as_ref().map_or(0, |f| {
+        f.overlap(vfast * shaping.settle_s().max(shaping.tau_s), 1e-12)
+    });
+    let mut builder = PathBuilder::new(opts.start_mm, machine, shaping.safety_pause_s());
+    let mut reg = Regulator::new(&planner);
+    let mut asm = Assembler {
+        sink,
+        out: Vec::with_capacity(BATCH_ROWS + CHUNK_SLACK),
+        out_first: 0,
+        started: false,
+        lead_hold: 0,
+        skip: 0,
+        samples: 0,
+        period_s: period,
+        last_row: [0.0; 3],
+    };
+    let mut summary = Summary::default();
+    let mut commands: Vec<Command> = Vec::new();
+    let mut run: Option<RunRender> = None;
+    let mut emitted = 0usize; // blocks handed to the renderer
+    let mut buf = Vec::new();
+    let mut warnings: Vec<PlanWarning> = Vec::new();
+    let tol = machine.tolerance_mm2;
+    let mut done = false;
+    while !done {
+        commands.clear();
+        let more = reader.read_into(&mut commands, 2048)?;
+        for c in &commands {
+            if !builder.push(c) {
+                break;
+            }
+        }
+        done = !more || builder.ended();
+        let (blocks, mut junctions) = if done {
+            builder.close();
+            let (b, mut j) = builder.take();
+            j.push(builder.take_last_junction());
+            (b, j)
+        } else {
+            builder.take()
+        };
+        if done && builder.is_empty() {
+            return Err(Error::NoMotion {
+                file: file.to_string(),
+            });
+        }
+        if blocks.is_empty() && !done {
+            continue;
+        }
+        if reg.base + reg.blocks.len() == 0 && !junctions.is_empty() {
+            asm.lead_hold = hold_samples(junctions[0].dwell_s, period);
+        }
+        let _ = &mut junctions;
+        reg.extend(blocks, junctions, done);
+        let open = reg.settle();
+        if reg.overrun {
+            return Err(Error::WindowOverrun {
+                file: file.to_string(),
+                line: reg.blocks.first().map_or(0, |b| b.line),
+            });
+        }
+        summary.max_window_blocks = summary.max_window_blocks.max(reg.blocks.len());
+        let count = reg.final_count(open);
+        // Blocks whose both junctions are final.
+        while emitted + 1 < count {
+            let local = emitted - reg.base;
+            let block: Block = reg.blocks[local].clone();
+            let start: &Junction = &reg.junctions[local];
+            let (v_in, v_out) = (reg.v[local], reg.v[local + 1]);
+            if reg.delta[local] > tol {
+                warnings.push(exceeds(start.line, reg.delta[local], tol));
+            }
+            let phases = Phases::new(
+                block.length_mm,
+                v_in,
+                v_out,
+                block.feed_mm_s,
+                machine.accel_mm_s2,
+            );
+            let new_run = emitted == 0 || start.run_break;
+            if new_run {
+                if let Some(mut r) = run.take() {
+                    r.end();
+                    asm.take(&mut r, &mut buf)?;
+                    debug_assert!(r.done);
+                    asm.next_run(block.start_mm, start.dwell_s);
+                }
+                run = Some(RunRender::new(&shaping, filter.as_ref(), period, overlap));
+            }
+            let r = run.as_mut().unwrap();
+            r.push(block, phases, if new_run { 0.0 } else { start.pause_s });
+            emitted += 1;
+            if emitted % 256 == 0 {
+                asm.take(r, &mut buf)?;
+            }
+        }
+        if let Some(r) = run.as_mut() {
+            asm.take(r, &mut buf)?;
+        }
+        if done {
+            let local = emitted - reg.base;
+            let end = &reg.junctions[local];
+            if reg.delta[local] > tol {
+                warnings.push(exceeds(end.line, reg.delta[local], tol));
+            }
+            let hold = hold_samples(end.dwell_s, period);
+            let mut r = run.take().expect("a program with motion has a run");
+            r.end();
+            asm.take(&mut r, &mut buf)?;
+            let last = asm.last_row;
+            asm.out.extend(std::iter::repeat_n(last, hold as usize));
+        } else {
+            reg.freeze(count);
+        }
+    }
+    asm.flush(true)?;
+    summary.blocks = builder.len();
+    summary.samples = asm.samples;
+    summary.first_index = asm.out_first - asm.samples as i64;
+    summary.moves_z = builder.moves_z();
+    summary.regulation_ops = reg.ops;
+    let mut all: Vec<PlanWarning> = reader
+        .take_warnings()
+        .into_iter()
+        .map(|w| PlanWarning {
+            line: w.line,
+            message: w.message,
+        })
+        .collect();
+    all.extend(builder.take_warnings());
+    all.extend(warnings);
+    all.sort_by_key(|w| w.line);
+    summary.warnings = all;
+    Ok(summary)
+}
+
+const CHUNK_SLACK: usize = render::CHUNK * 2;
+
+fn exceeds(line: usize, delta: f64, tol: f64) -> PlanWarning {
+    PlanWarning {
+        line,
+        message: format!(
+            "corner deviation index {delta:.3} mm² exceeds the tolerance {tol} mm² even at rest"
+        ),
+    }
+}

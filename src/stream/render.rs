@@ -1,0 +1,393 @@
+//! Profile, shaping, delay alignment and compensation of one run, on a sliding window of
+//! its blocks, giving the rows of [`crate::trajectory::render`] in order as they become
+//! final.
+//!
+//! Shaping is per sample (DESIGN.md: exact from the analytic profile), so it only needs the
+//! blocks that cover the last `settle_s` of time. The zero-phase compensation filter runs
+//! forward causally with carried state; the backward pass of a chunk of samples `[a, b)`
+//! starts from zero state at `b + M` (M = [`Butterworth::overlap`]), which moves the kept
+//! samples by less than the tolerance the overlap was derived for. The last chunk of a run
+//! runs backward from the same end as the in-memory filter, so tails and the run's length
+//! are computed on the same numbers; the first chunk's lead-in lies at least a chunk plus
+//! M samples from its restart point.
+
+use crate::compensate::{Butterworth, CUT_MM, SETTLED_MM};
+use crate::plan::Block;
+use crate::profile::Phases;
+use crate::shape::AxisShaping;
+use std::collections::VecDeque;
+
+/// Samples of compensation kept per chunk before the backward pass runs on them.
+pub const CHUNK: usize = 16_384;
+
+struct Piece {
+    block: Block,
+    phases: Phases,
+    start_s: f64,
+    end_s: f64,
+}
+
+/// Per shaped axis: the distortion, its forward-filtered values and the filter state.
+struct AxisComp {
+    /// Forward outputs for input indices `from ..`.
+    fwd: VecDeque<f64>,
+    state: Vec<[f64; 2]>,
+    cursor: usize,
+    /// Total forward outputs (input and padding) once the run has ended.
+    total: Option<usize>,
+}
+
+/// One run being rendered.
+pub struct RunRender<'s> {
+    shaping: &'s AxisShaping,
+    filter: Option<&'s Butterworth>,
+    period_s: f64,
+    overlap: usize,
+    pieces: VecDeque<Piece>,
+    /// Run-local index of `pieces[0]`.
+    front: usize,
+    count: usize,
+    t: f64,
+    pub start_mm: [f64; 3],
+    pub end_mm: [f64; 3],
+    ended: bool,
+    end_s: f64,
+    n_end: usize,
+    cursors: [Vec<usize>; 3],
+    /// Next shaped sample to compute.
+    n_next: usize,
+    /// Shaped rows for local indices `from ..`.
+    shaped: VecDeque<[f64; 3]>,
+    /// First local index not yet written.
+    from: usize,
+    comp: [Option<AxisComp>; 3],
+    /// Local index of the first written row (lead-in), once known.
+    pub first: Option<i64>,
+    pub done: bool,
+}
+
+impl<'s> RunRender<'s> {
+    pub fn new(
+        shaping: &'s AxisShaping,
+        filter: Option<&'s Butterworth>,
+        period_s: f64,
+        overlap: usize,
+    ) -> Self {
+        let filter = filter.filter(|_| shaping.is_shaped());
+        RunRender {
+            shaping,
+            filter,
+            period_s,
+            overlap,
+            pieces: VecDeque::new(),
+            front: 0,
+            count: 0,
+            t: 0.0,
+            start_mm: [0.0; 3],
+            end_mm: [0.0; 3],
+            ended: false,
+            end_s: f64::INFINITY,
+            n_end: usize::MAX,
+            cursors: std::array::from_fn(|a| vec![0; shaping.shapers[a].len()]),
+            n_next: 0,
+            shaped: VecDeque::new(),
+            from: 0,
+            comp: std::array::from_fn(|a| {
+                (filter.is_some() && shaping.shaped[a]).then(|| AxisComp {
+                    fwd: VecDeque::new(),
+                    state: vec![[0.0; 2]; filter.map_or(0, |f| f.sections.len())],
+                    cursor: 0,
+                    total: None,
+                })
+            }),
+            first: None,
+            done: false,
+        }
+    }
+
+    /// Adds the run's next block with its profile; `pause_s` is held before it (0 for the
+    /// run's first block).
+    pub fn push(&mut self, block: Block, phases: Phases, pause_s: f64) {
+        if self.count == 0 {
+            self.start_mm = block.start_mm;
+        } else {
+            self.t += pause_s;
+        }
+        let start_s = self.t;
+        self.t += phases.duration();
+        self.end_mm = block.end_mm;
+        self.pieces.push_back(Piece {
+            block,
+            phases,
+            start_s,
+            end_s: self.t,
+        });
+        self.count += 1;
+    }
+
+    /// No more blocks: the run ends at its last block's end.
+    pub fn end(&mut self) {
+        self.ended = true;
+        self.end_s = self.t;
+        // One sample past the ceiling, as sample_run does.
+        self.n_end = ((self.end_s + self.shaping.settle_s()) / self.period_s).ceil() as usize + 1;
+    }
+
+    /// Run::coordinate on the window of blocks.
+    fn coordinate(&self, axis: usize, t: f64, cursor: &mut usize) -> f64 {
+        if t <= 0.0 {
+            return self.start_mm[axis];
+        }
+        if t >= self.end_s {
+            return self.end_mm[axis];
+        }
+        let last = self.front + self.pieces.len() - 1;
+        let mut b = (*cursor).clamp(self.front, last);
+        while b < last && t >= self.pieces[b + 1 - self.front].start_s {
+            b += 1;
+        }
+        while b > self.front && t < self.pieces[b - self.front].start_s {
+            b -= 1;
+        }
+        *cursor = b;
+        let p = &self.pieces[b - self.front];
+        let block = &p.block;
+        let tau = t - p.start_s;
+        if tau >= p.phases.duration() {
+            return block.end_mm[axis];
+        }
+        let s = p.phases.distance_at(tau);
+        if s >= block.length_mm {
+            return block.end_mm[axis];
+        }
+        block.start_mm[axis] + (block.end_mm[axis] - block.start_mm[axis]) * (s / block.length_mm)
+    }
+
+    /// Computes every shaped sample (and forward-filtered distortion) the known blocks
+    /// allow.
+    fn advance(&mut self) {
+        if self.count == 0 {
+            return;
+        }
+        let known_end = self.pieces.back().map_or(0.0, |p| p.end_s);
+        let shaping = self.shaping;
+        loop {
+            let n = self.n_next;
+            if self.ended {
+                if n > self.n_end {
+                    break;
+                }
+            } else if n as f64 * self.period_s >= known_end {
+                break;
+            }
+            let t = n as f64 * self.period_s;
+            let mut row = [0.0; 3];
+            for (a, slot) in row.iter_mut().enumerate() {
+                let sh = &shaping.shapers[a];
+                let shift = shaping.delays_s[a];
+                let origin = self.start_mm[a];
+                let mut acc = 0.0;
+                for i in 0..sh.len() {
+                    let mut cur = self.cursors[a][i];
+                    acc += sh.amplitudes[i]
+                        * (self.coordinate(a, t - sh.times_s[i] - shift, &mut cur) - origin);
+                    self.cursors[a][i] = cur;
+                }
+                *slot = origin + acc;
+            }
+            if n == 0 {
+                row = self.start_mm;
+            }
+            if self.ended && n == self.n_end {
+                row = self.end_mm;
+            }
+            if let Some(f) = self.filter {
+                for a in 0..3 {
+                    let Some(mut c) = self.comp[a].take() else {
+                        continue;
+                    };
+                    let mut cur = c.cursor;
+                    let d = self.coordinate(a, t - shaping.tau_s, &mut cur) - row[a];
+                    c.cursor = cur;
+                    let y = f.step(d, &mut c.state);
+                    c.fwd.push_back(y);
+                    self.comp[a] = Some(c);
+                }
+            }
+            self.shaped.push_back(row);
+            self.n_next += 1;
+        }
+        // The run's end: the forward pass runs on into zero padding until settled.
+        if self.ended && self.n_next > self.n_end {
+            if let Some(f) = self.filter {
+                let need = f.settle_run();
+                for c in self.comp.iter_mut().flatten() {
+                    if c.total.is_some() {
+                        continue;
+                    }
+                    let len = self.n_end + 1;
+                    let limit = len + 10_000 * need;
+                    let mut total = len;
+                    let mut quiet = 0;
+                    while quiet < need && total < limit {
+                        let y = f.step(0.0, &mut c.state);
+                        quiet = if y.abs() < SETTLED_MM { quiet + 1 } else { 0 };
+                        c.fwd.push_back(y);
+                        total += 1;
+                    }
+                    c.total = Some(total);
+                }
+            }
+        }
+        // Blocks no later sample can reach.
+        let t_min =
+            self.n_next as f64 * self.period_s - self.shaping.settle_s() - self.shaping.tau_s - 1.0;
+        while self.pieces.len() > 1 && self.pieces[0].end_s < t_min {
+            self.pieces.pop_front();
+            self.front += 1;
+        }
+    }
+
+    /// Backward pass over forward outputs `from .. stop` (indices in input terms) from
+    /// zero state; returns the outputs for `from .. keep_to` and, when `lead_in`, the
+    /// outputs run on into zero padding before `from` (nearest first).
+    fn backward(
+        f: &Butterworth,
+        c: &AxisComp,
+        base: usize,
+        from: usize,
+        keep_to: usize,
+        stop: usize,
+        lead_in: bool,
+    ) -> (Vec<f64>, Vec<f64>) {
+        let mut state = vec![[0.0f64; 2]; f.sections.len()];
+        let mut kept = vec![0.0; keep_to - from];
+        for i in (from..stop).rev() {
+            let y = f.step(c.fwd[i - base], &mut state);
+            if i < keep_to {
+                kept[i - from] = y;
+            }
+        }
+        let mut lead = Vec::new();
+        if lead_in {
+            let need = f.settle_run();
+            let limit = stop + 10_000 * need;
+            let mut count = stop;
+            let mut quiet = 0;
+            while quiet < need && count < limit {
+                let y = f.step(0.0, &mut state);
+                quiet = if y.abs() < SETTLED_MM { quiet + 1 } else { 0 };
+                lead.push(y);
+                count += 1;
+            }
+        }
+        (kept, lead)
+    }
+
+    /// Rows that are final now, appended to `out`: the first call that returns rows sets
+    /// [`RunRender::first`]. After [`RunRender::end`] this returns the rest of the run.
+    pub fn drain(&mut self, out: &mut Vec<[f64; 3]>) {
+        self.advance();
+        let Some(f) = self.filter else {
+            // Uncompensated: the shaped rows are the command.
+            self.first.get_or_insert(0);
+            out.extend(self.shaped.drain(..));
+            self.from = self.n_next;
+            self.done = self.ended && self.n_next > self.n_end;
+            return;
+        };
+        let finished = self.ended && self.comp.iter().flatten().all(|c| c.total.is_some());
+        loop {
+            let available = self.n_next;
+            let (keep_to, last_chunk) = if finished {
+                (usize::MAX, true)
+            } else if available >= self.from + CHUNK + self.overlap {
+                (self.from + CHUNK, false)
+            } else {
+                return;
+            };
+            let lead_in = self.first.is_none();
+            let mut ys: [Option<(Vec<f64>, Vec<f64>)>; 3] = [None, None, None];
+            let mut lo = 0i64;
+            let mut hi = if last_chunk { self.n_end as i64 } else { 0 };
+            for a in 0..3 {
+                let Some(c) = &self.comp[a] else { continue };
+                let (stop, keep) = if last_chunk {
+                    let total = c.total.unwrap();
+                    (total, total)
+                } else {
+                    (keep_to + self.overlap, keep_to)
+                };
+                let (kept, lead) = Self::backward(f, c, self.from, self.from, keep, stop, lead_in);
+                if lead_in {
+                    // y in the in-memory order: padding (farthest first), then the input.
+                    if let Some(p) = lead.iter().rposition(|v| v.abs() >= CUT_MM) {
+                        lo = lo.min(-(p as i64) - 1);
+                    }
+                }
+                if last_chunk {
+                    if let Some(p) = kept.iter().rposition(|v| v.abs() >= CUT_MM) {
+                        hi = hi.max((self.from + p) as i64);
+                    }
+                }
+                ys[a] = Some((kept, lead));
+            }
+            let first_row = out.len();
+            if lead_in {
+                let first = lo - 1;
+                self.first = Some(first);
+                for n in first..0 {
+                    let mut row = self.start_mm;
+                    for (a, y) in ys.iter().enumerate() {
+                        if let Some((_, lead)) = y {
+                            let k = (-n - 1) as usize;
+                            if k < lead.len() {
+                                row[a] += lead[k];
+                            }
+                        }
+                    }
+                    out.push(row);
+                }
+            }
+            let end = if last_chunk {
+                (hi + 1) as usize
+            } else {
+                keep_to
+            };
+            for n in self.from..=end.max(self.from) {
+                if !last_chunk && n == end {
+                    break;
+                }
+                let mut row = if n < self.from + self.shaped.len() {
+                    self.shaped[n - self.from]
+                } else {
+                    self.end_mm
+                };
+                for (a, y) in ys.iter().enumerate() {
+                    if let Some((kept, _)) = y {
+                        if n - self.from < kept.len() {
+                            row[a] += kept[n - self.from];
+                        }
+                    }
+                }
+                out.push(row);
+            }
+            if lead_in {
+                out[first_row] = self.start_mm;
+            }
+            if last_chunk {
+                *out.last_mut().unwrap() = self.end_mm;
+                self.done = true;
+                self.shaped.clear();
+                return;
+            }
+            // Drop what the next chunks no longer need.
+            let k = keep_to - self.from;
+            self.shaped.drain(..k);
+            for c in self.comp.iter_mut().flatten() {
+                c.fwd.drain(..k);
+            }
+            self.from = keep_to;
+        }
+    }
+}
