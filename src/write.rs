@@ -100,6 +100,224 @@ pub fn write_csv<W: Write>(
     out.flush()
 }
 
+/// The sample file formats.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// `t,x,y[,z]` with a header line (the default).
+    Csv,
+    /// `x y [z]`, space separated, no header, no time: one line a servo period, as
+    /// LinuxCNC's halstreamer reads it (`loadrt streamer depth=… cfg=ff[f]`).
+    Halstreamer,
+    /// NumPy `.npy`, little-endian float64, shape (samples, 3 or 4): `t, x, y[, z]`.
+    Npy,
+}
+
+/// How rows are written: the format, the columns and the number format.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Layout {
+    pub format: Format,
+    pub with_z: bool,
+    /// Decimals of positions (text formats).
+    pub precision: usize,
+    /// Decimals of times (CSV).
+    pub time_decimals: usize,
+    pub period_s: f64,
+}
+
+impl Layout {
+    pub fn new(format: Format, with_z: bool, precision: usize, period_s: f64) -> Self {
+        let precision = precision.min(9);
+        Layout {
+            format,
+            with_z,
+            precision,
+            time_decimals: time_decimals(period_s, precision),
+            period_s,
+        }
+    }
+
+    fn cols(&self) -> usize {
+        if self.with_z {
+            3
+        } else {
+            2
+        }
+    }
+
+    /// What comes before the rows: the CSV header, or an `.npy` header for `rows` samples
+    /// (always [`NPY_HEADER_LEN`] bytes, so it can be rewritten once the count is known).
+    pub fn header(&self, rows: u64) -> Vec<u8> {
+        match self.format {
+            Format::Csv => {
+                if self.with_z {
+                    b"t,x,y,z\n".to_vec()
+                } else {
+                    b"t,x,y\n".to_vec()
+                }
+            }
+            Format::Halstreamer => Vec::new(),
+            Format::Npy => npy_header(rows, self.cols() + 1),
+        }
+    }
+
+    /// Appends the encoding of `rows`, the first being global sample `first_index`.
+    pub fn encode(&self, buf: &mut Vec<u8>, first_index: i64, rows: &[[f64; 3]]) {
+        let cols = self.cols();
+        match self.format {
+            Format::Csv => {
+                for (i, row) in rows.iter().enumerate() {
+                    let t = (first_index + i as i64) as f64 * self.period_s;
+                    push_fixed(buf, t, self.time_decimals);
+                    for v in &row[..cols] {
+                        buf.push(b',');
+                        push_fixed(buf, *v, self.precision);
+                    }
+                    buf.push(b'\n');
+                }
+            }
+            Format::Halstreamer => {
+                for row in rows {
+                    for (k, v) in row[..cols].iter().enumerate() {
+                        if k > 0 {
+                            buf.push(b' ');
+                        }
+                        push_fixed(buf, *v, self.precision);
+                    }
+                    buf.push(b'\n');
+                }
+            }
+            Format::Npy => {
+                buf.reserve(rows.len() * 8 * (cols + 1));
+                for (i, row) in rows.iter().enumerate() {
+                    let t = (first_index + i as i64) as f64 * self.period_s;
+                    buf.extend_from_slice(&t.to_le_bytes());
+                    for v in &row[..cols] {
+                        buf.extend_from_slice(&v.to_le_bytes());
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Length of the `.npy` header [`Layout::header`] writes (format version 1.0).
+pub const NPY_HEADER_LEN: usize = 128;
+
+/// An `.npy` v1.0 header for a C-order float64 array of `rows` × `cols`, padded to
+/// [`NPY_HEADER_LEN`] bytes; the row count is right-aligned in a fixed field.
+pub fn npy_header(rows: u64, cols: usize) -> Vec<u8> {
+    let dict =
+        format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({rows:>20}, {cols}), }}");
+    let mut h = b"\x93NUMPY\x01\x00".to_vec();
+    let len = NPY_HEADER_LEN - 10;
+    h.extend_from_slice(&(len as u16).to_le_bytes());
+    h.extend_from_slice(dict.as_bytes());
+    while h.len() < NPY_HEADER_LEN - 1 {
+        h.push(b' ');
+    }
+    h.push(b'\n');
+    h
+}
+
+/// A row sink that encodes batches on `threads` threads (the formatting of floats is the
+/// pipeline's most expensive stage) in a writer thread of its own, and writes them in
+/// order, so the producer keeps planning meanwhile. Built by [`with_parallel_writer`].
+pub struct ChannelSink {
+    tx: Option<std::sync::mpsc::SyncSender<(i64, Vec<[f64; 3]>)>>,
+    spare: std::sync::mpsc::Receiver<Vec<[f64; 3]>>,
+    pub rows: u64,
+}
+
+impl crate::stream::RowSink for ChannelSink {
+    fn rows(&mut self, first_index: i64, rows: &[[f64; 3]]) -> io::Result<()> {
+        let mut v = self.spare.try_recv().unwrap_or_default();
+        v.clear();
+        v.extend_from_slice(rows);
+        self.rows += rows.len() as u64;
+        let tx = self.tx.as_ref().expect("open");
+        tx.send((first_index, v))
+            .map_err(|_| io::Error::new(io::ErrorKind::BrokenPipe, "the writer stopped"))
+    }
+}
+
+/// Runs `produce` with a [`ChannelSink`] whose rows are encoded on `threads` threads and
+/// written to `out` in order. Returns what `produce` returned, the row count, and the
+/// writer's result (the first write error, if any).
+pub fn with_parallel_writer<W: Write + Send, T>(
+    mut out: W,
+    layout: Layout,
+    threads: usize,
+    produce: impl FnOnce(&mut ChannelSink) -> T,
+) -> (T, u64, io::Result<W>) {
+    let threads = threads.max(1);
+    let (tx, rx) = std::sync::mpsc::sync_channel::<(i64, Vec<[f64; 3]>)>(4);
+    let (spare_tx, spare_rx) = std::sync::mpsc::channel();
+    std::thread::scope(|scope| {
+        let writer = scope.spawn(move || -> io::Result<W> {
+            let mut bufs: Vec<Vec<u8>> = vec![Vec::new(); threads];
+            let mut failed: Option<io::Error> = None;
+            for (first, rows) in rx {
+                if failed.is_some() {
+                    continue;
+                }
+                let part = rows.len().div_ceil(threads).max(1);
+                if threads == 1 || rows.len() < 4096 {
+                    bufs[0].clear();
+                    layout.encode(&mut bufs[0], first, &rows);
+                    if let Err(e) = out.write_all(&bufs[0]) {
+                        failed = Some(e);
+                    }
+                } else {
+                    std::thread::scope(|s| {
+                        let mut rest = &mut bufs[..];
+                        let mut k = 0;
+                        let mut handles = Vec::new();
+                        while !rest.is_empty() {
+                            let (b, tail) = rest.split_first_mut().unwrap();
+                            rest = tail;
+                            let lo = (k * part).min(rows.len());
+                            let hi = ((k + 1) * part).min(rows.len());
+                            let chunk = &rows[lo..hi];
+                            let f = first + lo as i64;
+                            b.clear();
+                            if rest.is_empty() {
+                                layout.encode(b, f, chunk);
+                            } else {
+                                handles.push(s.spawn(move || layout.encode(b, f, chunk)));
+                            }
+                            k += 1;
+                        }
+                        for h in handles {
+                            h.join().expect("encoder");
+                        }
+                    });
+                    for b in &bufs {
+                        if let Err(e) = out.write_all(b) {
+                            failed = Some(e);
+                            break;
+                        }
+                    }
+                }
+                let _ = spare_tx.send(rows);
+            }
+            match failed {
+                Some(e) => Err(e),
+                None => out.flush().map(|_| out),
+            }
+        });
+        let mut sink = ChannelSink {
+            tx: Some(tx),
+            spare: spare_rx,
+            rows: 0,
+        };
+        let result = produce(&mut sink);
+        let rows = sink.rows;
+        sink.tx = None;
+        let written = writer.join().expect("writer thread");
+        (result, rows, written)
+    })
+}
+
 /// One junction in the report.
 #[derive(Debug, Clone, Serialize)]
 pub struct JunctionReport {

@@ -2,6 +2,7 @@
 //! Each subcommand lives in its own file; main.rs only parses and dispatches.
 
 pub mod plan;
+pub mod stream_out;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};

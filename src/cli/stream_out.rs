@@ -1,0 +1,143 @@
+//! The single-file job on the streaming pipeline: rows are planned, encoded on every core
+//! and written as they are produced, to a temporary file renamed on success (or to
+//! standard output).
+
+use anyhow::{bail, Context, Result};
+use cornerplan::machine::Machine;
+use cornerplan::parse::{ParseOptions, ReadError, Reader};
+use cornerplan::plan::PathBuilder;
+use cornerplan::shape::AxisShaping;
+use cornerplan::stream::{self, Summary};
+use cornerplan::write::{npy_header, with_parallel_writer, Format, Layout};
+use std::fs::File;
+use std::io::{self, BufReader, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+/// Whether any block of the program moves Z (it decides the columns before the first row
+/// is written): the parser and block cutter alone, which also reports G-code errors before
+/// any output exists.
+pub fn moves_z(
+    input: &Path,
+    file: &str,
+    machine: &Machine,
+    opts: &ParseOptions,
+) -> Result<bool, ReadError> {
+    let src = File::open(input).map_err(|source| ReadError::Io {
+        file: file.to_string(),
+        source,
+    })?;
+    let mut reader = Reader::new(BufReader::with_capacity(1 << 20, src), file, opts)?;
+    let shaping = AxisShaping::for_machine(machine);
+    let mut builder = PathBuilder::new(opts.start_mm, machine, shaping.safety_pause_s());
+    let mut commands = Vec::new();
+    loop {
+        commands.clear();
+        let more = reader.read_into(&mut commands, 4096)?;
+        for c in &commands {
+            if !builder.push(c) {
+                return Ok(builder.moves_z());
+            }
+        }
+        if builder.moves_z() || !more {
+            return Ok(builder.moves_z());
+        }
+        let _ = builder.take();
+    }
+}
+
+/// Streams `input` to `output` (`-` for standard output) in `layout`.
+pub fn run(
+    input: &Path,
+    file: &str,
+    output: &Path,
+    machine: &Machine,
+    opts: &ParseOptions,
+    layout: Layout,
+) -> Result<Result<Summary, stream::Error>> {
+    let threads = std::thread::available_parallelism().map_or(2, |n| n.get());
+    let open = || -> Result<BufReader<File>> {
+        Ok(BufReader::with_capacity(
+            1 << 20,
+            File::open(input).with_context(|| format!("cannot read {file}"))?,
+        ))
+    };
+    if output.as_os_str() == "-" {
+        if layout.format == Format::Npy {
+            bail!("--format npy needs a file to write to (-o FILE.npy), not standard output");
+        }
+        let stdout = io::stdout();
+        let mut lock = io::BufWriter::with_capacity(1 << 20, stdout.lock());
+        lock.write_all(&layout.header(0))?;
+        let src = open()?;
+        // The lock is not Send: standard output is encoded on this thread.
+        let mut sink = StdoutSink { out: lock, layout };
+        let result = stream::run(src, file, machine, opts, &mut sink);
+        match sink.out.flush() {
+            Err(e) if e.kind() != io::ErrorKind::BrokenPipe => {
+                return Err(e).context("cannot write to standard output")
+            }
+            _ => {}
+        }
+        return Ok(result);
+    }
+    if output.is_dir() {
+        bail!(
+            "output {} is a directory; give a file name (for example {}/out.csv)",
+            output.display(),
+            output.display()
+        );
+    }
+    let dir = match output.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = output
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+    let result = (|| -> Result<Result<Summary, stream::Error>> {
+        let f = File::create(&tmp).with_context(|| {
+            format!(
+                "cannot create {} (is the folder there and writable?)",
+                tmp.display()
+            )
+        })?;
+        let mut w = io::BufWriter::with_capacity(1 << 20, f);
+        w.write_all(&layout.header(0))?;
+        let src = open()?;
+        let (result, rows, written) = with_parallel_writer(w, layout, threads, |sink| {
+            stream::run(src, file, machine, opts, sink)
+        });
+        let w = written.with_context(|| format!("cannot write {}", tmp.display()))?;
+        let Ok(summary) = result else {
+            return Ok(result);
+        };
+        let mut f = w.into_inner().map_err(|e| e.into_error())?;
+        if layout.format == Format::Npy {
+            f.seek(SeekFrom::Start(0))?;
+            f.write_all(&npy_header(rows, if layout.with_z { 4 } else { 3 }))?;
+        }
+        f.sync_all().ok();
+        std::fs::rename(&tmp, output)
+            .with_context(|| format!("cannot move {} to {}", tmp.display(), output.display()))?;
+        Ok(Ok(summary))
+    })();
+    if !matches!(result, Ok(Ok(_))) {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result
+}
+
+struct StdoutSink<W: Write> {
+    out: W,
+    layout: Layout,
+}
+
+impl<W: Write> stream::RowSink for StdoutSink<W> {
+    fn rows(&mut self, first_index: i64, rows: &[[f64; 3]]) -> io::Result<()> {
+        let mut buf = Vec::with_capacity(rows.len() * 32);
+        self.layout.encode(&mut buf, first_index, rows);
+        self.out.write_all(&buf)
+    }
+}
