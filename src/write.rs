@@ -34,30 +34,40 @@ pub fn push_fixed(buf: &mut Vec<u8>, v: f64, decimals: usize) {
     if scaled < 0.0 && mag != 0 {
         buf.push(b'-');
     }
-    let (int, frac) = (mag / scale, mag % scale);
-    let mut tmp = [0u8; 20];
+    // The digits of v·10^p, two at a time, at least p + 1 of them, with the point put back.
+    let d = decimals.min(9);
+    let mut tmp = [b'0'; 24];
     let mut i = tmp.len();
-    let mut x = int;
-    loop {
-        i -= 1;
-        tmp[i] = b'0' + (x % 10) as u8;
-        x /= 10;
-        if x == 0 {
-            break;
-        }
+    let mut x = mag;
+    while x >= 100 {
+        let r = (x % 100) as usize;
+        x /= 100;
+        i -= 2;
+        tmp[i..i + 2].copy_from_slice(&DIGITS2[2 * r..2 * r + 2]);
     }
-    buf.extend_from_slice(&tmp[i..]);
-    if decimals > 0 {
+    if x >= 10 {
+        i -= 2;
+        tmp[i..i + 2].copy_from_slice(&DIGITS2[2 * x as usize..2 * x as usize + 2]);
+    } else {
+        i -= 1;
+        tmp[i] = b'0' + x as u8;
+    }
+    let start = i.min(tmp.len() - d - 1);
+    let digits = &tmp[start..];
+    let (int, frac) = digits.split_at(digits.len() - d);
+    buf.extend_from_slice(int);
+    if d > 0 {
         buf.push(b'.');
-        let mut digits = [b'0'; 9];
-        let mut f = frac;
-        for d in (0..decimals.min(9)).rev() {
-            digits[d] = b'0' + (f % 10) as u8;
-            f /= 10;
-        }
-        buf.extend_from_slice(&digits[..decimals.min(9)]);
+        buf.extend_from_slice(frac);
     }
 }
+
+const DIGITS2: &[u8; 200] = b"\
+0001020304050607080910111213141516171819\
+2021222324252627282930313233343536373839\
+4041424344454647484950515253545556575859\
+6061626364656667686970717273747576777879\
+8081828384858687888990919293949596979899";
 
 /// Decimals needed to print the sample times of period `period_s` exactly (at most 9).
 pub fn time_decimals(period_s: f64, precision: usize) -> usize {
@@ -530,6 +540,37 @@ mod tests {
                 if (v * 10f64.powi(d as i32)).fract().abs() == 0.5 {
                     continue;
                 }
+                assert_eq!(fixed(v, d), want, "{v} at {d}");
+            }
+        }
+    }
+
+    /// The two-digit formatter against std on many values of every magnitude the
+    /// samples take (ties, which std rounds to even on the binary value, skipped).
+    #[test]
+    fn fixed_matches_std_on_many_values() {
+        let mut x = 0x1234_5678_9abc_def1u64;
+        for _ in 0..20_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let mag = 10f64.powi((x % 14) as i32 - 8);
+            let v = ((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * mag;
+            for d in [0, 3, 6, 9] {
+                let scaled = v * 10f64.powi(d as i32);
+                if (scaled.abs().fract() - 0.5).abs() < 1e-6 {
+                    continue;
+                }
+                let want = format!("{:.*}", d, v);
+                let want = if want
+                    .trim_start_matches('-')
+                    .chars()
+                    .all(|c| c == '0' || c == '.')
+                {
+                    want.trim_start_matches('-').to_string()
+                } else {
+                    want
+                };
                 assert_eq!(fixed(v, d), want, "{v} at {d}");
             }
         }

@@ -294,6 +294,63 @@ pub fn run<R: BufRead, S: RowSink>(
     Ok(summary)
 }
 
+/// Parse and plan only (junction speeds of every block, handed out as they become final),
+/// for throughput measurements of those stages: returns (blocks, regulation ops).
+pub fn plan_only<R: BufRead>(
+    src: R,
+    file: &str,
+    machine: &Machine,
+    opts: &ParseOptions,
+    mut speed: impl FnMut(usize, f64),
+) -> Result<(usize, usize), Error> {
+    let mut reader = Reader::new(src, file, opts).map_err(ReadError::from)?;
+    let shaping = AxisShaping::for_machine(machine);
+    let planner = Planner::new(machine, &shaping);
+    let mut builder = PathBuilder::new(opts.start_mm, machine, shaping.safety_pause_s());
+    let mut reg = Regulator::new(&planner);
+    let mut commands = Vec::new();
+    let mut handed = 0;
+    let mut done = false;
+    while !done {
+        commands.clear();
+        let more = reader.read_into(&mut commands, 2048)?;
+        for c in &commands {
+            if !builder.push(c) {
+                break;
+            }
+        }
+        done = !more || builder.ended();
+        let (blocks, junctions) = if done {
+            builder.close();
+            let (b, mut j) = builder.take();
+            j.push(builder.take_last_junction());
+            (b, j)
+        } else {
+            builder.take()
+        };
+        if blocks.is_empty() && !done {
+            continue;
+        }
+        reg.extend(blocks, junctions, done);
+        let open = reg.settle();
+        if reg.overrun {
+            return Err(Error::WindowOverrun {
+                file: file.to_string(),
+                line: reg.blocks.first().map_or(0, |b| b.line),
+            });
+        }
+        let count = reg.final_count(open);
+        while handed < count {
+            speed(handed, reg.speed(handed));
+            handed += 1;
+        }
+        if !done {
+            reg.freeze(count);
+        }
+    }
+    Ok((builder.len(), reg.ops))
+}
+
 const CHUNK_SLACK: usize = render::CHUNK * 2;
 
 fn exceeds(line: usize, delta: f64, tol: f64) -> PlanWarning {

@@ -1,0 +1,279 @@
+//! Whole-program benchmark of the streaming pipeline on large generated programs.
+//!
+//! Run (release):
+//!   cargo run --release --example bench_large -- [SEGMENTS...]      (default: 10000 1000000 10000000)
+//!
+//! For each size it writes a deterministic engraving-like program (smooth random curves of
+//! 0.1–0.5 mm chords at F6000 with a retract and plunge every 5000 segments) to a temporary
+//! folder, then, each in a fresh child process so that peak memory is its own:
+//! - `plan`: parse and plan only (junction speeds) → blocks/s;
+//! - `run`: parse, plan, shape, compensate and write CSV to a file (the CLI's streaming
+//!   path, encoding on all cores) → samples/s, peak RSS (VmHWM);
+//! - `fmt`: format and write the same rows alone (read back from an .npy of them, written
+//!   beforehand and not timed) → samples/s, and the ratio run/fmt.
+//!
+//! Then a batch: 4 copies of the 1 M program (or of the largest size given, if smaller)
+//! run one after the other and then all at once, one process per core; it prints the
+//! aggregate samples/s of both and their ratio.
+
+use cornerplan::machine::Machine;
+use cornerplan::parse::ParseOptions;
+use cornerplan::stream::{self, RowSink};
+use cornerplan::write::{npy_header, with_parallel_writer, Format, Layout, NPY_HEADER_LEN};
+use std::fs::File;
+use std::io::{BufReader, BufWriter, Read, Write};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+struct Rng(u64);
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 ^= self.0 >> 12;
+        self.0 ^= self.0 << 25;
+        self.0 ^= self.0 >> 27;
+        (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+fn generate(path: &Path, segments: usize) {
+    let mut w = BufWriter::with_capacity(1 << 20, File::create(path).unwrap());
+    writeln!(w, "G21 G90 G94\nG0 X0 Y0 Z1\nG1 Z0 F6000").unwrap();
+    let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+    let (mut x, mut y, mut h, mut turn) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for i in 0..segments {
+        turn = (turn + (rng.next() - 0.5) * 4.0).clamp(-12.0, 12.0);
+        h += turn.to_radians();
+        let len = 0.1 + 0.4 * rng.next();
+        x += len * h.cos();
+        y += len * h.sin();
+        // Stay within a 200 mm square: turn back toward the middle.
+        if x.abs() > 100.0 || y.abs() > 100.0 {
+            h = (-y).atan2(-x);
+        }
+        writeln!(w, "G1 X{x:.4} Y{y:.4}").unwrap();
+        if i % 5000 == 4999 {
+            writeln!(w, "G1 Z1\nG1 Z0").unwrap();
+        }
+    }
+    writeln!(w, "M2").unwrap();
+}
+
+fn peak_rss_kb() -> u64 {
+    let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    s.lines()
+        .find(|l| l.starts_with("VmHWM:"))
+        .and_then(|l| l.split_whitespace().nth(1))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(0)
+}
+
+fn threads() -> usize {
+    std::thread::available_parallelism().map_or(2, |n| n.get())
+}
+
+/// Child: one measurement, printed as `key=value` words.
+fn child(mode: &str, input: &Path, out: &Path) {
+    let m = Machine::paper();
+    let opts = ParseOptions::default();
+    let src = || BufReader::with_capacity(1 << 20, File::open(input).unwrap());
+    let t0 = Instant::now();
+    match mode {
+        "plan" => {
+            let mut sum = 0.0;
+            let (blocks, ops) =
+                stream::plan_only(src(), "bench.nc", &m, &opts, |_, v| sum += v).unwrap();
+            let dt = t0.elapsed().as_secs_f64();
+            println!(
+                "blocks={blocks} ops={ops} secs={dt:.3} blocks_per_s={:.0} rss_kb={} check={sum:.3}",
+                blocks as f64 / dt,
+                peak_rss_kb()
+            );
+        }
+        "run" | "npy" => {
+            let format = if mode == "run" {
+                Format::Csv
+            } else {
+                Format::Npy
+            };
+            let layout = Layout::new(format, true, 6, m.sample_period_s);
+            let mut w = BufWriter::with_capacity(1 << 20, File::create(out).unwrap());
+            w.write_all(&layout.header(0)).unwrap();
+            let (res, rows, w) = with_parallel_writer(w, layout, threads(), |sink| {
+                stream::run(src(), "bench.nc", &m, &opts, sink)
+            });
+            let summary = res.unwrap();
+            let mut f = w.unwrap().into_inner().unwrap();
+            if format == Format::Npy {
+                use std::io::{Seek, SeekFrom};
+                f.seek(SeekFrom::Start(0)).unwrap();
+                f.write_all(&npy_header(rows, 4)).unwrap();
+            }
+            drop(f);
+            let dt = t0.elapsed().as_secs_f64();
+            println!(
+                "blocks={} samples={rows} secs={dt:.3} samples_per_s={:.0} blocks_per_s={:.0} rss_kb={} window={}",
+                summary.blocks,
+                rows as f64 / dt,
+                summary.blocks as f64 / dt,
+                peak_rss_kb(),
+                summary.max_window_blocks
+            );
+        }
+        "fmt" => {
+            // Rows from the .npy written by "npy"; formatted and written as "run" does.
+            let mut r = BufReader::with_capacity(1 << 20, File::open(input).unwrap());
+            let mut header = vec![0u8; NPY_HEADER_LEN];
+            r.read_exact(&mut header).unwrap();
+            let layout = Layout::new(Format::Csv, true, 6, m.sample_period_s);
+            let mut w = BufWriter::with_capacity(1 << 20, File::create(out).unwrap());
+            w.write_all(&layout.header(0)).unwrap();
+            let t0 = Instant::now();
+            let (_, rows, w) = with_parallel_writer(w, layout, threads(), |sink| {
+                let mut raw = vec![0u8; 32 * 65536];
+                let mut rows = Vec::with_capacity(65536);
+                let mut first = None;
+                loop {
+                    let mut got = 0;
+                    while got < raw.len() {
+                        match r.read(&mut raw[got..]).unwrap() {
+                            0 => break,
+                            n => got += n,
+                        }
+                    }
+                    if got == 0 {
+                        break;
+                    }
+                    rows.clear();
+                    for rec in raw[..got].chunks_exact(32) {
+                        let v = |k: usize| {
+                            f64::from_le_bytes(rec[k * 8..k * 8 + 8].try_into().unwrap())
+                        };
+                        if first.is_none() {
+                            first = Some((v(0) / m.sample_period_s).round() as i64);
+                        }
+                        rows.push([v(1), v(2), v(3)]);
+                    }
+                    let f = first.unwrap();
+                    sink.rows(f, &rows).unwrap();
+                    first = Some(f + rows.len() as i64);
+                }
+            });
+            w.unwrap();
+            let dt = t0.elapsed().as_secs_f64();
+            println!(
+                "samples={rows} secs={dt:.3} samples_per_s={:.0}",
+                rows as f64 / dt
+            );
+        }
+        _ => panic!("unknown mode {mode}"),
+    }
+}
+
+fn measure(mode: &str, input: &Path, out: &Path) -> String {
+    let exe = std::env::current_exe().unwrap();
+    let o = Command::new(exe)
+        .args(["--child", mode])
+        .arg(input)
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8(o.stdout).unwrap().trim().to_string()
+}
+
+fn field(s: &str, key: &str) -> f64 {
+    s.split_whitespace()
+        .find_map(|w| w.strip_prefix(&format!("{key}=")))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(f64::NAN)
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.first().map(String::as_str) == Some("--child") {
+        child(&args[1], Path::new(&args[2]), Path::new(&args[3]));
+        return;
+    }
+    let sizes: Vec<usize> = if args.is_empty() {
+        vec![10_000, 1_000_000, 10_000_000]
+    } else {
+        args.iter()
+            .map(|a| a.parse().expect("segment counts"))
+            .collect()
+    };
+    let dir = std::env::temp_dir().join(format!("cornerplan-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    println!("{} threads; folder {}", threads(), dir.display());
+    let mut programs: Vec<(usize, PathBuf)> = Vec::new();
+    for &n in &sizes {
+        let p = dir.join(format!("prog_{n}.nc"));
+        generate(&p, n);
+        programs.push((n, p));
+        let csv = dir.join("out.csv");
+        let npy = dir.join("out.npy");
+        let plan = measure("plan", &programs.last().unwrap().1, &csv);
+        let run = measure("run", &programs.last().unwrap().1, &csv);
+        measure("npy", &programs.last().unwrap().1, &npy);
+        let fmt = measure("fmt", &npy, &csv);
+        let ratio = field(&run, "secs") / field(&fmt, "secs");
+        println!("{n:>9} segments  plan: {plan}");
+        println!("{n:>9} segments  run:  {run}");
+        println!("{n:>9} segments  fmt:  {fmt}  run/fmt={ratio:.2}");
+        println!(
+            "{n:>9} segments  ns/sample={:.1}",
+            1e9 * field(&run, "secs") / field(&run, "samples")
+        );
+        let _ = std::fs::remove_file(&csv);
+        let _ = std::fs::remove_file(&npy);
+        let _ = std::fs::remove_file(dir.join(format!("prog_{n}.nc")));
+        programs.last_mut().unwrap().1 = PathBuf::new();
+    }
+    // Batch: 4 programs of the batch size, serial then one process per core.
+    let n = sizes
+        .iter()
+        .copied()
+        .filter(|&n| n <= 1_000_000)
+        .max()
+        .unwrap_or(sizes[0]);
+    let p = dir.join("batch.nc");
+    generate(&p, n);
+    let exe = std::env::current_exe().unwrap();
+    let copies = 4;
+    let t0 = Instant::now();
+    let mut samples = 0.0;
+    for i in 0..copies {
+        let r = measure("run", &p, &dir.join(format!("b{i}.csv")));
+        samples += field(&r, "samples");
+    }
+    let serial = t0.elapsed().as_secs_f64();
+    let t0 = Instant::now();
+    let mut children = Vec::new();
+    let mut pending: Vec<usize> = (0..copies).collect();
+    let mut running = Vec::new();
+    while !pending.is_empty() || !running.is_empty() {
+        while running.len() < threads() && !pending.is_empty() {
+            let i = pending.remove(0);
+            let c = Command::new(&exe)
+                .args(["--child", "run"])
+                .arg(&p)
+                .arg(dir.join(format!("b{i}.csv")))
+                .stdout(std::process::Stdio::null())
+                .spawn()
+                .unwrap();
+            running.push(c);
+        }
+        let mut c = running.remove(0);
+        assert!(c.wait().unwrap().success());
+        children.push(());
+    }
+    let parallel = t0.elapsed().as_secs_f64();
+    println!(
+        "batch {copies} x {n} segments: serial {serial:.2} s ({:.0} samples/s), {} at once {parallel:.2} s ({:.0} samples/s), speed-up {:.2}",
+        samples / serial,
+        threads(),
+        samples / parallel,
+        serial / parallel
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
