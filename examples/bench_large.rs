@@ -12,6 +12,9 @@
 //! - `fmt`: format and write the same rows alone (read back from an .npy of them, written
 //!   beforehand and not timed) → samples/s, and the ratio run/fmt.
 //!
+//! `BENCH_TOLERANCE=0.3` plans with that δ̂ tolerance (mm²) instead of the default 10, so
+//! that the regulation lowers most corners.
+//!
 //! Then a batch: 4 copies of the 1 M program (or of the largest size given, if smaller)
 //! run one after the other and then all at once, one process per core; it prints the
 //! aggregate samples/s of both and their ratio.
@@ -74,7 +77,14 @@ fn threads() -> usize {
 
 /// Child: one measurement, printed as `key=value` words.
 fn child(mode: &str, input: &Path, out: &Path) {
-    let m = Machine::paper();
+    let mut m = Machine::paper();
+    // BENCH_TOLERANCE=0.3 (mm²) makes the regulation lower most corners.
+    if let Some(t) = std::env::var("BENCH_TOLERANCE")
+        .ok()
+        .and_then(|v| v.parse().ok())
+    {
+        m.tolerance_mm2 = t;
+    }
     let opts = ParseOptions::default();
     let src = || BufReader::with_capacity(1 << 20, File::open(input).unwrap());
     let t0 = Instant::now();

@@ -583,6 +583,48 @@ mod tests {
         assert_eq!(fixed(1e300, 2), format!("{:.2}", 1e300));
     }
 
+    /// halstreamer lines: positions only, space separated, no header; CSV keeps t first.
+    #[test]
+    fn text_layouts() {
+        let rows = [[1.0, -2.5, 0.25], [1.5, 0.0, 3.0]];
+        let mut b = Vec::new();
+        let hal = Layout::new(Format::Halstreamer, false, 3, 0.001);
+        assert!(hal.header(2).is_empty());
+        hal.encode(&mut b, -1, &rows);
+        assert_eq!(String::from_utf8(b).unwrap(), "1.000 -2.500\n1.500 0.000\n");
+        let mut b = Vec::new();
+        let csv = Layout::new(Format::Csv, true, 2, 0.001);
+        assert_eq!(csv.header(0), b"t,x,y,z\n");
+        csv.encode(&mut b, -1, &rows);
+        assert_eq!(
+            String::from_utf8(b).unwrap(),
+            "-0.001,1.00,-2.50,0.25\n0.000,1.50,0.00,3.00\n"
+        );
+    }
+
+    /// The .npy header follows format 1.0: magic, a little-endian length, a dict padded
+    /// with spaces to a multiple of 64 bytes ending in a newline; records are f64 LE.
+    #[test]
+    fn npy_layout() {
+        let h = npy_header(12345, 4);
+        assert_eq!(h.len(), NPY_HEADER_LEN);
+        assert_eq!(h.len() % 64, 0);
+        assert_eq!(&h[..8], b"\x93NUMPY\x01\x00");
+        assert_eq!(
+            u16::from_le_bytes([h[8], h[9]]) as usize,
+            NPY_HEADER_LEN - 10
+        );
+        let dict = std::str::from_utf8(&h[10..]).unwrap();
+        assert!(dict.ends_with('\n'));
+        assert!(dict.contains("'descr': '<f8'") && dict.contains("'fortran_order': False"));
+        assert!(dict.replace(' ', "").contains("'shape':(12345,4)"));
+        let mut b = Vec::new();
+        Layout::new(Format::Npy, true, 6, 0.001).encode(&mut b, 2, &[[1.0, 2.0, 3.0]]);
+        assert_eq!(b.len(), 32);
+        assert_eq!(f64::from_le_bytes(b[..8].try_into().unwrap()), 0.002);
+        assert_eq!(f64::from_le_bytes(b[24..].try_into().unwrap()), 3.0);
+    }
+
     #[test]
     fn time_decimals_cover_the_period() {
         assert_eq!(time_decimals(0.001, 0), 3);

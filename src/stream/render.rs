@@ -20,11 +20,16 @@ use std::collections::VecDeque;
 /// Samples of compensation kept per chunk before the backward pass runs on them.
 pub const CHUNK: usize = 16_384;
 
+/// At most this many distinct sampling offsets (3 shaped axes of up to 9 impulses, and τ).
+const MAX_QUERIES: usize = 32;
+
 struct Piece {
     block: Block,
     phases: Phases,
     start_s: f64,
     end_s: f64,
+    /// `phases.duration()`, kept (the same sum, so the same bits).
+    duration_s: f64,
 }
 
 /// Per shaped axis: the distortion, its forward-filtered values and the filter state.
@@ -32,7 +37,6 @@ struct AxisComp {
     /// Forward outputs for input indices `from ..`.
     fwd: VecDeque<f64>,
     state: Vec<[f64; 2]>,
-    cursor: usize,
     /// Total forward outputs (input and padding) once the run has ended.
     total: Option<usize>,
 }
@@ -43,9 +47,17 @@ pub struct RunRender<'s> {
     filter: Option<&'s Butterworth>,
     period_s: f64,
     overlap: usize,
-    pieces: VecDeque<Piece>,
+    pieces: Vec<Piece>,
     /// Run-local index of `pieces[0]`.
     front: usize,
+    /// The distinct sampling offsets (impulse time, axis delay) of all axes and of the
+    /// compensation's τ, each with its cursor: p(t − tᵢ − Δ) is found once for every
+    /// axis that samples it.
+    queries: Vec<(f64, f64, usize)>,
+    /// Per axis: (amplitude, query) of each impulse.
+    terms: [Vec<(f64, usize)>; 3],
+    /// The query of p(t − τ).
+    tau_query: usize,
     count: usize,
     t: f64,
     pub start_mm: [f64; 3],
@@ -53,7 +65,6 @@ pub struct RunRender<'s> {
     ended: bool,
     end_s: f64,
     n_end: usize,
-    cursors: [Vec<usize>; 3],
     /// Next shaped sample to compute.
     n_next: usize,
     /// Shaped rows for local indices `from ..`.
@@ -74,12 +85,34 @@ impl<'s> RunRender<'s> {
         overlap: usize,
     ) -> Self {
         let filter = filter.filter(|_| shaping.is_shaped());
+        let mut queries: Vec<(f64, f64, usize)> = Vec::new();
+        let mut query = |ti: f64, shift: f64| {
+            let same = |q: &(f64, f64, usize)| {
+                q.0.to_bits() == ti.to_bits() && q.1.to_bits() == shift.to_bits()
+            };
+            match queries.iter().position(same) {
+                Some(k) => k,
+                None => {
+                    queries.push((ti, shift, 0));
+                    queries.len() - 1
+                }
+            }
+        };
+        let terms = std::array::from_fn(|a| {
+            let sh = &shaping.shapers[a];
+            (0..sh.len())
+                .map(|i| (sh.amplitudes[i], query(sh.times_s[i], shaping.delays_s[a])))
+                .collect()
+        });
+        // t − 0 − τ is t − τ exactly.
+        let tau_query = query(0.0, shaping.tau_s);
+        assert!(queries.len() <= MAX_QUERIES, "too many shaper impulses");
         RunRender {
             shaping,
             filter,
             period_s,
             overlap,
-            pieces: VecDeque::new(),
+            pieces: Vec::new(),
             front: 0,
             count: 0,
             t: 0.0,
@@ -88,7 +121,9 @@ impl<'s> RunRender<'s> {
             ended: false,
             end_s: f64::INFINITY,
             n_end: usize::MAX,
-            cursors: std::array::from_fn(|a| vec![0; shaping.shapers[a].len()]),
+            queries,
+            terms,
+            tau_query,
             n_next: 0,
             shaped: VecDeque::new(),
             from: 0,
@@ -96,7 +131,6 @@ impl<'s> RunRender<'s> {
                 (filter.is_some() && shaping.shaped[a]).then(|| AxisComp {
                     fwd: VecDeque::new(),
                     state: vec![[0.0; 2]; filter.map_or(0, |f| f.sections.len())],
-                    cursor: 0,
                     total: None,
                 })
             }),
@@ -116,11 +150,12 @@ impl<'s> RunRender<'s> {
         let start_s = self.t;
         self.t += phases.duration();
         self.end_mm = block.end_mm;
-        self.pieces.push_back(Piece {
+        self.pieces.push(Piece {
             block,
             phases,
             start_s,
             end_s: self.t,
+            duration_s: phases.duration(),
         });
         self.count += 1;
     }
@@ -133,34 +168,38 @@ impl<'s> RunRender<'s> {
         self.n_end = ((self.end_s + self.shaping.settle_s()) / self.period_s).ceil() as usize + 1;
     }
 
-    /// Run::coordinate on the window of blocks.
-    fn coordinate(&self, axis: usize, t: f64, cursor: &mut usize) -> f64 {
+    /// Run::coordinate on the window of blocks, every axis at once (the same arithmetic
+    /// per axis).
+    #[inline]
+    fn point(&self, t: f64, cursor: &mut usize) -> [f64; 3] {
         if t <= 0.0 {
-            return self.start_mm[axis];
+            return self.start_mm;
         }
         if t >= self.end_s {
-            return self.end_mm[axis];
+            return self.end_mm;
         }
-        let last = self.front + self.pieces.len() - 1;
-        let mut b = (*cursor).clamp(self.front, last);
-        while b < last && t >= self.pieces[b + 1 - self.front].start_s {
+        let pieces = &self.pieces[..];
+        let last = pieces.len() - 1;
+        let mut b = cursor.saturating_sub(self.front).min(last);
+        while b < last && t >= pieces[b + 1].start_s {
             b += 1;
         }
-        while b > self.front && t < self.pieces[b - self.front].start_s {
+        while b > 0 && t < pieces[b].start_s {
             b -= 1;
         }
-        *cursor = b;
-        let p = &self.pieces[b - self.front];
+        *cursor = b + self.front;
+        let p = &pieces[b];
         let block = &p.block;
         let tau = t - p.start_s;
-        if tau >= p.phases.duration() {
-            return block.end_mm[axis];
+        if tau >= p.duration_s {
+            return block.end_mm;
         }
         let s = p.phases.distance_at(tau);
         if s >= block.length_mm {
-            return block.end_mm[axis];
+            return block.end_mm;
         }
-        block.start_mm[axis] + (block.end_mm[axis] - block.start_mm[axis]) * (s / block.length_mm)
+        let f = s / block.length_mm;
+        std::array::from_fn(|a| block.start_mm[a] + (block.end_mm[a] - block.start_mm[a]) * f)
     }
 
     /// Computes every shaped sample (and forward-filtered distortion) the known blocks
@@ -169,8 +208,7 @@ impl<'s> RunRender<'s> {
         if self.count == 0 {
             return;
         }
-        let known_end = self.pieces.back().map_or(0.0, |p| p.end_s);
-        let shaping = self.shaping;
+        let known_end = self.pieces.last().map_or(0.0, |p| p.end_s);
         loop {
             let n = self.n_next;
             if self.ended {
@@ -181,17 +219,18 @@ impl<'s> RunRender<'s> {
                 break;
             }
             let t = n as f64 * self.period_s;
+            let mut pts = [[0.0; 3]; MAX_QUERIES];
+            for q in 0..self.queries.len() {
+                let (ti, shift, mut cur) = self.queries[q];
+                pts[q] = self.point(t - ti - shift, &mut cur);
+                self.queries[q].2 = cur;
+            }
             let mut row = [0.0; 3];
             for (a, slot) in row.iter_mut().enumerate() {
-                let sh = &shaping.shapers[a];
-                let shift = shaping.delays_s[a];
                 let origin = self.start_mm[a];
                 let mut acc = 0.0;
-                for i in 0..sh.len() {
-                    let mut cur = self.cursors[a][i];
-                    acc += sh.amplitudes[i]
-                        * (self.coordinate(a, t - sh.times_s[i] - shift, &mut cur) - origin);
-                    self.cursors[a][i] = cur;
+                for &(amp, q) in &self.terms[a] {
+                    acc += amp * (pts[q][a] - origin);
                 }
                 *slot = origin + acc;
             }
@@ -203,15 +242,12 @@ impl<'s> RunRender<'s> {
             }
             if let Some(f) = self.filter {
                 for a in 0..3 {
-                    let Some(mut c) = self.comp[a].take() else {
+                    let Some(c) = self.comp[a].as_mut() else {
                         continue;
                     };
-                    let mut cur = c.cursor;
-                    let d = self.coordinate(a, t - shaping.tau_s, &mut cur) - row[a];
-                    c.cursor = cur;
+                    let d = pts[self.tau_query][a] - row[a];
                     let y = f.step(d, &mut c.state);
                     c.fwd.push_back(y);
-                    self.comp[a] = Some(c);
                 }
             }
             self.shaped.push_back(row);
@@ -242,9 +278,11 @@ impl<'s> RunRender<'s> {
         // Blocks no later sample can reach.
         let t_min =
             self.n_next as f64 * self.period_s - self.shaping.settle_s() - self.shaping.tau_s - 1.0;
-        while self.pieces.len() > 1 && self.pieces[0].end_s < t_min {
-            self.pieces.pop_front();
-            self.front += 1;
+        let old = self.pieces.partition_point(|p| p.end_s < t_min);
+        let old = old.min(self.pieces.len() - 1);
+        if old > 1024 && old * 2 > self.pieces.len() {
+            self.pieces.drain(..old);
+            self.front += old;
         }
     }
 

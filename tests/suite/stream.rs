@@ -110,3 +110,76 @@ fn stream_equals_memory_on_a_long_dense_program() {
         &paper_with(ShaperMode::Common, 3.0),
     );
 }
+
+/// The overlap of the chunked backward pass, derived from the filter's decay, on the
+/// paper's machine: the Butterworth at 4.78 Hz has its slowest pole pair at radius
+/// √0.97728 ≈ 0.98856, so a 1e-12 mm bound on |d| ≤ Vmax·settle ≈ 4.2 mm needs a few
+/// thousand samples (a few seconds at 1 kHz), and every chunk keeps more than that.
+#[test]
+fn overlap_follows_the_filter_decay() {
+    let m = Machine::paper();
+    let shaping = cornerplan::shape::AxisShaping::for_machine(&m);
+    let f = cornerplan::pipeline::compensation_filter(&m, &shaping).unwrap();
+    let d_max = m.max_feed_mm_s * shaping.settle_s();
+    let overlap = f.overlap(d_max, 1e-12);
+    // r^M·(polynomial) must fall by about ln(4.2·gain/1e-12)/(−ln r) ≈ 2500 samples.
+    let r = f.sections.iter().map(|s| s[5].sqrt()).fold(0.0, f64::max);
+    let lower = ((1e-12 / d_max).ln() / r.ln()) as usize;
+    assert!(
+        overlap > lower && overlap < 3 * lower,
+        "{overlap} vs {lower}"
+    );
+    assert!(overlap < cornerplan::stream::render::CHUNK);
+    // A tighter tolerance needs a longer overlap.
+    assert!(f.overlap(d_max, 1e-15) > overlap);
+}
+
+/// halstreamer and npy through the CLI's streaming path agree with the CSV.
+#[test]
+fn stream_formats_through_the_cli() {
+    let dir = tempfile::tempdir().unwrap();
+    let prog = dir.path().join("p.nc");
+    std::fs::write(&prog, random_path(41, 300, 50.0)).unwrap();
+    let bin = env!("CARGO_BIN_EXE_cornerplan");
+    let run = |fmt: &str, out: &str| {
+        let o = std::process::Command::new(bin)
+            .arg(&prog)
+            .args(["--format", fmt, "-o"])
+            .arg(dir.path().join(out))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    run("csv", "a.csv");
+    run("halstreamer", "a.hal");
+    run("npy", "a.npy");
+    let csv = std::fs::read_to_string(dir.path().join("a.csv")).unwrap();
+    let hal = std::fs::read_to_string(dir.path().join("a.hal")).unwrap();
+    let csv_rows: Vec<&str> = csv.lines().skip(1).collect();
+    let hal_rows: Vec<&str> = hal.lines().collect();
+    assert_eq!(csv_rows.len(), hal_rows.len());
+    for (c, h) in csv_rows.iter().zip(&hal_rows) {
+        let pos: Vec<&str> = c.split(',').skip(1).collect();
+        assert_eq!(pos.join(" "), *h);
+    }
+    let npy = std::fs::read(dir.path().join("a.npy")).unwrap();
+    let header = cornerplan::write::NPY_HEADER_LEN;
+    assert_eq!((npy.len() - header) % 24, 0);
+    assert_eq!((npy.len() - header) / 24, csv_rows.len());
+    let dict = String::from_utf8_lossy(&npy[10..header]).replace(' ', "");
+    assert!(
+        dict.contains(&format!("'shape':({},3)", csv_rows.len())),
+        "{dict}"
+    );
+    let last = &npy[npy.len() - 24..];
+    let x = f64::from_le_bytes(last[8..16].try_into().unwrap());
+    let want: f64 = csv_rows
+        .last()
+        .unwrap()
+        .split(',')
+        .nth(1)
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!((x - want).abs() < 1e-6);
+}
