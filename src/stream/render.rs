@@ -220,6 +220,7 @@ impl<'s> RunRender<'s> {
             }
             let t = n as f64 * self.period_s;
             let mut pts = [[0.0; 3]; MAX_QUERIES];
+            #[allow(clippy::needless_range_loop)] // point() borrows self
             for q in 0..self.queries.len() {
                 let (ti, shift, mut cur) = self.queries[q];
                 pts[q] = self.point(t - ti - shift, &mut cur);
@@ -348,7 +349,7 @@ impl<'s> RunRender<'s> {
             let mut ys: [Option<(Vec<f64>, Vec<f64>)>; 3] = [None, None, None];
             let mut lo = 0i64;
             let mut hi = if last_chunk { self.n_end as i64 } else { 0 };
-            for a in 0..3 {
+            for (a, slot) in ys.iter_mut().enumerate() {
                 let Some(c) = &self.comp[a] else { continue };
                 let (stop, keep) = if last_chunk {
                     let total = c.total.unwrap();
@@ -368,7 +369,7 @@ impl<'s> RunRender<'s> {
                         hi = hi.max((self.from + p) as i64);
                     }
                 }
-                ys[a] = Some((kept, lead));
+                *slot = Some((kept, lead));
             }
             let first_row = out.len();
             if lead_in {
