@@ -9,6 +9,7 @@
 //! - `plan`: parse and plan only (junction speeds) → blocks/s;
 //! - `run`: parse, plan, shape, compensate and write CSV to a file (the CLI's streaming
 //!   path, encoding on all cores) → samples/s, peak RSS (VmHWM);
+//! - `produce`: the same without writing (rows dropped) → samples/s of the planning side;
 //! - `fmt`: format and write the same rows alone (read back from an .npy of them, written
 //!   beforehand and not timed) → samples/s, and the ratio run/fmt.
 //!
@@ -130,6 +131,25 @@ fn child(mode: &str, input: &Path, out: &Path) {
                 summary.max_window_blocks
             );
         }
+        "produce" => {
+            // Parse, plan, shape and compensate; the rows are dropped.
+            struct Drop(u64);
+            impl RowSink for Drop {
+                fn rows(&mut self, _: i64, rows: &[[f64; 3]]) -> std::io::Result<()> {
+                    self.0 += rows.len() as u64;
+                    Ok(())
+                }
+            }
+            let mut sink = Drop(0);
+            let summary = stream::run(src(), "bench.nc", &m, &opts, &mut sink).unwrap();
+            let dt = t0.elapsed().as_secs_f64();
+            println!(
+                "samples={} secs={dt:.3} samples_per_s={:.0} ops={}",
+                sink.0,
+                sink.0 as f64 / dt,
+                summary.regulation_ops
+            );
+        }
         "fmt" => {
             // Rows from the .npy written by "npy"; formatted and written as "run" does.
             let mut r = BufReader::with_capacity(1 << 20, File::open(input).unwrap());
@@ -224,11 +244,13 @@ fn main() {
         let npy = dir.join("out.npy");
         let plan = measure("plan", &programs.last().unwrap().1, &csv);
         let run = measure("run", &programs.last().unwrap().1, &csv);
+        let produce = measure("produce", &programs.last().unwrap().1, &csv);
         measure("npy", &programs.last().unwrap().1, &npy);
         let fmt = measure("fmt", &npy, &csv);
         let ratio = field(&run, "secs") / field(&fmt, "secs");
         println!("{n:>9} segments  plan: {plan}");
         println!("{n:>9} segments  run:  {run}");
+        println!("{n:>9} segments  produce (no output): {produce}");
         println!("{n:>9} segments  fmt:  {fmt}  run/fmt={ratio:.2}");
         println!(
             "{n:>9} segments  ns/sample={:.1}",

@@ -23,8 +23,8 @@
 //! program's lowest violator. When it is too close to the window's end, more blocks are read.
 //!
 //! **Finality.** A later op can still walk back (lowering v can raise δ̂ up to S + Vf·t_last
-//! behind it). A junction is handed out once it lies [`Regulator::lag_mm`] behind the lowest
-//! junction that can still change; if an op ever reaches a handed-out junction, the window
+//! behind it). A junction is handed out once it lies [`Regulator::lag_mm`] (four such
+//! hops) and [`LAG_JUNCTIONS`] junctions behind the lowest junction that can still change; if an op ever reaches a handed-out junction, the window
 //! was too short and [`Regulator::overrun`] says so (the streaming pipeline fails rather than
 //! write a different plan).
 
@@ -66,6 +66,11 @@ pub struct Regulator<'p> {
     /// Vf·t_last: how far ahead a δ̂ estimate reads, mm.
     reach_mm: f64,
 }
+
+/// A handed-out junction also lies at least this many junctions behind the lowest one
+/// that can still change: on long blocks a walk back of a few ops covers few millimetres
+/// per junction but still one or two junctions per op.
+pub const LAG_JUNCTIONS: usize = 256;
 
 /// Everything the in-memory planner takes from a finished regulator.
 pub struct Parts {
@@ -398,8 +403,11 @@ impl<'p> Regulator<'p> {
         let local = match lowest_open {
             None => self.nb() + 1,
             Some(l) => {
-                let target = self.pos[l.min(self.nb())] - self.lag_mm();
-                self.pos.partition_point(|&p| p <= target)
+                let l = l.min(self.nb());
+                let target = self.pos[l] - self.lag_mm();
+                self.pos
+                    .partition_point(|&p| p <= target)
+                    .min(l.saturating_sub(LAG_JUNCTIONS))
             }
         };
         self.base + local.max(self.frozen)

@@ -71,6 +71,43 @@ fn mixed_path(seed: u64, n: usize) -> String {
     s
 }
 
+/// Long segments (15–60 mm) with corners of 15–100°, mixed with runs of short chords:
+/// fast enough at the corners that δ̂ binds and the regulation lowers k often.
+fn regulated_path(seed: u64, n: usize) -> String {
+    let mut rng = Rng(seed);
+    let mut s = String::from("G21 G90 G94\nG1 F6000\n");
+    let (mut x, mut y, mut h) = (0.0f64, 0.0f64, 0.0f64);
+    for i in 0..n {
+        let chords = (i / 50) % 3 == 2;
+        let (len, turn) = if chords {
+            (rng.range(0.2, 0.8), rng.range(-8.0, 8.0))
+        } else {
+            let t = rng.range(15.0, 100.0);
+            (
+                rng.range(15.0, 60.0),
+                if rng.uniform() < 0.5 { -t } else { t },
+            )
+        };
+        h += turn.to_radians();
+        x += len * h.cos();
+        y += len * h.sin();
+        s.push_str(&format!("G1 X{x:.4} Y{y:.4}\n"));
+    }
+    s.push_str("M2\n");
+    s
+}
+
+#[test]
+fn stream_equals_memory_on_regulated_paths() {
+    for (seed, n) in [(61, 10), (62, 100), (63, 700)] {
+        for mode in [ShaperMode::PerAxis, ShaperMode::Common] {
+            for tol in [1.0, 3.0, 10.0] {
+                compare(&regulated_path(seed, n), &paper_with(mode, tol));
+            }
+        }
+    }
+}
+
 #[test]
 fn stream_equals_memory_on_random_walks() {
     for (seed, n) in [(1, 1), (2, 3), (3, 20), (4, 200), (5, 1500), (6, 6000)] {
@@ -182,4 +219,37 @@ fn stream_formats_through_the_cli() {
         .parse()
         .unwrap();
     assert!((x - want).abs() < 1e-6);
+}
+
+/// A long program where the regulation lowers many corners (ops inside the window, some
+/// walking back): the streamed plan is still the whole-program plan.
+#[test]
+fn stream_equals_memory_with_heavy_regulation() {
+    let text = regulated_path(51, 6_000);
+    let m = paper_with(ShaperMode::PerAxis, 3.0);
+    compare(&text, &m);
+    let (_, ops) = stream::plan_only(
+        text.as_bytes(),
+        "test.nc",
+        &m,
+        &ParseOptions::default(),
+        |_, _| {},
+    )
+    .unwrap();
+    assert!(ops > 1_000, "the regulation lowered only {ops} times");
+    // Junction speeds as handed out equal the in-memory plan's, bit for bit.
+    let mem = plan_text(&text, &m);
+    let mut speeds = Vec::new();
+    stream::plan_only(
+        text.as_bytes(),
+        "test.nc",
+        &m,
+        &ParseOptions::default(),
+        |j, v| {
+            assert_eq!(j, speeds.len());
+            speeds.push(v)
+        },
+    )
+    .unwrap();
+    assert_eq!(speeds, mem.plan.speeds);
 }
