@@ -18,7 +18,7 @@ use crate::shape::AxisShaping;
 use std::collections::VecDeque;
 
 /// Samples of compensation kept per chunk before the backward pass runs on them.
-pub const CHUNK: usize = 16_384;
+pub const CHUNK: usize = 65_536;
 
 /// At most this many distinct sampling offsets (3 shaped axes of up to 9 impulses, and τ).
 const MAX_QUERIES: usize = 32;
@@ -301,11 +301,13 @@ impl<'s> RunRender<'s> {
     ) -> (Vec<f64>, Vec<f64>) {
         let mut state = vec![[0.0f64; 2]; f.sections.len()];
         let mut kept = vec![0.0; keep_to - from];
-        for i in (from..stop).rev() {
-            let y = f.step(c.fwd[i - base], &mut state);
-            if i < keep_to {
-                kept[i - from] = y;
-            }
+        let (fwd, _) = c.fwd.as_slices();
+        debug_assert_eq!(fwd.len(), c.fwd.len());
+        for i in (keep_to..stop).rev() {
+            f.step(fwd[i - base], &mut state);
+        }
+        for i in (from..keep_to).rev() {
+            kept[i - from] = f.step(fwd[i - base], &mut state);
         }
         let mut lead = Vec::new();
         if lead_in {
@@ -346,6 +348,10 @@ impl<'s> RunRender<'s> {
                 return;
             };
             let lead_in = self.first.is_none();
+            for c in self.comp.iter_mut().flatten() {
+                c.fwd.make_contiguous();
+            }
+            self.shaped.make_contiguous();
             let mut ys: [Option<(Vec<f64>, Vec<f64>)>; 3] = [None, None, None];
             let mut lo = 0i64;
             let mut hi = if last_chunk { self.n_end as i64 } else { 0 };
