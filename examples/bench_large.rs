@@ -16,6 +16,10 @@
 //! `BENCH_TOLERANCE=0.3` plans with that δ̂ tolerance (mm²) instead of the default 10, so
 //! that the regulation lowers most corners.
 //!
+//! Instruction counts (repeatable on a shared machine):
+//!   bench_large --gen 100000 /tmp/p.nc
+//!   valgrind --tool=callgrind bench_large --child produce /tmp/p.nc /dev/null
+//!
 //! Then a batch: 4 copies of the 1 M program (or of the largest size given, if smaller)
 //! run one after the other and then all at once, one process per core; it prints the
 //! aggregate samples/s of both and their ratio.
@@ -221,6 +225,11 @@ fn field(s: &str, key: &str) -> f64 {
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.first().map(String::as_str) == Some("--gen") {
+        // Just the program: `--gen SEGMENTS FILE` (for valgrind runs of `--child produce`).
+        generate(Path::new(&args[2]), args[1].parse().expect("segments"));
+        return;
+    }
     if args.first().map(String::as_str) == Some("--child") {
         child(&args[1], Path::new(&args[2]), Path::new(&args[3]));
         return;

@@ -428,7 +428,8 @@ pub struct Plan {
     pub junctions: Vec<JunctionPlan>,
     pub accel_mm_s2: f64,
     pub tolerance_mm2: f64,
-    /// Regulation passes run (look-ahead re-runs, local).
+    /// 1 + the number of single-junction lowerings of the regulation (each a local
+    /// look-ahead re-run; see [`regulate`] for their order).
     pub passes: usize,
     pub warnings: Vec<PlanWarning>,
 }
