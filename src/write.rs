@@ -34,30 +34,40 @@ pub fn push_fixed(buf: &mut Vec<u8>, v: f64, decimals: usize) {
     if scaled < 0.0 && mag != 0 {
         buf.push(b'-');
     }
-    let (int, frac) = (mag / scale, mag % scale);
-    let mut tmp = [0u8; 20];
+    // The digits of v·10^p, two at a time, at least p + 1 of them, with the point put back.
+    let d = decimals.min(9);
+    let mut tmp = [b'0'; 24];
     let mut i = tmp.len();
-    let mut x = int;
-    loop {
-        i -= 1;
-        tmp[i] = b'0' + (x % 10) as u8;
-        x /= 10;
-        if x == 0 {
-            break;
-        }
+    let mut x = mag;
+    while x >= 100 {
+        let r = (x % 100) as usize;
+        x /= 100;
+        i -= 2;
+        tmp[i..i + 2].copy_from_slice(&DIGITS2[2 * r..2 * r + 2]);
     }
-    buf.extend_from_slice(&tmp[i..]);
-    if decimals > 0 {
+    if x >= 10 {
+        i -= 2;
+        tmp[i..i + 2].copy_from_slice(&DIGITS2[2 * x as usize..2 * x as usize + 2]);
+    } else {
+        i -= 1;
+        tmp[i] = b'0' + x as u8;
+    }
+    let start = i.min(tmp.len() - d - 1);
+    let digits = &tmp[start..];
+    let (int, frac) = digits.split_at(digits.len() - d);
+    buf.extend_from_slice(int);
+    if d > 0 {
         buf.push(b'.');
-        let mut digits = [b'0'; 9];
-        let mut f = frac;
-        for d in (0..decimals.min(9)).rev() {
-            digits[d] = b'0' + (f % 10) as u8;
-            f /= 10;
-        }
-        buf.extend_from_slice(&digits[..decimals.min(9)]);
+        buf.extend_from_slice(frac);
     }
 }
+
+const DIGITS2: &[u8; 200] = b"\
+0001020304050607080910111213141516171819\
+2021222324252627282930313233343536373839\
+4041424344454647484950515253545556575859\
+6061626364656667686970717273747576777879\
+8081828384858687888990919293949596979899";
 
 /// Decimals needed to print the sample times of period `period_s` exactly (at most 9).
 pub fn time_decimals(period_s: f64, precision: usize) -> usize {
@@ -98,6 +108,224 @@ pub fn write_csv<W: Write>(
     }
     out.write_all(&buf)?;
     out.flush()
+}
+
+/// The sample file formats.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Format {
+    /// `t,x,y[,z]` with a header line (the default).
+    Csv,
+    /// `x y [z]`, space separated, no header, no time: one line a servo period, as
+    /// LinuxCNC's halstreamer reads it (`loadrt streamer depth=… cfg=ff[f]`).
+    Halstreamer,
+    /// NumPy `.npy`, little-endian float64, shape (samples, 3 or 4): `t, x, y[, z]`.
+    Npy,
+}
+
+/// How rows are written: the format, the columns and the number format.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Layout {
+    pub format: Format,
+    pub with_z: bool,
+    /// Decimals of positions (text formats).
+    pub precision: usize,
+    /// Decimals of times (CSV).
+    pub time_decimals: usize,
+    pub period_s: f64,
+}
+
+impl Layout {
+    pub fn new(format: Format, with_z: bool, precision: usize, period_s: f64) -> Self {
+        let precision = precision.min(9);
+        Layout {
+            format,
+            with_z,
+            precision,
+            time_decimals: time_decimals(period_s, precision),
+            period_s,
+        }
+    }
+
+    fn cols(&self) -> usize {
+        if self.with_z {
+            3
+        } else {
+            2
+        }
+    }
+
+    /// What comes before the rows: the CSV header, or an `.npy` header for `rows` samples
+    /// (always [`NPY_HEADER_LEN`] bytes, so it can be rewritten once the count is known).
+    pub fn header(&self, rows: u64) -> Vec<u8> {
+        match self.format {
+            Format::Csv => {
+                if self.with_z {
+                    b"t,x,y,z\n".to_vec()
+                } else {
+                    b"t,x,y\n".to_vec()
+                }
+            }
+            Format::Halstreamer => Vec::new(),
+            Format::Npy => npy_header(rows, self.cols() + 1),
+        }
+    }
+
+    /// Appends the encoding of `rows`, the first being global sample `first_index`.
+    pub fn encode(&self, buf: &mut Vec<u8>, first_index: i64, rows: &[[f64; 3]]) {
+        let cols = self.cols();
+        match self.format {
+            Format::Csv => {
+                for (i, row) in rows.iter().enumerate() {
+                    let t = (first_index + i as i64) as f64 * self.period_s;
+                    push_fixed(buf, t, self.time_decimals);
+                    for v in &row[..cols] {
+                        buf.push(b',');
+                        push_fixed(buf, *v, self.precision);
+                    }
+                    buf.push(b'\n');
+                }
+            }
+            Format::Halstreamer => {
+                for row in rows {
+                    for (k, v) in row[..cols].iter().enumerate() {
+                        if k > 0 {
+                            buf.push(b' ');
+                        }
+                        push_fixed(buf, *v, self.precision);
+                    }
+                    buf.push(b'\n');
+                }
+            }
+            Format::Npy => {
+                buf.reserve(rows.len() * 8 * (cols + 1));
+                for (i, row) in rows.iter().enumerate() {
+                    let t = (first_index + i as i64) as f64 * self.period_s;
+                    buf.extend_from_slice(&t.to_le_bytes());
+                    for v in &row[..cols] {
+                        buf.extend_from_slice(&v.to_le_bytes());
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Length of the `.npy` header [`Layout::header`] writes (format version 1.0).
+pub const NPY_HEADER_LEN: usize = 128;
+
+/// An `.npy` v1.0 header for a C-order float64 array of `rows` × `cols`, padded to
+/// [`NPY_HEADER_LEN`] bytes; the row count is right-aligned in a fixed field.
+pub fn npy_header(rows: u64, cols: usize) -> Vec<u8> {
+    let dict =
+        format!("{{'descr': '<f8', 'fortran_order': False, 'shape': ({rows:>20}, {cols}), }}");
+    let mut h = b"\x93NUMPY\x01\x00".to_vec();
+    let len = NPY_HEADER_LEN - 10;
+    h.extend_from_slice(&(len as u16).to_le_bytes());
+    h.extend_from_slice(dict.as_bytes());
+    while h.len() < NPY_HEADER_LEN - 1 {
+        h.push(b' ');
+    }
+    h.push(b'\n');
+    h
+}
+
+/// A row sink that encodes batches on `threads` threads (the formatting of floats is the
+/// pipeline's most expensive stage) in a writer thread of its own, and writes them in
+/// order, so the producer keeps planning meanwhile. Built by [`with_parallel_writer`].
+pub struct ChannelSink {
+    tx: Option<std::sync::mpsc::SyncSender<(i64, Vec<[f64; 3]>)>>,
+    spare: std::sync::mpsc::Receiver<Vec<[f64; 3]>>,
+    pub rows: u64,
+}
+
+impl crate::stream::RowSink for ChannelSink {
+    fn rows(&mut self, first_index: i64, rows: &[[f64; 3]]) -> io::Result<()> {
+        let mut v = self.spare.try_recv().unwrap_or_default();
+        v.clear();
+        v.extend_from_slice(rows);
+        self.rows += rows.len() as u64;
+        let tx = self.tx.as_ref().expect("open");
+        tx.send((first_index, v))
+            .map_err(|_| io::Error::new(io::ErrorKind::BrokenPipe, "the writer stopped"))
+    }
+}
+
+/// Runs `produce` with a [`ChannelSink`] whose rows are encoded on `threads` threads and
+/// written to `out` in order. Returns what `produce` returned, the row count, and the
+/// writer's result (the first write error, if any).
+pub fn with_parallel_writer<W: Write + Send, T>(
+    mut out: W,
+    layout: Layout,
+    threads: usize,
+    produce: impl FnOnce(&mut ChannelSink) -> T,
+) -> (T, u64, io::Result<W>) {
+    let threads = threads.max(1);
+    let (tx, rx) = std::sync::mpsc::sync_channel::<(i64, Vec<[f64; 3]>)>(4);
+    let (spare_tx, spare_rx) = std::sync::mpsc::channel();
+    std::thread::scope(|scope| {
+        let writer = scope.spawn(move || -> io::Result<W> {
+            let mut bufs: Vec<Vec<u8>> = vec![Vec::new(); threads];
+            let mut failed: Option<io::Error> = None;
+            for (first, rows) in rx {
+                if failed.is_some() {
+                    continue;
+                }
+                let part = rows.len().div_ceil(threads).max(1);
+                if threads == 1 || rows.len() < 4096 {
+                    bufs[0].clear();
+                    layout.encode(&mut bufs[0], first, &rows);
+                    if let Err(e) = out.write_all(&bufs[0]) {
+                        failed = Some(e);
+                    }
+                } else {
+                    std::thread::scope(|s| {
+                        let mut rest = &mut bufs[..];
+                        let mut k = 0;
+                        let mut handles = Vec::new();
+                        while !rest.is_empty() {
+                            let (b, tail) = rest.split_first_mut().unwrap();
+                            rest = tail;
+                            let lo = (k * part).min(rows.len());
+                            let hi = ((k + 1) * part).min(rows.len());
+                            let chunk = &rows[lo..hi];
+                            let f = first + lo as i64;
+                            b.clear();
+                            if rest.is_empty() {
+                                layout.encode(b, f, chunk);
+                            } else {
+                                handles.push(s.spawn(move || layout.encode(b, f, chunk)));
+                            }
+                            k += 1;
+                        }
+                        for h in handles {
+                            h.join().expect("encoder");
+                        }
+                    });
+                    for b in &bufs {
+                        if let Err(e) = out.write_all(b) {
+                            failed = Some(e);
+                            break;
+                        }
+                    }
+                }
+                let _ = spare_tx.send(rows);
+            }
+            match failed {
+                Some(e) => Err(e),
+                None => out.flush().map(|_| out),
+            }
+        });
+        let mut sink = ChannelSink {
+            tx: Some(tx),
+            spare: spare_rx,
+            rows: 0,
+        };
+        let result = produce(&mut sink);
+        let rows = sink.rows;
+        sink.tx = None;
+        let written = writer.join().expect("writer thread");
+        (result, rows, written)
+    })
 }
 
 /// One junction in the report.
@@ -331,11 +559,84 @@ mod tests {
         }
     }
 
+    /// The two-digit formatter against std on many values of every magnitude the
+    /// samples take (ties, which std rounds to even on the binary value, skipped).
+    #[test]
+    fn fixed_matches_std_on_many_values() {
+        let mut x = 0x1234_5678_9abc_def1u64;
+        for _ in 0..20_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let mag = 10f64.powi((x % 14) as i32 - 8);
+            let v = ((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * mag;
+            for d in [0, 3, 6, 9] {
+                let scaled = v * 10f64.powi(d as i32);
+                if (scaled.abs().fract() - 0.5).abs() < 1e-6 {
+                    continue;
+                }
+                let want = format!("{:.*}", d, v);
+                let want = if want
+                    .trim_start_matches('-')
+                    .chars()
+                    .all(|c| c == '0' || c == '.')
+                {
+                    want.trim_start_matches('-').to_string()
+                } else {
+                    want
+                };
+                assert_eq!(fixed(v, d), want, "{v} at {d}");
+            }
+        }
+    }
+
     #[test]
     fn no_negative_zero_and_huge_values() {
         assert_eq!(fixed(-1e-12, 6), "0.000000");
         assert_eq!(fixed(-0.0, 3), "0.000");
         assert_eq!(fixed(1e300, 2), format!("{:.2}", 1e300));
+    }
+
+    /// halstreamer lines: positions only, space separated, no header; CSV keeps t first.
+    #[test]
+    fn text_layouts() {
+        let rows = [[1.0, -2.5, 0.25], [1.5, 0.0, 3.0]];
+        let mut b = Vec::new();
+        let hal = Layout::new(Format::Halstreamer, false, 3, 0.001);
+        assert!(hal.header(2).is_empty());
+        hal.encode(&mut b, -1, &rows);
+        assert_eq!(String::from_utf8(b).unwrap(), "1.000 -2.500\n1.500 0.000\n");
+        let mut b = Vec::new();
+        let csv = Layout::new(Format::Csv, true, 2, 0.001);
+        assert_eq!(csv.header(0), b"t,x,y,z\n");
+        csv.encode(&mut b, -1, &rows);
+        assert_eq!(
+            String::from_utf8(b).unwrap(),
+            "-0.001,1.00,-2.50,0.25\n0.000,1.50,0.00,3.00\n"
+        );
+    }
+
+    /// The .npy header follows format 1.0: magic, a little-endian length, a dict padded
+    /// with spaces to a multiple of 64 bytes ending in a newline; records are f64 LE.
+    #[test]
+    fn npy_layout() {
+        let h = npy_header(12345, 4);
+        assert_eq!(h.len(), NPY_HEADER_LEN);
+        assert_eq!(h.len() % 64, 0);
+        assert_eq!(&h[..8], b"\x93NUMPY\x01\x00");
+        assert_eq!(
+            u16::from_le_bytes([h[8], h[9]]) as usize,
+            NPY_HEADER_LEN - 10
+        );
+        let dict = std::str::from_utf8(&h[10..]).unwrap();
+        assert!(dict.ends_with('\n'));
+        assert!(dict.contains("'descr': '<f8'") && dict.contains("'fortran_order': False"));
+        assert!(dict.replace(' ', "").contains("'shape':(12345,4)"));
+        let mut b = Vec::new();
+        Layout::new(Format::Npy, true, 6, 0.001).encode(&mut b, 2, &[[1.0, 2.0, 3.0]]);
+        assert_eq!(b.len(), 32);
+        assert_eq!(f64::from_le_bytes(b[..8].try_into().unwrap()), 0.002);
+        assert_eq!(f64::from_le_bytes(b[24..].try_into().unwrap()), 3.0);
     }
 
     #[test]

@@ -6,6 +6,7 @@ pub mod identify;
 pub mod plan;
 pub mod shapers;
 pub mod simulate;
+pub mod stream_out;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};

@@ -11,7 +11,7 @@ use cornerplan::batch::{self, Job, Row, SummaryFormat};
 use cornerplan::machine::Machine;
 use cornerplan::parse::ParseOptions;
 use cornerplan::pipeline::{self, Output};
-use cornerplan::write::write_csv;
+use cornerplan::write::{write_csv, Format, Layout};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 use std::io::{self, IsTerminal, Write};
@@ -57,8 +57,92 @@ pub struct PlanArgs {
     #[arg(long, value_name = "N", default_value_t = 6, value_parser = clap::value_parser!(u8).range(0..=9))]
     pub precision: u8,
 
+    /// Sample file format: `csv` (t,x,y[,z]), `halstreamer` (x y [z], no header, for
+    /// LinuxCNC's halstreamer) or `npy` (float64 rows t, x, y[, z]; needs a file).
+    #[arg(long, value_enum, default_value = "csv")]
+    pub format: FormatArg,
+
     #[command(flatten)]
     pub planning: PlanningArgs,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum FormatArg {
+    Csv,
+    Halstreamer,
+    Npy,
+}
+
+impl FormatArg {
+    fn format(self) -> Format {
+        match self {
+            FormatArg::Csv => Format::Csv,
+            FormatArg::Halstreamer => Format::Halstreamer,
+            FormatArg::Npy => Format::Npy,
+        }
+    }
+}
+
+/// Writes a planned trajectory in the chosen format.
+fn write_samples(
+    w: &mut dyn Write,
+    out: &Output,
+    format: Format,
+    precision: usize,
+) -> io::Result<()> {
+    let traj = &out.trajectory;
+    let with_z = out.plan.path.moves_z;
+    if format == Format::Csv {
+        return write_csv(w, traj, with_z, precision);
+    }
+    let layout = Layout::new(format, with_z, precision, traj.period_s);
+    w.write_all(&layout.header(traj.rows.len() as u64))?;
+    let mut buf = Vec::new();
+    for (i, rows) in traj.rows.chunks(1 << 14).enumerate() {
+        buf.clear();
+        layout.encode(&mut buf, traj.first_index + (i << 14) as i64, rows);
+        w.write_all(&buf)?;
+    }
+    w.flush()
+}
+
+/// One file, no report and no summary: nothing needs the whole plan, so it streams in
+/// constant memory (the same rows as in memory; tests/suite/stream.rs).
+fn run_streaming(args: &PlanArgs, s: &Settings) -> Result<Exit> {
+    let input = &args.inputs[0];
+    let file = input.display().to_string();
+    let output = args.output.clone().unwrap_or_else(|| PathBuf::from("-"));
+    let with_z = match super::stream_out::moves_z(input, &file, &s.machine, &s.opts) {
+        Ok(z) => z,
+        Err(e) => {
+            eprintln!("{e}");
+            return Ok(Exit::InputFailed);
+        }
+    };
+    let layout = Layout::new(
+        args.format.format(),
+        with_z,
+        s.precision,
+        s.machine.sample_period_s,
+    );
+    match super::stream_out::run(input, &file, &output, &s.machine, &s.opts, layout)? {
+        Ok(summary) => {
+            if !s.quiet {
+                for w in &summary.warnings {
+                    eprintln!("{file}:{}: warning: {}", w.line, w.message);
+                }
+            }
+            Ok(Exit::Ok)
+        }
+        Err(cornerplan::stream::Error::Write(e)) if e.kind() == io::ErrorKind::BrokenPipe => {
+            Ok(Exit::Ok)
+        }
+        Err(e @ cornerplan::stream::Error::Write(_)) => Err(e.into()),
+        Err(e) => {
+            eprintln!("{e}");
+            Ok(Exit::InputFailed)
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -69,6 +153,7 @@ pub enum SummaryFormatArg {
 
 /// What every file of a run is planned with.
 struct Settings {
+    format: Format,
     machine: Machine,
     opts: ParseOptions,
     precision: usize,
@@ -109,12 +194,16 @@ pub fn run(args: PlanArgs) -> Result<Exit> {
         },
     };
     let settings = Settings {
+        format: args.format.format(),
         machine,
         opts: args.planning.parse_options(),
         precision: args.precision as usize,
         quiet: args.quiet,
     };
     let batch_mode = args.inputs.len() > 1 || args.inputs.iter().any(|p| p.is_dir());
+    if !batch_mode && args.report.is_none() && args.summary.is_none() {
+        return run_streaming(&args, &settings);
+    }
     let (rows, exit) = if batch_mode {
         match run_batch(&args, &settings)? {
             Ok(rows) => {
@@ -155,8 +244,7 @@ fn run_single(args: &PlanArgs, s: &Settings) -> Result<(Row, Exit)> {
     };
     print_warnings(&file, &planned, s.quiet, &mut |m| eprint!("{m}"));
     let row = summary_row(&file, &planned, &s.machine);
-    let with_z = planned.plan.path.moves_z;
-    let write = |w: &mut dyn Write| write_csv(w, &planned.trajectory, with_z, s.precision);
+    let write = |w: &mut dyn Write| write_samples(w, &planned, s.format, s.precision);
     if output.as_os_str() == "-" {
         let stdout = io::stdout();
         let mut lock = io::BufWriter::with_capacity(1 << 20, stdout.lock());
@@ -335,10 +423,9 @@ fn run_job(
     });
     let n_warn = planned.warnings.len();
     let csv_path = out_dir.join(batch::output_rel(&job.rel, "csv"));
-    let with_z = planned.plan.path.moves_z;
     let written = create_parent(&csv_path).and_then(|_| {
         write_atomically(&csv_path, |w| {
-            write_csv(w, &planned.trajectory, with_z, s.precision)
+            write_samples(w, &planned, s.format, s.precision)
         })
     });
     if let Err(e) = written {
