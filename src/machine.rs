@@ -227,6 +227,11 @@ pub struct Machine {
     pub k_step: f64,
     /// Tolerance on δ̂ = Σₐ δ̂ₐ², mm² (the paper's unit and numbers).
     pub tolerance_mm2: f64,
+    /// Corner tolerance in mm (LinuxCNC's G64 P meaning: the written command stays within
+    /// this distance of the programmed path); set, it applies to every junction and
+    /// replaces the δ̂ regulation (null: Eq. 17 mode, unless the program sets G64 P).
+    #[serde(default)]
+    pub tolerance_mm: Option<f64>,
     /// The shaper of every shaped axis (unless `axis_shapers` says otherwise).
     #[serde(default = "default_shaper")]
     pub shaper: ShaperKind,
@@ -292,6 +297,7 @@ impl Machine {
             eta_c: 3.0,
             k_step: 0.05,
             tolerance_mm2: 10.0,
+            tolerance_mm: None,
             shaper: ShaperKind::Zvd,
             axis_shapers: AxisShapers::default(),
             ei_vibration_tolerance: 0.05,
@@ -392,6 +398,9 @@ impl Machine {
             return Err(bad("k_step", self.k_step, "must be at most 1"));
         }
         positive("tolerance_mm2", self.tolerance_mm2)?;
+        if let Some(d) = self.tolerance_mm {
+            positive("tolerance_mm", d)?;
+        }
         if !(self.ei_vibration_tolerance.is_finite()
             && self.ei_vibration_tolerance > 0.0
             && self.ei_vibration_tolerance < 0.5)
@@ -523,6 +532,7 @@ mod tests {
             ("max_feed_mm_s", Box::new(|m| m.max_feed_mm_s = f64::NAN)),
             ("sample_period_s", Box::new(|m| m.sample_period_s = 0.0)),
             ("tolerance_mm2", Box::new(|m| m.tolerance_mm2 = 0.0)),
+            ("tolerance_mm", Box::new(|m| m.tolerance_mm = Some(-0.05))),
             ("k_step", Box::new(|m| m.k_step = 0.0)),
             ("eta_c", Box::new(|m| m.eta_c = f64::INFINITY)),
             ("compensation.order", Box::new(|m| m.compensation.order = 0)),
