@@ -86,6 +86,9 @@ pub enum StopReason {
     PlungeRetract,
     /// Z changes direction.
     ZReversal,
+    /// Even a stop could not hold the corner tolerance in mm: the corner is a stop with
+    /// the shortest pause that does (see `tolerance_mm`).
+    Tolerance,
 }
 
 /// What happens at a junction besides its speed.
@@ -101,16 +104,21 @@ pub struct Junction {
     pub run_break: bool,
     /// G-code line of the corner point (the line of the block that ends here).
     pub line: usize,
+    /// Corner tolerance in mm in force here (`--tolerance-mm`, or `G64 P` in the program):
+    /// the written command must stay within it of the programmed path near this corner.
+    /// None: the Eq. 17 regulation on δ̂ applies.
+    pub tolerance_mm: Option<f64>,
 }
 
 impl Junction {
-    fn free(line: usize) -> Self {
+    fn free(line: usize, tolerance_mm: Option<f64>) -> Self {
         Junction {
             stop: None,
             pause_s: 0.0,
             dwell_s: 0.0,
             run_break: false,
             line,
+            tolerance_mm,
         }
     }
     fn add_stop(&mut self, reason: StopReason) {
@@ -210,7 +218,10 @@ pub fn build_path(
     pause_s: f64,
 ) -> Path {
     let mut blocks: Vec<Block> = Vec::new();
-    let mut junctions = vec![Junction::free(0)];
+    // The corner tolerance in mm: the machine's (the flag) everywhere, else the program's
+    // G64 P from there on (P0 and a bare G64 return to the Eq. 17 mode).
+    let mut tolerance_mm = machine.tolerance_mm;
+    let mut junctions = vec![Junction::free(0, tolerance_mm)];
     let mut warnings = Vec::new();
     let mut pos = start_mm;
     let mut exact_stop = false;
@@ -292,7 +303,7 @@ pub fn build_path(
                 }
                 pos = end_mm;
                 blocks.push(block);
-                junctions.push(Junction::free(line));
+                junctions.push(Junction::free(line, tolerance_mm));
                 // G61 applies to the move just programmed: it ends in an exact stop.
                 if exact_stop {
                     junctions
@@ -324,18 +335,23 @@ pub fn build_path(
             }
             Command::ExactStop {
                 on,
-                tolerance_mm,
+                tolerance_mm: command_tolerance,
                 line,
             } => {
                 exact_stop = on;
-                if let Some(p) = tolerance_mm {
-                    warnings.push(PlanWarning {
-                        line,
-                        message: format!(
-                            "G64 P{p} (a corner tolerance in mm) is accepted but not yet honoured: \
-                             junction speeds follow the δ̂ tolerance"
-                        ),
-                    });
+                if !on {
+                    let p = command_tolerance.filter(|&p| p > 0.0);
+                    match (machine.tolerance_mm, p) {
+                        (Some(d), Some(p)) if p != d => warnings.push(PlanWarning {
+                            line,
+                            message: format!(
+                                "G64 P{p} mm overridden: the corner tolerance is {d} mm everywhere \
+                                 (--tolerance-mm or the machine's tolerance_mm)"
+                            ),
+                        }),
+                        (Some(_), _) => {}
+                        (None, p) => tolerance_mm = p,
+                    }
                 }
             }
         }
@@ -471,6 +487,16 @@ impl Lookahead {
     }
 }
 
+/// What [`Planner::plan_with`] changes against [`Planner::plan`]: extra per-junction caps
+/// and which junctions the Eq. 17 regulation may lower.
+#[derive(Debug, Clone, Default)]
+pub struct PlanOptions {
+    /// Extra cap of every junction, mm/s (none: no extra cap).
+    pub extra_caps: Option<Vec<f64>>,
+    /// Whether junction j is regulated on δ̂ (none: every junction is).
+    pub regulated: Option<Vec<bool>>,
+}
+
 /// The planner's configuration derived from the machine and the shaping.
 pub struct Planner {
     pub machine: Machine,
@@ -582,6 +608,12 @@ impl Planner {
 
     /// Plans junction speeds: caps, look-ahead and regulation.
     pub fn plan(&self, path: Path) -> Plan {
+        self.plan_with(path, &PlanOptions::default())
+    }
+
+    /// [`Planner::plan`] with extra caps and the regulation limited to some junctions.
+    pub fn plan_with(&self, path: Path, options: &PlanOptions) -> Plan {
+        let regulated = |j: usize| options.regulated.as_ref().is_none_or(|r| r[j]);
         let m = &self.machine;
         let blocks = &path.blocks;
         let n = blocks.len();
@@ -636,6 +668,9 @@ impl Planner {
                 .min(b.feed_mm_s)
                 .min(vmax)
                 .min(step);
+            if let Some(extra) = &options.extra_caps {
+                static_cap[j] = static_cap[j].min(extra[j]);
+            }
         }
         let k_steps_max = ((1.0 / m.k_step) - 1e-9).ceil() as u32;
         let k_of = |steps: u32| {
@@ -675,6 +710,7 @@ impl Planner {
                 let mut lowered = Vec::new();
                 for &j in &candidates {
                     if delta[j] <= m.tolerance_mm2
+                        || !regulated(j)
                         || path.junctions[j].stop.is_some()
                         || steps[j] >= k_steps_max
                     {
@@ -748,7 +784,7 @@ impl Planner {
             ji.speed = la.v[j];
             ji.delta_mm2 = delta[j];
             ji.delta_axis_mm = delta_axis[j];
-            if delta[j] > m.tolerance_mm2 {
+            if delta[j] > m.tolerance_mm2 && regulated(j) {
                 warnings.push(PlanWarning {
                     line: path.junctions[j].line,
                     message: format!(
