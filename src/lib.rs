@@ -14,5 +14,6 @@ pub mod shape;
 pub mod shapers;
 pub mod sim;
 pub mod simulate;
+pub mod tolerance_mm;
 pub mod trajectory;
 pub mod write;

@@ -214,7 +214,7 @@ impl<'a> NearSearch<'a> {
 }
 
 /// Programmed position and path length at the samples of one variant's clock.
-struct Clock<'a> {
+pub(crate) struct Clock<'a> {
     plan: &'a Plan,
     runs: &'a [Run],
     line: &'a Polyline,
@@ -226,7 +226,7 @@ struct Clock<'a> {
 }
 
 impl<'a> Clock<'a> {
-    fn new(
+    pub(crate) fn new(
         plan: &'a Plan,
         runs: &'a [Run],
         line: &'a Polyline,
@@ -246,7 +246,7 @@ impl<'a> Clock<'a> {
     }
 
     /// (p(t − delay), path length there) at global sample n; n must not decrease.
-    fn at(&mut self, n: i64) -> ([f64; 3], f64) {
+    pub(crate) fn at(&mut self, n: i64) -> ([f64; 3], f64) {
         let infos = &self.traj.runs;
         while self.run + 1 < infos.len() && n >= infos[self.run + 1].first {
             self.run += 1;
