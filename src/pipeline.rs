@@ -6,6 +6,7 @@ use crate::machine::{Machine, ShaperKind, ShaperMode};
 use crate::parse::{parse, Command, ParseError, ParseOptions};
 use crate::plan::{build_path, Plan, PlanWarning, Planner};
 use crate::shape::AxisShaping;
+use crate::tolerance_mm;
 use crate::trajectory::{render, Trajectory};
 use crate::write::Report;
 
@@ -28,6 +29,43 @@ pub struct Output {
     pub trajectory: Trajectory,
     /// Parser and planner warnings, in line order.
     pub warnings: Vec<PlanWarning>,
+    /// The corner tolerance in mm, when any junction carries one.
+    pub tolerance: Option<ToleranceInfo>,
+}
+
+/// What the mm-tolerance search found ([`crate::tolerance_mm`]).
+#[derive(Debug, Clone)]
+pub struct ToleranceInfo {
+    /// Measured deviation of the written command near every junction, mm.
+    pub measured_mm: Vec<f64>,
+    /// Passes run (plan + render + measure).
+    pub passes: usize,
+    /// Junctions given a stop and a pause to hold the tolerance.
+    pub pauses: usize,
+}
+
+/// Plans and renders commands: in mm mode ([`crate::tolerance_mm`]) when any junction
+/// carries a corner tolerance in mm, else the paper's Eq. 17 regulation.
+pub fn plan_and_render(
+    commands: &[Command],
+    start_mm: [f64; 3],
+    machine: &Machine,
+) -> (Plan, AxisShaping, Trajectory, Option<ToleranceInfo>) {
+    let shaping = AxisShaping::for_machine(machine);
+    let path = build_path(commands, start_mm, machine, shaping.safety_pause_s());
+    let planner = Planner::new(machine, &shaping);
+    if path.blocks.is_empty() || path.junctions.iter().all(|j| j.tolerance_mm.is_none()) {
+        let plan = planner.plan(path);
+        let trajectory = render_plan(&plan, machine, &shaping);
+        return (plan, shaping, trajectory, None);
+    }
+    let out = tolerance_mm::plan(&planner, path, machine, &shaping);
+    let info = ToleranceInfo {
+        measured_mm: out.measured_mm,
+        passes: out.passes,
+        pauses: out.pauses,
+    };
+    (out.plan, shaping, out.trajectory, Some(info))
 }
 
 /// Plans commands on a machine: blocks, caps, look-ahead and regulation.
@@ -69,13 +107,13 @@ pub fn run(
     opts: &ParseOptions,
 ) -> Result<Output, Error> {
     let program = parse(src, file, opts)?;
-    let (plan, shaping) = plan_commands(&program.commands, opts.start_mm, machine);
+    let (plan, shaping, trajectory, tolerance) =
+        plan_and_render(&program.commands, opts.start_mm, machine);
     if plan.path.blocks.is_empty() {
         return Err(Error::NoMotion {
             file: file.to_string(),
         });
     }
-    let trajectory = render_plan(&plan, machine, &shaping);
     let mut warnings: Vec<PlanWarning> = program
         .warnings
         .iter()
@@ -91,6 +129,7 @@ pub fn run(
         shaping,
         trajectory,
         warnings,
+        tolerance,
     })
 }
 
@@ -115,9 +154,14 @@ pub fn shaper_name(machine: &Machine) -> String {
     )
 }
 
-/// The report of one output.
+/// The report of one output, with the measured deviation of the written command near
+/// every junction beside the Eq. 17 estimate (measured here in Eq. 17 mode).
 pub fn report(out: &Output, file: &str, machine: &Machine) -> Report {
-    Report::new(
+    let measured = match &out.tolerance {
+        Some(t) => t.measured_mm.clone(),
+        None => tolerance_mm::measure(&out.plan, &out.trajectory, &out.shaping),
+    };
+    let report = Report::new(
         file,
         &machine.name,
         &shaper_name(machine),
@@ -126,5 +170,10 @@ pub fn report(out: &Output, file: &str, machine: &Machine) -> Report {
         &out.plan,
         &out.trajectory,
         out.warnings.clone(),
+    );
+    report.with_measured(
+        &measured,
+        &out.plan,
+        out.tolerance.as_ref().map_or(0, |t| t.passes),
     )
 }

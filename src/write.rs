@@ -116,6 +116,17 @@ pub struct JunctionReport {
     pub speed_mm_s: f64,
     pub delta_mm2: f64,
     pub delta_axis_mm: [f64; 3],
+    /// √δ̂, mm: the Eq. 17 index on a length scale, beside the measured deviation (it is
+    /// an index of how much the corner is cut, not a distance).
+    pub sqrt_delta_mm: f64,
+    /// Largest distance of the written command from the programmed path near this
+    /// junction (samples nearest to it along the path), mm: measured, not estimated.
+    pub measured_deviation_mm: Option<f64>,
+    /// Corner tolerance in mm in force here (None: Eq. 17 mode).
+    pub tolerance_mm: Option<f64>,
+    /// Time held at rest here inside a run (safety pause, or the pause that holds the
+    /// corner tolerance), s.
+    pub pause_s: f64,
     pub stop: Option<StopReason>,
 }
 
@@ -143,6 +154,13 @@ pub struct Totals {
     pub command: CommandStats,
     pub limits: Limits,
     pub regulation_passes: usize,
+    /// Smallest corner tolerance in mm in force (None: Eq. 17 mode everywhere).
+    pub tolerance_mm: Option<f64>,
+    /// Passes of the mm-tolerance search (plan + render + measure; 0 in Eq. 17 mode).
+    pub tolerance_passes: usize,
+    /// Largest measured deviation of the written command from the programmed path near
+    /// any junction, mm.
+    pub max_measured_deviation_mm: Option<f64>,
     pub warnings: usize,
 }
 
@@ -209,6 +227,10 @@ impl Report {
                 speed_mm_s: p.speed,
                 delta_mm2: p.delta_mm2,
                 delta_axis_mm: p.delta_axis_mm,
+                sqrt_delta_mm: p.delta_mm2.sqrt(),
+                measured_deviation_mm: None,
+                tolerance_mm: plan.path.junctions[j].tolerance_mm,
+                pause_s: plan.path.junctions[j].pause_s,
                 stop: plan.path.junctions[j].stop,
             })
             .collect();
@@ -251,6 +273,14 @@ impl Report {
                 tolerance_mm2: plan.tolerance_mm2,
             },
             regulation_passes: plan.passes,
+            tolerance_mm: plan
+                .path
+                .junctions
+                .iter()
+                .filter_map(|j| j.tolerance_mm)
+                .reduce(f64::min),
+            tolerance_passes: 0,
+            max_measured_deviation_mm: None,
             warnings: warnings.len(),
         };
         Report {
@@ -266,6 +296,20 @@ impl Report {
             runs: traj.runs.clone(),
             warnings,
         }
+    }
+}
+
+impl Report {
+    /// Adds the measured deviation near every junction (one value a junction) and the
+    /// passes of the mm-tolerance search.
+    pub fn with_measured(mut self, measured_mm: &[f64], plan: &Plan, passes: usize) -> Self {
+        debug_assert_eq!(measured_mm.len(), plan.junctions.len());
+        for (j, m) in self.junctions.iter_mut().zip(measured_mm) {
+            j.measured_deviation_mm = Some(*m);
+        }
+        self.totals.max_measured_deviation_mm = measured_mm.iter().copied().reduce(f64::max);
+        self.totals.tolerance_passes = passes;
+        self
     }
 }
 

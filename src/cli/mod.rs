@@ -22,8 +22,15 @@ pub struct PlanningArgs {
     pub machine: Option<PathBuf>,
 
     /// Corner deviation tolerance on δ̂ = Σₐ δ̂ₐ², in mm² (the paper's unit; default 10).
-    #[arg(long, value_name = "MM2")]
+    #[arg(long, value_name = "MM2", conflicts_with = "tolerance_mm")]
     pub tolerance: Option<f64>,
+
+    /// Corner tolerance in mm, everywhere (LinuxCNC's G64 P meaning): each junction gets
+    /// the largest speed for which the written command stays within it of the programmed
+    /// path, measured on the output; it overrides the program's G64 P and replaces the
+    /// δ̂ regulation. Without it, a G64 P in the program sets it from there on.
+    #[arg(long, value_name = "MM", value_parser = parse_positive)]
+    pub tolerance_mm: Option<f64>,
 
     /// Maximum path speed Vmax, mm/s (programmed feeds above it are clamped).
     #[arg(long, value_name = "MM_S")]
@@ -129,6 +136,11 @@ impl PlanningArgs {
         };
         if let Some(v) = self.tolerance {
             m.tolerance_mm2 = v;
+            // the δ̂ tolerance asked for on the command line: the Eq. 17 mode
+            m.tolerance_mm = None;
+        }
+        if let Some(v) = self.tolerance_mm {
+            m.tolerance_mm = Some(v);
         }
         if let Some(v) = self.max_feed {
             m.max_feed_mm_s = v;
