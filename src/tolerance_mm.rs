@@ -116,6 +116,28 @@ pub struct Outcome {
     pub passes: usize,
     /// Junctions given a stop and a pause to hold their tolerance.
     pub pauses: usize,
+    /// The extra cap the search settled on at every junction, mm/s (infinite where it
+    /// lowered nothing); with `plan.path` and [`Outcome::options`] it re-plans the same.
+    pub caps_mm_s: Vec<f64>,
+    /// The pause the search added at every junction, s (already in `plan.path`).
+    pub extra_pause_s: Vec<f64>,
+}
+
+impl Outcome {
+    /// The options the final plan was made with.
+    pub fn options(&self) -> PlanOptions {
+        PlanOptions {
+            extra_caps: Some(self.caps_mm_s.clone()),
+            regulated: Some(
+                self.plan
+                    .path
+                    .junctions
+                    .iter()
+                    .map(|j| j.tolerance_mm.is_none())
+                    .collect(),
+            ),
+        }
+    }
 }
 
 /// Bisection state of one junction.
@@ -306,8 +328,15 @@ pub fn plan(planner: &Planner, path: Path, machine: &Machine, shaping: &AxisShap
                         measured[j],
                         if passes >= MAX_PASSES {
                             format!(" after {MAX_PASSES} passes")
+                        } else if can_pause[j] {
+                            format!(" even at rest with a pause of {MAX_PAUSE_S} s")
                         } else {
-                            " even at rest with the longest pause".to_string()
+                            // program start or end, dwell, M0/M1: no corner speed to lower
+                            " at a rest point, where no corner speed or pause can help (with \
+                             compensation the command overshoots rest points, and per-axis \
+                             shapers bend accelerating lines, both in proportion to the \
+                             acceleration)"
+                                .to_string()
                         }
                     ),
                 });
@@ -319,6 +348,8 @@ pub fn plan(planner: &Planner, path: Path, machine: &Machine, shaping: &AxisShap
                 measured_mm: measured,
                 passes,
                 pauses,
+                caps_mm_s: options.extra_caps.take().unwrap(),
+                extra_pause_s: state.iter().map(|s| s.pause.unwrap_or(0.0)).collect(),
             };
         }
     }

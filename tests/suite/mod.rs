@@ -6,4 +6,5 @@ pub mod hostile;
 pub mod invariants;
 pub mod regression;
 pub mod simulate;
+pub mod tolerance_mm;
 pub mod vibration;

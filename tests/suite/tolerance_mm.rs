@@ -1,0 +1,418 @@
+//! The corner tolerance in millimetres (issue 7, item 3): with `--tolerance-mm D` (or
+//! `G64 P D`) the written command never leaves the D band around the programmed path.
+//!
+//! The band is checked independently of the planner: the programmed polyline is rebuilt
+//! from the parser's moves (not the planner's blocks), and every sample's distance to the
+//! whole polyline is found through a uniform grid of buckets (each segment filed in every
+//! cell its D-widened bounding box touches, so any segment within D of a sample is in the
+//! sample's cell: the check is exact for "≤ D"), not the planner's local search.
+
+use super::common::{read, root, shipped_path};
+use cornerplan::machine::{Machine, ShaperMode};
+use cornerplan::parse::{parse, Command, ParseOptions};
+use cornerplan::pipeline::{self, render_plan, Output};
+use cornerplan::plan::{build_path, Planner, StopReason};
+use cornerplan::shape::AxisShaping;
+use cornerplan::tolerance_mm;
+use cornerplan::trajectory::Trajectory;
+use std::collections::HashMap;
+
+/// Rounding slack of the check, mm (the distances are computed in f64 from the same
+/// numbers; 1 nm is far below any tolerance).
+const SLACK_MM: f64 = 1e-9;
+
+fn seg_dist(p: [f64; 3], a: [f64; 3], b: [f64; 3]) -> f64 {
+    let ab: [f64; 3] = std::array::from_fn(|k| b[k] - a[k]);
+    let ap: [f64; 3] = std::array::from_fn(|k| p[k] - a[k]);
+    let l2: f64 = ab.iter().map(|v| v * v).sum();
+    let u = if l2 > 0.0 {
+        (ap.iter().zip(&ab).map(|(x, y)| x * y).sum::<f64>() / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    (0..3)
+        .map(|k| (ap[k] - u * ab[k]).powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// The programmed polyline from the parser: the start point and every move's end.
+fn programmed(commands: &[Command], start: [f64; 3]) -> Vec<[f64; 3]> {
+    let mut pts = vec![start];
+    for c in commands {
+        if let Command::Move { end_mm, .. } = c {
+            if *end_mm != *pts.last().unwrap() {
+                pts.push(*end_mm);
+            }
+        }
+    }
+    pts
+}
+
+/// Distances of samples to a polyline, through an XY grid of buckets.
+struct Band {
+    pts: Vec<[f64; 3]>,
+    cell_mm: f64,
+    cells: HashMap<(i64, i64), Vec<u32>>,
+}
+
+impl Band {
+    fn new(pts: Vec<[f64; 3]>, d_mm: f64) -> Self {
+        let cell_mm = (4.0 * d_mm).max(0.25);
+        let mut cells: HashMap<(i64, i64), Vec<u32>> = HashMap::new();
+        let key = |v: f64| (v / cell_mm).floor() as i64;
+        for (i, w) in pts.windows(2).enumerate() {
+            let (a, b) = (w[0], w[1]);
+            let (x0, x1) = (a[0].min(b[0]) - d_mm, a[0].max(b[0]) + d_mm);
+            let (y0, y1) = (a[1].min(b[1]) - d_mm, a[1].max(b[1]) + d_mm);
+            // the cells whose square can hold a point within d of the segment
+            let reach = d_mm + cell_mm * std::f64::consts::SQRT_2 / 2.0;
+            for cx in key(x0)..=key(x1) {
+                for cy in key(y0)..=key(y1) {
+                    let c = [(cx as f64 + 0.5) * cell_mm, (cy as f64 + 0.5) * cell_mm];
+                    let flat = |p: [f64; 3]| [p[0], p[1], 0.0];
+                    if seg_dist([c[0], c[1], 0.0], flat(a), flat(b)) <= reach {
+                        cells.entry((cx, cy)).or_default().push(i as u32);
+                    }
+                }
+            }
+        }
+        Band {
+            pts,
+            cell_mm,
+            cells,
+        }
+    }
+
+    /// The distance from `p` to the polyline if it is at most the band's D; otherwise
+    /// some value above D (the nearest segment among the cell's, or infinity).
+    fn distance(&self, p: [f64; 3]) -> f64 {
+        let key = (
+            (p[0] / self.cell_mm).floor() as i64,
+            (p[1] / self.cell_mm).floor() as i64,
+        );
+        self.cells.get(&key).map_or(f64::INFINITY, |segs| {
+            segs.iter()
+                .map(|&i| seg_dist(p, self.pts[i as usize], self.pts[i as usize + 1]))
+                .fold(f64::INFINITY, f64::min)
+        })
+    }
+
+    /// The largest distance of any sample (exact when it is at most D) and the index of
+    /// that sample.
+    fn worst(&self, traj: &Trajectory) -> (f64, usize) {
+        let mut worst = (0.0, 0);
+        for (i, p) in traj.rows.iter().enumerate() {
+            let d = self.distance(*p);
+            if d > worst.0 {
+                worst = (d, i);
+            }
+        }
+        worst
+    }
+}
+
+fn run(text: &str, machine: &Machine) -> (Output, Vec<[f64; 3]>) {
+    let opts = ParseOptions::default();
+    let program = parse(text.as_bytes(), "test.nc", &opts).expect("parses");
+    let pts = programmed(&program.commands, opts.start_mm);
+    let out = pipeline::run(text.as_bytes(), "test.nc", machine, &opts).expect("plans");
+    (out, pts)
+}
+
+fn machine_mm(d: f64) -> Machine {
+    let mut m = Machine::paper();
+    m.tolerance_mm = Some(d);
+    m
+}
+
+/// Star, π and μ at D = 0.05 (the issue's figure), 0.02 and 0.2 on the paper's machine
+/// (per-axis ZVD, compensated), and at 0.01 with the common shaper and no compensation:
+/// no sample leaves the band. (0.01 is below what the compensated per-axis command can
+/// hold at rest points: see docs/tolerance_mm.md.)
+#[test]
+fn paper_paths_stay_in_the_band() {
+    let mut common = Machine::paper();
+    common.shaper_mode = ShaperMode::Common;
+    common.compensation.enabled = false;
+    let cases = [
+        (Machine::paper(), 0.05),
+        (Machine::paper(), 0.02),
+        (Machine::paper(), 0.2),
+        (common, 0.01),
+    ];
+    for name in ["star.nc", "pi.nc", "mu.nc"] {
+        let text = read(&shipped_path(name));
+        for (machine, d) in &cases {
+            let (d, mut machine) = (*d, machine.clone());
+            machine.tolerance_mm = Some(d);
+            let (out, pts) = run(&text, &machine);
+            let band = Band::new(pts, d);
+            let (worst, i) = band.worst(&out.trajectory);
+            let info = out.tolerance.as_ref().expect("mm mode");
+            eprintln!(
+                "{name} D={d}: max distance {worst:.5} mm, {} passes, {} pauses, cycle {:.3} s",
+                info.passes,
+                info.pauses,
+                out.trajectory.runs.last().unwrap().motion_s
+            );
+            assert!(
+                worst <= d + SLACK_MM,
+                "{name} D={d}: sample {i} is {worst} mm from the path"
+            );
+            // The planner's own (local, upper-bound) measure holds it too.
+            let measured = info.measured_mm.iter().copied().fold(0.0, f64::max);
+            assert!(
+                measured <= d && worst <= measured + SLACK_MM,
+                "{measured} {worst}"
+            );
+            assert!(!out.warnings.iter().any(|w| w.message.contains("not held")));
+        }
+    }
+}
+
+/// The lowered speeds are the largest that hold: raising any lowered junction's cap by
+/// 10 % takes the written command out of the band, and 5 % does at most of them. The
+/// search's resolution is 1 %, but the sampled deviation is not monotone in the speed at
+/// the µm level (the shaped command's kinks fall between samples differently at each
+/// speed: on the star, junction 10 measures 0.0466 mm at its speed, 0.0493 at +2 %,
+/// 0.0486 at +5 %, 0.0516 at +10 %), so the bisection stops at the first failure it meets.
+#[test]
+fn lowered_speeds_are_the_largest_that_hold() {
+    let d = 0.05;
+    let m = machine_mm(d);
+    let text = read(&shipped_path("star.nc"));
+    let opts = ParseOptions::default();
+    let program = parse(text.as_bytes(), "star.nc", &opts).unwrap();
+    let shaping = AxisShaping::for_machine(&m);
+    let path = build_path(
+        &program.commands,
+        opts.start_mm,
+        &m,
+        shaping.safety_pause_s(),
+    );
+    let planner = Planner::new(&m, &shaping);
+    let out = tolerance_mm::plan(&planner, path, &m, &shaping);
+    let band = Band::new(programmed(&program.commands, opts.start_mm), d);
+    assert!(band.worst(&out.trajectory).0 <= d + SLACK_MM);
+    // The final plan is what its options re-plan.
+    let again = planner.plan_with(out.plan.path.clone(), &out.options());
+    assert_eq!(again.speeds, out.plan.speeds);
+    let lowered: Vec<usize> = (0..out.caps_mm_s.len())
+        .filter(|&j| out.caps_mm_s[j].is_finite() && out.plan.speeds[j] > 0.0)
+        .collect();
+    assert!(
+        lowered.len() >= 5,
+        "the star's corners are lowered: {lowered:?}"
+    );
+    let mut broken_at_5 = 0;
+    for (&j, factor) in lowered.iter().flat_map(|j| [(j, 1.05), (j, 1.10)]) {
+        let mut options = out.options();
+        options.extra_caps.as_mut().unwrap()[j] *= factor;
+        let plan = planner.plan_with(out.plan.path.clone(), &options);
+        assert!(
+            plan.speeds[j] > out.plan.speeds[j] * (factor - 0.01),
+            "junction {j}"
+        );
+        let traj = render_plan(&plan, &m, &shaping);
+        // The search's own criterion: the distance to the path near the corner (the star
+        // closes on itself and its G0 lead crosses it, so the distance to the whole path
+        // can be smaller than to the corner's own stretch).
+        let measured = tolerance_mm::measure(&plan, &traj, &shaping);
+        let worst = measured.iter().copied().fold(0.0, f64::max);
+        if factor < 1.08 {
+            broken_at_5 += usize::from(worst > d);
+            continue;
+        }
+        assert!(
+            worst > d,
+            "junction {j}: 10 % faster ({:.2} mm/s) still holds ({worst} mm)",
+            plan.speeds[j]
+        );
+    }
+    eprintln!(
+        "+5 % breaks the band at {broken_at_5} of {} lowered junctions",
+        lowered.len()
+    );
+    assert!(
+        broken_at_5 * 4 >= lowered.len() * 3,
+        "{broken_at_5} of {}",
+        lowered.len()
+    );
+}
+
+/// A sharp corner at high acceleration: even a stop cuts it by more than a tight D (the
+/// shaper spreads the braking into the next block's start), so the corner gets a pause,
+/// and the shortest one: half of the added pause breaks the band.
+#[test]
+fn a_stop_that_cannot_hold_gets_the_shortest_pause() {
+    // The common shaper keeps lines on their lines, and without compensation nothing
+    // overshoots a rest: the corner alone decides.
+    let d = 0.01;
+    let mut m = machine_mm(d);
+    m.accel_mm_s2 = 3000.0;
+    m.shaper_mode = ShaperMode::Common;
+    m.compensation.enabled = false;
+    let text = "G21 G90 G94\nG1 X40 Y0 F6000\nG1 X2 Y12\nG1 X40 Y20\nM2\n";
+    let opts = ParseOptions::default();
+    let program = parse(text.as_bytes(), "sharp.nc", &opts).unwrap();
+    let shaping = AxisShaping::for_machine(&m);
+    let path = build_path(
+        &program.commands,
+        opts.start_mm,
+        &m,
+        shaping.safety_pause_s(),
+    );
+    let planner = Planner::new(&m, &shaping);
+    let band = Band::new(programmed(&program.commands, opts.start_mm), d);
+
+    // A plain stop at the corners does not hold D.
+    let mut stopped = path.clone();
+    for j in [1, 2] {
+        stopped.junctions[j].stop = Some(StopReason::ExactStop);
+    }
+    let plain = planner.plan_with(stopped, &Default::default());
+    let (worst_stop, _) = band.worst(&render_plan(&plain, &m, &shaping));
+    assert!(worst_stop > d, "a stop holds already: {worst_stop}");
+
+    let out = tolerance_mm::plan(&planner, path, &m, &shaping);
+    let (worst, _) = band.worst(&out.trajectory);
+    assert!(worst <= d + SLACK_MM, "{worst}");
+    assert!(out.pauses >= 1);
+    for j in [1, 2] {
+        let extra = out.extra_pause_s[j];
+        if extra == 0.0 {
+            continue;
+        }
+        assert_eq!(out.plan.path.junctions[j].stop, Some(StopReason::Tolerance));
+        assert_eq!(out.plan.speeds[j], 0.0);
+        eprintln!("junction {j}: pause {:.1} ms", extra * 1e3);
+        // Shorter than the shaper's whole span plus the alignment (42 ms here).
+        assert!(
+            extra <= shaping.settle_s() + 2.0 * m.sample_period_s,
+            "{extra}"
+        );
+        let mut half = out.plan.path.clone();
+        half.junctions[j].pause_s -= 0.5 * extra;
+        let plan = planner.plan_with(half, &out.options());
+        let (w, _) = band.worst(&render_plan(&plan, &m, &shaping));
+        assert!(w > d, "junction {j}: half the pause still holds ({w} mm)");
+    }
+    // The report names the pause.
+    assert!(out
+        .trajectory
+        .stops
+        .iter()
+        .any(|s| s.reason == StopReason::Tolerance && s.pause_s > 0.0));
+}
+
+/// `G64 P D` in the program: mm mode from there on, the Eq. 17 regulation before it;
+/// `--tolerance-mm` overrides it everywhere; G61 keeps every corner a stop.
+#[test]
+fn g64_p_in_the_program() {
+    let star = read(&shipped_path("star.nc"));
+    // the star's moves after its first two lines
+    let moves: Vec<&str> = star
+        .lines()
+        .filter(|l| l.trim_start().starts_with("G1") || l.trim_start().starts_with("X"))
+        .collect();
+    assert!(moves.len() >= 8, "{moves:?}");
+    let half = moves.len() / 2;
+    let text = format!(
+        "G21 G90 G94 F6000\n{}\nG64 P0.02\n{}\nM2\n",
+        moves[..half].join("\n"),
+        moves[half..].join("\n")
+    );
+    let (out, _) = run(&text, &Machine::paper());
+    let info = out.tolerance.as_ref().expect("G64 P turns mm mode on");
+    let g64_line = half + 2;
+    let junctions = &out.plan.path.junctions;
+    for (j, jn) in junctions.iter().enumerate() {
+        if jn.line > g64_line {
+            assert_eq!(jn.tolerance_mm, Some(0.02), "junction {j}");
+            assert!(info.measured_mm[j] <= 0.02, "junction {j}");
+        } else if jn.line < g64_line {
+            assert_eq!(jn.tolerance_mm, None, "junction {j}");
+        }
+    }
+    assert!(!out.warnings.iter().any(|w| w.message.contains("not yet")));
+    let report = pipeline::report(&out, "g64.nc", &Machine::paper());
+    assert_eq!(report.totals.tolerance_mm, Some(0.02));
+    assert!(report
+        .junctions
+        .iter()
+        .all(|j| j.measured_deviation_mm.is_some()));
+
+    // The flag wins over the program's P, with a warning.
+    let (out, pts) = run(&text, &machine_mm(0.05));
+    assert!(out
+        .plan
+        .path
+        .junctions
+        .iter()
+        .all(|j| j.tolerance_mm == Some(0.05)));
+    assert!(out
+        .warnings
+        .iter()
+        .any(|w| w.message.contains("overridden")));
+    assert!(Band::new(pts, 0.05).worst(&out.trajectory).0 <= 0.05 + SLACK_MM);
+
+    // G61: every corner is a stop in mm mode too.
+    let g61 = format!("G21 G90 G94 G61 F6000\n{}\nM2\n", moves.join("\n"));
+    let (out, pts) = run(&g61, &machine_mm(0.05));
+    assert!(out.plan.path.junctions.iter().all(|j| j.stop.is_some()));
+    assert!(Band::new(pts, 0.05).worst(&out.trajectory).0 <= 0.05 + SLACK_MM);
+}
+
+/// The Eq. 17 mode stays the default: no tolerance in mm, no search, and the report still
+/// gives each junction's measured deviation beside δ̂.
+#[test]
+fn eq17_mode_is_the_default() {
+    let text = read(&shipped_path("star.nc"));
+    let (out, _) = run(&text, &Machine::paper());
+    assert!(out.tolerance.is_none());
+    assert!(out
+        .plan
+        .path
+        .junctions
+        .iter()
+        .all(|j| j.tolerance_mm.is_none()));
+    let report = pipeline::report(&out, "star.nc", &Machine::paper());
+    assert_eq!(report.totals.tolerance_passes, 0);
+    assert_eq!(report.totals.tolerance_mm, None);
+    for j in &report.junctions {
+        assert!(j.measured_deviation_mm.is_some());
+        assert!((j.sqrt_delta_mm - j.delta_mm2.sqrt()).abs() < 1e-15);
+    }
+    assert!(report.totals.max_measured_deviation_mm.unwrap() > 0.05);
+}
+
+/// Every corpus program that plans holds the 0.05 mm band (skipped without the corpus).
+#[test]
+fn corpus_stays_in_the_band() {
+    let dir = root().join("../shared/corpus");
+    if !dir.is_dir() {
+        eprintln!("corpus folder {} not found: skipped", dir.display());
+        return;
+    }
+    let d = 0.05;
+    for (name, plans) in super::corpus::OUTCOMES {
+        if !plans {
+            continue;
+        }
+        let text = read(&dir.join(name));
+        let (out, pts) = run(&text, &machine_mm(d));
+        let band = Band::new(pts, d);
+        let (worst, i) = band.worst(&out.trajectory);
+        let info = out.tolerance.as_ref().unwrap();
+        eprintln!(
+            "{name}: max distance {worst:.5} mm, {} passes, {} pauses",
+            info.passes, info.pauses
+        );
+        assert!(
+            worst <= d + SLACK_MM,
+            "{name}: sample {i} is {worst} mm away"
+        );
+        assert!(!out.warnings.iter().any(|w| w.message.contains("not held")));
+    }
+}
