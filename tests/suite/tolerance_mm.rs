@@ -416,3 +416,55 @@ fn corpus_stays_in_the_band() {
         assert!(!out.warnings.iter().any(|w| w.message.contains("not held")));
     }
 }
+
+/// The flag through the real binary: the report carries the mm figures; `--tolerance` and
+/// `--tolerance-mm` together are a usage error.
+#[test]
+fn cli_flag_and_report() {
+    let dir = tempfile::tempdir().unwrap();
+    let star = shipped_path("star.nc");
+    let star = star.to_str().unwrap();
+    let out = super::cli::cornerplan(
+        dir.path(),
+        &[
+            star,
+            "--tolerance-mm",
+            "0.05",
+            "-o",
+            "s.csv",
+            "--report",
+            "r.json",
+        ],
+    );
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&read(&dir.path().join("r.json"))).unwrap();
+    let totals = &report["totals"];
+    assert_eq!(totals["tolerance_mm"], 0.05);
+    assert!(totals["tolerance_passes"].as_u64().unwrap() > 1);
+    assert!(totals["max_measured_deviation_mm"].as_f64().unwrap() <= 0.05);
+    for j in report["junctions"].as_array().unwrap() {
+        assert!(j["measured_deviation_mm"].as_f64().unwrap() <= 0.05);
+        assert!(j["sqrt_delta_mm"].is_number());
+    }
+    let both = super::cli::cornerplan(
+        dir.path(),
+        &[
+            star,
+            "--tolerance-mm",
+            "0.05",
+            "--tolerance",
+            "3",
+            "-o",
+            "t.csv",
+        ],
+    );
+    assert_eq!(both.status.code(), Some(2));
+    let bad = super::cli::cornerplan(dir.path(), &[star, "--tolerance-mm", "0", "-o", "u.csv"]);
+    assert_eq!(bad.status.code(), Some(2));
+}
