@@ -15,5 +15,6 @@ pub mod shapers;
 pub mod sim;
 pub mod simulate;
 pub mod stream;
+pub mod tolerance_mm;
 pub mod trajectory;
 pub mod write;

@@ -108,15 +108,17 @@ fn write_samples(
 
 /// One file, no report and no summary: nothing needs the whole plan, so it streams in
 /// constant memory (the same rows as in memory; tests/suite/stream.rs).
-fn run_streaming(args: &PlanArgs, s: &Settings) -> Result<Exit> {
+/// Returns None when the program needs the in-memory pipeline (a corner tolerance in mm).
+fn run_streaming(args: &PlanArgs, s: &Settings) -> Result<Option<Exit>> {
     let input = &args.inputs[0];
     let file = input.display().to_string();
     let output = args.output.clone().unwrap_or_else(|| PathBuf::from("-"));
-    let with_z = match super::stream_out::moves_z(input, &file, &s.machine, &s.opts) {
-        Ok(z) => z,
+    let with_z = match super::stream_out::prescan(input, &file, &s.machine, &s.opts) {
+        Ok(p) if p.mm_tolerance => return Ok(None),
+        Ok(p) => p.moves_z,
         Err(e) => {
             eprintln!("{e}");
-            return Ok(Exit::InputFailed);
+            return Ok(Some(Exit::InputFailed));
         }
     };
     let layout = Layout::new(
@@ -132,15 +134,15 @@ fn run_streaming(args: &PlanArgs, s: &Settings) -> Result<Exit> {
                     eprintln!("{file}:{}: warning: {}", w.line, w.message);
                 }
             }
-            Ok(Exit::Ok)
+            Ok(Some(Exit::Ok))
         }
         Err(cornerplan::stream::Error::Write(e)) if e.kind() == io::ErrorKind::BrokenPipe => {
-            Ok(Exit::Ok)
+            Ok(Some(Exit::Ok))
         }
         Err(e @ cornerplan::stream::Error::Write(_)) => Err(e.into()),
         Err(e) => {
             eprintln!("{e}");
-            Ok(Exit::InputFailed)
+            Ok(Some(Exit::InputFailed))
         }
     }
 }
@@ -202,7 +204,9 @@ pub fn run(args: PlanArgs) -> Result<Exit> {
     };
     let batch_mode = args.inputs.len() > 1 || args.inputs.iter().any(|p| p.is_dir());
     if !batch_mode && args.report.is_none() && args.summary.is_none() {
-        return run_streaming(&args, &settings);
+        if let Some(exit) = run_streaming(&args, &settings)? {
+            return Ok(exit);
+        }
     }
     let (rows, exit) = if batch_mode {
         match run_batch(&args, &settings)? {

@@ -13,15 +13,23 @@ use std::fs::File;
 use std::io::{self, BufReader, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
-/// Whether any block of the program moves Z (it decides the columns before the first row
-/// is written): the parser and block cutter alone, which also reports G-code errors before
-/// any output exists.
-pub fn moves_z(
+/// What a first pass over the program tells before any row is written.
+pub struct Prescan {
+    /// Any block moves Z (the output gets a z column).
+    pub moves_z: bool,
+    /// Some junction has a corner tolerance in mm (G64 P, or the machine's): that mode
+    /// renders the command in its search, so it runs in memory, not streamed.
+    pub mm_tolerance: bool,
+}
+
+/// The parser and block cutter alone over the whole program, which also reports G-code
+/// errors before any output exists.
+pub fn prescan(
     input: &Path,
     file: &str,
     machine: &Machine,
     opts: &ParseOptions,
-) -> Result<bool, ReadError> {
+) -> Result<Prescan, ReadError> {
     let src = File::open(input).map_err(|source| ReadError::Io {
         file: file.to_string(),
         source,
@@ -30,16 +38,31 @@ pub fn moves_z(
     let shaping = AxisShaping::for_machine(machine);
     let mut builder = PathBuilder::new(opts.start_mm, machine, shaping.safety_pause_s());
     let mut commands = Vec::new();
+    let mut mm_tolerance = machine.tolerance_mm.is_some();
     loop {
         commands.clear();
         let more = reader.read_into(&mut commands, 4096)?;
         for c in &commands {
+            if let cornerplan::parse::Command::ExactStop {
+                on: false,
+                tolerance_mm: Some(p),
+                ..
+            } = c
+            {
+                mm_tolerance |= *p > 0.0;
+            }
             if !builder.push(c) {
-                return Ok(builder.moves_z());
+                return Ok(Prescan {
+                    moves_z: builder.moves_z(),
+                    mm_tolerance,
+                });
             }
         }
-        if builder.moves_z() || !more {
-            return Ok(builder.moves_z());
+        if !more {
+            return Ok(Prescan {
+                moves_z: builder.moves_z(),
+                mm_tolerance,
+            });
         }
         let _ = builder.take();
     }

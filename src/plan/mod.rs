@@ -100,6 +100,16 @@ impl Clamped {
     }
 }
 
+/// What [`Planner::plan_with`] changes against [`Planner::plan`]: extra per-junction caps
+/// and which junctions the Eq. 17 regulation may lower.
+#[derive(Debug, Clone, Default)]
+pub struct PlanOptions {
+    /// Extra cap of every junction, mm/s (none: no extra cap).
+    pub extra_caps: Option<Vec<f64>>,
+    /// Whether junction j is regulated on δ̂ (none: every junction is).
+    pub regulated: Option<Vec<bool>>,
+}
+
 /// Why the machine comes to rest at a junction.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
@@ -122,6 +132,9 @@ pub enum StopReason {
     PlungeRetract,
     /// Z changes direction.
     ZReversal,
+    /// Even a stop could not hold the corner tolerance in mm: the corner is a stop with
+    /// the shortest pause that does (see `tolerance_mm`).
+    Tolerance,
 }
 
 /// What happens at a junction besides its speed.
@@ -137,16 +150,21 @@ pub struct Junction {
     pub run_break: bool,
     /// G-code line of the corner point (the line of the block that ends here).
     pub line: usize,
+    /// Corner tolerance in mm in force here (`--tolerance-mm`, or `G64 P` in the program):
+    /// the written command must stay within it of the programmed path near this corner.
+    /// None: the Eq. 17 regulation on δ̂ applies.
+    pub tolerance_mm: Option<f64>,
 }
 
 impl Junction {
-    fn free(line: usize) -> Self {
+    pub(crate) fn free(line: usize, tolerance_mm: Option<f64>) -> Self {
         Junction {
             stop: None,
             pause_s: 0.0,
             dwell_s: 0.0,
             run_break: false,
             line,
+            tolerance_mm,
         }
     }
     fn add_stop(&mut self, reason: StopReason) {
@@ -240,6 +258,11 @@ pub struct PathBuilder {
     clamped: Option<Clamped>,
     axis_limits: [crate::machine::AxisLimits; 3],
     accel: f64,
+    /// The machine's (the flag's) corner tolerance in mm, which holds everywhere.
+    machine_tolerance_mm: Option<f64>,
+    /// The corner tolerance in mm in force: the machine's, else the program's G64 P from
+    /// there on (P0 and a bare G64 return to the Eq. 17 mode).
+    tolerance_mm: Option<f64>,
     moves_z: bool,
     ended: bool,
     last_block: Option<Block>,
@@ -253,7 +276,7 @@ impl PathBuilder {
             pause_s,
             base: 0,
             blocks: Vec::new(),
-            junctions: vec![Junction::free(0)],
+            junctions: vec![Junction::free(0, machine.tolerance_mm)],
             warnings: Vec::new(),
             start_mm,
             pos: start_mm,
@@ -261,6 +284,8 @@ impl PathBuilder {
             clamped: None,
             axis_limits: machine.axis_limits.as_array(),
             accel: machine.accel_mm_s2,
+            machine_tolerance_mm: machine.tolerance_mm,
+            tolerance_mm: machine.tolerance_mm,
             moves_z: false,
             ended: false,
             last_block: None,
@@ -388,7 +413,7 @@ impl PathBuilder {
                 self.moves_z |= block.dir[2] != 0.0;
                 self.last_block = Some(block.clone());
                 self.blocks.push(block);
-                self.junctions.push(Junction::free(line));
+                self.junctions.push(Junction::free(line, self.tolerance_mm));
                 // G61 applies to the move just programmed: it ends in an exact stop.
                 if self.exact_stop {
                     self.junctions
@@ -425,18 +450,23 @@ impl PathBuilder {
             }
             Command::ExactStop {
                 on,
-                tolerance_mm,
+                tolerance_mm: command_tolerance,
                 line,
             } => {
                 self.exact_stop = on;
-                if let Some(p) = tolerance_mm {
-                    self.warnings.push(PlanWarning {
-                        line,
-                        message: format!(
-                            "G64 P{p} (a corner tolerance in mm) is accepted but not yet honoured: \
-                             junction speeds follow the δ̂ tolerance"
-                        ),
-                    });
+                if !on {
+                    let p = command_tolerance.filter(|&p| p > 0.0);
+                    match (self.machine_tolerance_mm, p) {
+                        (Some(d), Some(p)) if p != d => self.warnings.push(PlanWarning {
+                            line,
+                            message: format!(
+                                "G64 P{p} mm overridden: the corner tolerance is {d} mm everywhere \
+                                 (--tolerance-mm or the machine's tolerance_mm)"
+                            ),
+                        }),
+                        (Some(_), _) => {}
+                        (None, p) => self.tolerance_mm = p,
+                    }
                 }
             }
         }
@@ -638,6 +668,12 @@ impl Planner {
     /// Plans junction speeds: caps, look-ahead and regulation (see [`regulate`] for the
     /// order in which junctions are lowered).
     pub fn plan(&self, path: Path) -> Plan {
+        self.plan_with(path, &PlanOptions::default())
+    }
+
+    /// [`Planner::plan`] with extra per-junction caps and the Eq. 17 regulation limited to
+    /// some junctions (the mm-tolerance mode of `tolerance_mm` drives these).
+    pub fn plan_with(&self, path: Path, options: &PlanOptions) -> Plan {
         let m = &self.machine;
         let Path {
             blocks,
@@ -648,6 +684,7 @@ impl Planner {
         } = path;
         let n = blocks.len();
         let mut reg = Regulator::new(self);
+        reg.options = options.clone();
         reg.extend(blocks, junctions, true);
         reg.settle();
         let reg = reg.into_parts();
@@ -697,7 +734,8 @@ impl Planner {
             ji.speed = speeds[j];
             ji.delta_mm2 = delta[j];
             ji.delta_axis_mm = delta_axis[j];
-            if delta[j] > m.tolerance_mm2 {
+            let regulated = options.regulated.as_ref().is_none_or(|r| r[j]);
+            if delta[j] > m.tolerance_mm2 && regulated {
                 warnings.push(PlanWarning {
                     line: path.junctions[j].line,
                     message: format!(

@@ -65,6 +65,8 @@ pub struct Regulator<'p> {
     settle_mm: f64,
     /// Vf·t_last: how far ahead a δ̂ estimate reads, mm.
     reach_mm: f64,
+    /// Extra caps and the regulated junctions, by global index (in-memory use only).
+    pub options: super::PlanOptions,
 }
 
 /// A handed-out junction also lies at least this many junctions behind the lowest one
@@ -128,6 +130,7 @@ impl<'p> Regulator<'p> {
                         .fold(m.accel_mm_s2, f64::min))
                 + 1e-3,
             reach_mm: vmax * window,
+            options: super::PlanOptions::default(),
         }
     }
 
@@ -192,6 +195,9 @@ impl<'p> Regulator<'p> {
         self.q[j] = q;
         self.eta[j] = e;
         self.v3_unit[j] = v3;
+        if let Some(extra) = &self.options.extra_caps {
+            sc = sc.min(extra[self.base + j]);
+        }
         self.static_cap[j] = sc;
         self.cap[j] = sc.min(self.k_of(self.steps[j]) * v3);
     }
@@ -266,7 +272,8 @@ impl<'p> Regulator<'p> {
             self.delta[j] = d;
             self.delta_axis[j] = da;
             let g = self.base + j;
-            if d > tol && !self.is_stop(j) && self.steps[j] < self.k_steps_max {
+            let regulated = self.options.regulated.as_ref().is_none_or(|r| r[g]);
+            if d > tol && regulated && !self.is_stop(j) && self.steps[j] < self.k_steps_max {
                 self.violators.insert(g);
             } else {
                 self.violators.remove(&g);
@@ -306,8 +313,10 @@ impl<'p> Regulator<'p> {
         self.junctions.extend(junctions);
         if self.junctions.len() == self.blocks.len() {
             // Open end: a placeholder until the next call.
-            self.junctions
-                .push(Junction::free(self.blocks.last().map_or(0, |b| b.line)));
+            self.junctions.push(Junction::free(
+                self.blocks.last().map_or(0, |b| b.line),
+                None,
+            ));
         }
         debug_assert_eq!(self.junctions.len(), self.blocks.len() + 1);
         self.ended = ended;
@@ -393,6 +402,10 @@ impl<'p> Regulator<'p> {
             if self.k_of(s) * v3 >= self.v[j] && v3 > 0.0 {
                 let x = (1.0 - self.v[j] / v3) / k_step;
                 s = s.max((x.floor() as u32).saturating_add(1));
+                // rounding in x can land exactly on the speed: step on until V3 is below it
+                while s < self.k_steps_max && self.k_of(s) * v3 >= self.v[j] {
+                    s += 1;
+                }
             }
             self.steps[j] = s.min(self.k_steps_max);
             self.cap[j] = self.static_cap[j].min(self.k_of(self.steps[j]) * v3);

@@ -7,4 +7,5 @@ pub mod invariants;
 pub mod regression;
 pub mod simulate;
 pub mod stream;
+pub mod tolerance_mm;
 pub mod vibration;
