@@ -391,7 +391,7 @@ impl PathBuilder {
                         Some(StopReason::RapidFeedChange)
                     } else if z_only(prev) != z_only(&block) {
                         Some(StopReason::PlungeRetract)
-                    } else if prev.dir[2] * block.dir[2] < 0.0 && !z_only(prev) {
+                    } else if prev.dir[2] * block.dir[2] < 0.0 {
                         Some(StopReason::ZReversal)
                     } else {
                         None
@@ -407,7 +407,8 @@ impl PathBuilder {
                     j.line = line;
                 }
                 if first {
-                    j.stop = Some(StopReason::ProgramStart);
+                    // a dwell or pause before the first move keeps its own reason
+                    j.add_stop(StopReason::ProgramStart);
                 }
                 self.pos = end_mm;
                 self.moves_z |= block.dir[2] != 0.0;
@@ -493,11 +494,16 @@ impl PathBuilder {
     /// Marks the start and end junctions; after this the open junction is complete.
     pub fn close(&mut self) {
         self.ended = true;
+        // The start and the end are rests whatever else they are; an M0/M1 or G4 there
+        // keeps its own reason, so the report lists it.
         if self.base == 0 {
-            self.junctions[0].stop = Some(StopReason::ProgramStart);
+            self.junctions[0].add_stop(StopReason::ProgramStart);
         }
         if !self.is_empty() {
-            self.junctions.last_mut().unwrap().stop = Some(StopReason::ProgramEnd);
+            self.junctions
+                .last_mut()
+                .unwrap()
+                .add_stop(StopReason::ProgramEnd);
         }
     }
 

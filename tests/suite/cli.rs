@@ -323,13 +323,21 @@ fn shapers_table_and_every_shaper_name() {
 fn streamed_and_in_memory_runs_write_the_same_rows() {
     let dir = tempfile::tempdir().unwrap();
     let star = shipped_path("star.nc");
-    let text = std::fs::read_to_string(&star).unwrap().replacen("G1", "G64 P0.05\nG1", 1);
+    let text = std::fs::read_to_string(&star)
+        .unwrap()
+        .replacen("G1", "G64 P0.05\nG1", 1);
     std::fs::write(dir.path().join("g64.nc"), text).unwrap();
     let cases: Vec<Vec<&str>> = vec![
         vec![star.to_str().unwrap()],
         vec![star.to_str().unwrap(), "--tolerance-mm", "0.05"],
         vec!["g64.nc"],
-        vec![star.to_str().unwrap(), "--shaper-mode", "common", "--tolerance", "3"],
+        vec![
+            star.to_str().unwrap(),
+            "--shaper-mode",
+            "common",
+            "--tolerance",
+            "3",
+        ],
     ];
     for case in cases {
         let mut a = case.clone();
@@ -340,7 +348,10 @@ fn streamed_and_in_memory_runs_write_the_same_rows() {
             let out = cornerplan(dir.path(), args);
             assert!(out.status.success(), "{}", describe(args, &out));
         }
-        let (x, y) = (std::fs::read(dir.path().join("a.csv")).unwrap(), std::fs::read(dir.path().join("b.csv")).unwrap());
+        let (x, y) = (
+            std::fs::read(dir.path().join("a.csv")).unwrap(),
+            std::fs::read(dir.path().join("b.csv")).unwrap(),
+        );
         assert!(x == y, "{case:?}: streamed and in-memory outputs differ");
     }
 }

@@ -383,3 +383,22 @@ fn per_axis_limits_hold() {
         "X velocity step {biggest}"
     );
 }
+
+/// An M0 at the very end keeps its own reason (the report lists it), and a Z-only
+/// reversal waits the safety pause like any Z reversal.
+#[test]
+fn end_pause_and_z_only_reversal_keep_their_rules() {
+    use cornerplan::plan::StopReason;
+    let out = plan_text("G1 X10 F6000\nM0\n", &Machine::paper());
+    let n = out.plan.path.blocks.len();
+    assert_eq!(out.plan.path.junctions[n].stop, Some(StopReason::M0));
+    assert!(out
+        .trajectory
+        .stops
+        .iter()
+        .any(|s| s.reason == StopReason::M0 && s.rest_sample.is_some()));
+    let out = plan_text("G1 Z-5 F600\nZ0\n", &Machine::paper());
+    let j = &out.plan.path.junctions[1];
+    assert_eq!(j.stop, Some(StopReason::ZReversal));
+    assert!((j.pause_s - out.shaping.safety_pause_s()).abs() < 1e-15 && j.pause_s > 0.04);
+}
