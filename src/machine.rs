@@ -16,6 +16,17 @@ pub struct AxisDynamics {
     pub zeta: f64,
 }
 
+/// X of the paper's machine (DESIGN.md, "Units and conventions").
+pub const PAPER_X: AxisDynamics = AxisDynamics {
+    f0_hz: 23.9,
+    zeta: 0.0641,
+};
+/// Y of the paper's machine.
+pub const PAPER_Y: AxisDynamics = AxisDynamics {
+    f0_hz: 39.74,
+    zeta: 0.081,
+};
+
 /// The machine's axes. An axis without dynamics is not shaped (Z by default).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -278,14 +289,8 @@ impl Machine {
         Machine {
             name: "paper 2-DOF Cartesian machine (Cho et al. 2018)".into(),
             axes: Axes {
-                x: Some(AxisDynamics {
-                    f0_hz: 23.9,
-                    zeta: 0.0641,
-                }),
-                y: Some(AxisDynamics {
-                    f0_hz: 39.74,
-                    zeta: 0.081,
-                }),
+                x: Some(PAPER_X),
+                y: Some(PAPER_Y),
                 z: None,
             },
             accel_mm_s2: 300.0,

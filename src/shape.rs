@@ -310,14 +310,7 @@ mod tests {
     use super::*;
     use approx::assert_relative_eq;
 
-    const X: AxisDynamics = AxisDynamics {
-        f0_hz: 23.9,
-        zeta: 0.0641,
-    };
-    const Y: AxisDynamics = AxisDynamics {
-        f0_hz: 39.74,
-        zeta: 0.081,
-    };
+    use crate::machine::{PAPER_X as X, PAPER_Y as Y};
 
     /// DESIGN.md's reference values (9 digits).
     #[test]
