@@ -1,6 +1,7 @@
 //! The real binary, each test in its own temporary folder.
 
 use super::common::shipped_path;
+use super::hostile::describe;
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -20,19 +21,6 @@ pub fn cornerplan(dir: &Path, args: &[&str]) -> Output {
         );
     }
     out
-}
-
-fn describe(args: &[&str], out: &Output) -> String {
-    format!(
-        "cornerplan {}\nstatus {:?}\nstdout: {}\nstderr: {}",
-        args.join(" "),
-        out.status.code(),
-        String::from_utf8_lossy(&out.stdout)
-            .chars()
-            .take(2000)
-            .collect::<String>(),
-        String::from_utf8_lossy(&out.stderr)
-    )
 }
 
 fn files_in(dir: &Path) -> Vec<String> {
