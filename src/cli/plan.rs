@@ -203,6 +203,10 @@ pub fn run(args: PlanArgs) -> Result<Exit> {
         quiet: args.quiet,
     };
     let batch_mode = args.inputs.len() > 1 || args.inputs.iter().any(|p| p.is_dir());
+    let to_stdout = args.output.as_ref().is_none_or(|o| o.as_os_str() == "-");
+    if !batch_mode && to_stdout && matches!(args.format, FormatArg::Npy) {
+        return usage("--format npy needs a file to write to (-o FILE.npy), not standard output");
+    }
     if !batch_mode && args.report.is_none() && args.summary.is_none() {
         if let Some(exit) = run_streaming(&args, &settings)? {
             return Ok(exit);
