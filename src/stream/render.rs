@@ -23,13 +23,72 @@ pub const CHUNK: usize = 65_536;
 /// At most this many distinct sampling offsets (3 shaped axes of up to 9 impulses, and τ).
 const MAX_QUERIES: usize = 32;
 
+/// A block on the run's clock with the constants of [`Phases::distance_at`] hoisted (the
+/// same expressions, evaluated once, so the same bits).
 struct Piece {
-    block: Block,
-    phases: Phases,
     start_s: f64,
     end_s: f64,
     /// `phases.duration()`, kept (the same sum, so the same bits).
     duration_s: f64,
+    length_mm: f64,
+    start_mm: [f64; 3],
+    end_mm: [f64; 3],
+    /// `end_mm − start_mm` per axis.
+    span_mm: [f64; 3],
+    v_in: f64,
+    v_peak: f64,
+    /// 0.5·accel.
+    half_a: f64,
+    t_acc: f64,
+    t_cruise: f64,
+    t_dec: f64,
+    /// Distance at the end of the acceleration: t_acc·(v_in + 0.5·a·t_acc).
+    s_acc: f64,
+    /// s_acc + v_peak·t_cruise.
+    s_cruise_end: f64,
+}
+
+impl Piece {
+    fn new(block: &Block, phases: &Phases, start_s: f64, end_s: f64) -> Self {
+        let half_a = 0.5 * phases.accel;
+        let s_acc = phases.t_acc * (phases.v_in + half_a * phases.t_acc);
+        Piece {
+            start_s,
+            end_s,
+            duration_s: phases.duration(),
+            length_mm: block.length_mm,
+            start_mm: block.start_mm,
+            end_mm: block.end_mm,
+            span_mm: std::array::from_fn(|a| block.end_mm[a] - block.start_mm[a]),
+            v_in: phases.v_in,
+            v_peak: phases.v_peak,
+            half_a,
+            t_acc: phases.t_acc,
+            t_cruise: phases.t_cruise,
+            t_dec: phases.t_dec,
+            s_acc,
+            s_cruise_end: s_acc + phases.v_peak * phases.t_cruise,
+        }
+    }
+
+    /// [`Phases::distance_at`] (bit for bit: the same operations in the same order).
+    #[inline(always)]
+    fn distance_at(&self, tau: f64) -> f64 {
+        let s = if tau <= 0.0 {
+            0.0
+        } else if tau < self.t_acc {
+            tau * (self.v_in + self.half_a * tau)
+        } else {
+            let tc = tau - self.t_acc;
+            if tc < self.t_cruise {
+                self.s_acc + self.v_peak * tc
+            } else {
+                let td = (tc - self.t_cruise).min(self.t_dec);
+                self.s_cruise_end + td * (self.v_peak - self.half_a * td)
+            }
+        };
+        s.clamp(0.0, self.length_mm)
+    }
 }
 
 /// Per shaped axis: the distortion, its forward-filtered values and the filter state.
@@ -39,6 +98,26 @@ struct AxisComp {
     state: Vec<[f64; 2]>,
     /// Total forward outputs (input and padding) once the run has ended.
     total: Option<usize>,
+}
+
+/// Where one sampling offset's last lookup landed: `piece` (an index into the window) and
+/// the times `[lo, hi)` at which the lookup from `piece` stays there.
+#[derive(Clone, Copy, Debug)]
+struct QueryCursor {
+    piece: usize,
+    lo: f64,
+    hi: f64,
+}
+
+impl Default for QueryCursor {
+    fn default() -> Self {
+        // An empty interval: the first lookup searches.
+        QueryCursor {
+            piece: 0,
+            lo: f64::INFINITY,
+            hi: f64::NEG_INFINITY,
+        }
+    }
 }
 
 /// One run being rendered.
@@ -53,7 +132,7 @@ pub struct RunRender<'s> {
     /// The distinct sampling offsets (impulse time, axis delay) of all axes and of the
     /// compensation's τ, each with its cursor: p(t − tᵢ − Δ) is found once for every
     /// axis that samples it.
-    queries: Vec<(f64, f64, usize)>,
+    queries: Vec<(f64, f64, QueryCursor)>,
     /// Per axis: (amplitude, query) of each impulse.
     terms: [Vec<(f64, usize)>; 3],
     /// The query of p(t − τ).
@@ -85,15 +164,15 @@ impl<'s> RunRender<'s> {
         overlap: usize,
     ) -> Self {
         let filter = filter.filter(|_| shaping.is_shaped());
-        let mut queries: Vec<(f64, f64, usize)> = Vec::new();
+        let mut queries: Vec<(f64, f64, QueryCursor)> = Vec::new();
         let mut query = |ti: f64, shift: f64| {
-            let same = |q: &(f64, f64, usize)| {
+            let same = |q: &(f64, f64, QueryCursor)| {
                 q.0.to_bits() == ti.to_bits() && q.1.to_bits() == shift.to_bits()
             };
             match queries.iter().position(same) {
                 Some(k) => k,
                 None => {
-                    queries.push((ti, shift, 0));
+                    queries.push((ti, shift, QueryCursor::default()));
                     queries.len() - 1
                 }
             }
@@ -150,13 +229,8 @@ impl<'s> RunRender<'s> {
         let start_s = self.t;
         self.t += phases.duration();
         self.end_mm = block.end_mm;
-        self.pieces.push(Piece {
-            block,
-            phases,
-            start_s,
-            end_s: self.t,
-            duration_s: phases.duration(),
-        });
+        self.pieces
+            .push(Piece::new(&block, &phases, start_s, self.t));
         self.count += 1;
     }
 
@@ -168,38 +242,66 @@ impl<'s> RunRender<'s> {
         self.n_end = ((self.end_s + self.shaping.settle_s()) / self.period_s).ceil() as usize + 1;
     }
 
-    /// Run::coordinate on the window of blocks, every axis at once (the same arithmetic
-    /// per axis).
-    #[inline]
-    fn point(&self, t: f64, cursor: &mut usize) -> [f64; 3] {
+    /// Run::coordinate on the window of blocks for the axes in `mask` (the same
+    /// arithmetic per axis); the other axes of `out` are left as they are. `cursor` is an
+    /// [`QueryCursor`] into `pieces`.
+    #[inline(always)]
+    fn point(&self, t: f64, cursor: &mut QueryCursor, mask: u8, out: &mut [f64; 3]) {
+        let set = |out: &mut [f64; 3], p: &[f64; 3]| {
+            for a in 0..3 {
+                if mask & (1 << a) != 0 {
+                    out[a] = p[a];
+                }
+            }
+        };
         if t <= 0.0 {
-            return self.start_mm;
+            return set(out, &self.start_mm);
         }
         if t >= self.end_s {
-            return self.end_mm;
+            return set(out, &self.end_mm);
         }
         let pieces = &self.pieces[..];
-        let last = pieces.len() - 1;
-        let mut b = cursor.saturating_sub(self.front).min(last);
-        while b < last && t >= pieces[b + 1].start_s {
-            b += 1;
-        }
-        while b > 0 && t < pieces[b].start_s {
-            b -= 1;
-        }
-        *cursor = b + self.front;
-        let p = &pieces[b];
-        let block = &p.block;
+        let p = if t >= cursor.lo && t < cursor.hi {
+            // Still in the cursor's piece: the search below would stay there.
+            &pieces[cursor.piece]
+        } else {
+            let last = pieces.len() - 1;
+            let mut b = cursor.piece.min(last);
+            while b < last && t >= pieces[b + 1].start_s {
+                b += 1;
+            }
+            while b > 0 && t < pieces[b].start_s {
+                b -= 1;
+            }
+            // [lo, hi): the times at which the search from b stays at b (b's start up to
+            // the next piece's start, or up to b's end while b is the last piece known).
+            cursor.piece = b;
+            cursor.lo = if b == 0 {
+                f64::NEG_INFINITY
+            } else {
+                pieces[b].start_s
+            };
+            cursor.hi = if b < last {
+                pieces[b + 1].start_s
+            } else {
+                pieces[b].end_s
+            };
+            &pieces[b]
+        };
         let tau = t - p.start_s;
         if tau >= p.duration_s {
-            return block.end_mm;
+            return set(out, &p.end_mm);
         }
-        let s = p.phases.distance_at(tau);
-        if s >= block.length_mm {
-            return block.end_mm;
+        let s = p.distance_at(tau);
+        if s >= p.length_mm {
+            return set(out, &p.end_mm);
         }
-        let f = s / block.length_mm;
-        std::array::from_fn(|a| block.start_mm[a] + (block.end_mm[a] - block.start_mm[a]) * f)
+        let f = s / p.length_mm;
+        for a in 0..3 {
+            if mask & (1 << a) != 0 {
+                out[a] = p.start_mm[a] + p.span_mm[a] * f;
+            }
+        }
     }
 
     /// Computes every shaped sample (and forward-filtered distortion) the known blocks
@@ -209,6 +311,26 @@ impl<'s> RunRender<'s> {
             return;
         }
         let known_end = self.pieces.last().map_or(0.0, |p| p.end_s);
+        // Per query, the axes that read it; the impulse terms laid flat, per axis a range.
+        let nq = self.queries.len();
+        let tau_query = self.tau_query;
+        let mut masks = [0u8; MAX_QUERIES];
+        let mut terms = [(0.0f64, 0usize); 3 * MAX_QUERIES];
+        let mut ranges = [(0usize, 0usize); 3];
+        let mut k = 0;
+        for a in 0..3 {
+            ranges[a].0 = k;
+            for &(amp, q) in &self.terms[a] {
+                masks[q] |= 1 << a;
+                terms[k] = (amp, q);
+                k += 1;
+            }
+            ranges[a].1 = k;
+            if self.filter.is_some() && self.comp[a].is_some() {
+                masks[tau_query] |= 1 << a;
+            }
+        }
+        let mut pts = [[0.0f64; 3]; MAX_QUERIES];
         loop {
             let n = self.n_next;
             if self.ended {
@@ -219,18 +341,17 @@ impl<'s> RunRender<'s> {
                 break;
             }
             let t = n as f64 * self.period_s;
-            let mut pts = [[0.0; 3]; MAX_QUERIES];
             #[allow(clippy::needless_range_loop)] // point() borrows self
-            for q in 0..self.queries.len() {
+            for q in 0..nq {
                 let (ti, shift, mut cur) = self.queries[q];
-                pts[q] = self.point(t - ti - shift, &mut cur);
+                self.point(t - ti - shift, &mut cur, masks[q], &mut pts[q]);
                 self.queries[q].2 = cur;
             }
             let mut row = [0.0; 3];
             for (a, slot) in row.iter_mut().enumerate() {
                 let origin = self.start_mm[a];
                 let mut acc = 0.0;
-                for &(amp, q) in &self.terms[a] {
+                for &(amp, q) in &terms[ranges[a].0..ranges[a].1] {
                     acc += amp * (pts[q][a] - origin);
                 }
                 *slot = origin + acc;
@@ -246,7 +367,7 @@ impl<'s> RunRender<'s> {
                     let Some(c) = self.comp[a].as_mut() else {
                         continue;
                     };
-                    let d = pts[self.tau_query][a] - row[a];
+                    let d = pts[tau_query][a] - row[a];
                     let y = f.step(d, &mut c.state);
                     c.fwd.push_back(y);
                 }
@@ -284,6 +405,11 @@ impl<'s> RunRender<'s> {
         if old > 1024 && old * 2 > self.pieces.len() {
             self.pieces.drain(..old);
             self.front += old;
+            for q in &mut self.queries {
+                q.2.piece = q.2.piece.saturating_sub(old);
+                // The cached interval may have been the first piece's (lo = −∞).
+                q.2.lo = f64::INFINITY;
+            }
         }
     }
 
