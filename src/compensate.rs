@@ -120,6 +120,25 @@ impl Butterworth {
         v
     }
 
+    /// [`Butterworth::step`] over every input of `xs` in turn, each output handed to
+    /// `out`: the same arithmetic, with the state held in locals for cascades of up to
+    /// four sections.
+    #[inline]
+    pub fn run(&self, xs: impl Iterator<Item = f64>, state: &mut [[f64; 2]], out: impl FnMut(f64)) {
+        match self.sections.len() {
+            1 => run_n::<1>(&self.sections, xs, state, out),
+            2 => run_n::<2>(&self.sections, xs, state, out),
+            3 => run_n::<3>(&self.sections, xs, state, out),
+            4 => run_n::<4>(&self.sections, xs, state, out),
+            _ => {
+                let mut out = out;
+                for x in xs {
+                    out(self.step(x, state));
+                }
+            }
+        }
+    }
+
     /// Samples after which restarting the backward pass from zero state changes no kept
     /// output by more than `tol_mm`, for an input bounded by `d_max_mm`: with h the impulse
     /// response, |y_fwd| ≤ Σ|h|·d_max, and the dropped part of the backward sum at a kept
@@ -165,6 +184,29 @@ impl Butterworth {
         }
         out
     }
+}
+
+/// [`Butterworth::step`] for a cascade of exactly N sections, state in locals.
+#[inline(always)]
+fn run_n<const N: usize>(
+    sections: &[[f64; 6]],
+    xs: impl Iterator<Item = f64>,
+    state: &mut [[f64; 2]],
+    mut out: impl FnMut(f64),
+) {
+    let c: [[f64; 6]; N] = sections.try_into().expect("N sections");
+    let mut st: [[f64; 2]; N] = (&*state).try_into().expect("N states");
+    for x in xs {
+        let mut v = x;
+        for k in 0..N {
+            let y = c[k][0] * v + st[k][0];
+            st[k][0] = c[k][1] * v - c[k][4] * y + st[k][1];
+            st[k][1] = c[k][2] * v - c[k][5] * y;
+            v = y;
+        }
+        out(v);
+    }
+    state.copy_from_slice(&st);
 }
 
 /// Below this (mm) the filtered distortion is cut: lead-in and tail end there (DESIGN.md).

@@ -23,6 +23,9 @@ pub const CHUNK: usize = 65_536;
 /// At most this many distinct sampling offsets (3 shaped axes of up to 9 impulses, and τ).
 const MAX_QUERIES: usize = 32;
 
+/// Samples shaped at a time.
+const BATCH: usize = 256;
+
 /// A block on the run's clock with the constants of [`Phases::distance_at`] hoisted (the
 /// same expressions, evaluated once, so the same bits).
 struct Piece {
@@ -151,6 +154,8 @@ pub struct RunRender<'s> {
     /// First local index not yet written.
     from: usize,
     comp: [Option<AxisComp>; 3],
+    /// Scratch: per query and axis a column of positions for one batch.
+    cols: Vec<f64>,
     /// Local index of the first written row (lead-in), once known.
     pub first: Option<i64>,
     pub done: bool,
@@ -204,15 +209,18 @@ impl<'s> RunRender<'s> {
             terms,
             tau_query,
             n_next: 0,
-            shaped: VecDeque::new(),
+            // A chunk and its overlap, so that the buffers do not grow while a run is
+            // rendered.
+            shaped: VecDeque::with_capacity(CHUNK + overlap + 2 * BATCH),
             from: 0,
             comp: std::array::from_fn(|a| {
                 (filter.is_some() && shaping.compensated[a]).then(|| AxisComp {
-                    fwd: VecDeque::new(),
+                    fwd: VecDeque::with_capacity(CHUNK + overlap + 2 * BATCH),
                     state: vec![[0.0; 2]; filter.map_or(0, |f| f.sections.len())],
                     total: None,
                 })
             }),
+            cols: Vec::new(),
             first: None,
             done: false,
         }
@@ -246,6 +254,7 @@ impl<'s> RunRender<'s> {
     /// arithmetic per axis); the other axes of `out` are left as they are. `cursor` is an
     /// [`QueryCursor`] into `pieces`.
     #[inline(always)]
+    #[allow(clippy::needless_range_loop)]
     fn point(&self, t: f64, cursor: &mut QueryCursor, mask: u8, out: &mut [f64; 3]) {
         let set = |out: &mut [f64; 3], p: &[f64; 3]| {
             for a in 0..3 {
@@ -306,6 +315,7 @@ impl<'s> RunRender<'s> {
 
     /// Computes every shaped sample (and forward-filtered distortion) the known blocks
     /// allow.
+    #[allow(clippy::needless_range_loop)]
     fn advance(&mut self) {
         if self.count == 0 {
             return;
@@ -330,51 +340,85 @@ impl<'s> RunRender<'s> {
                 masks[tau_query] |= 1 << a;
             }
         }
-        let mut pts = [[0.0f64; 3]; MAX_QUERIES];
+        // Samples in batches: per query a column of positions for the axes that read
+        // it, then per axis the impulse terms in the shaper's order (the same sums as
+        // one sample at a time), then the forward filter over the batch.
+        let period = self.period_s;
+        let mut cols = std::mem::take(&mut self.cols);
+        cols.resize(nq * 3 * BATCH, 0.0);
+        let mut dist = [0.0f64; BATCH];
+        let mut rows = [[0.0f64; 3]; BATCH];
         loop {
-            let n = self.n_next;
-            if self.ended {
-                if n > self.n_end {
+            let n0 = self.n_next;
+            let mut n1 = n0;
+            while n1 - n0 < BATCH {
+                if self.ended {
+                    if n1 > self.n_end {
+                        break;
+                    }
+                } else if n1 as f64 * period >= known_end {
                     break;
                 }
-            } else if n as f64 * self.period_s >= known_end {
+                n1 += 1;
+            }
+            let len = n1 - n0;
+            if len == 0 {
                 break;
             }
-            let t = n as f64 * self.period_s;
-            #[allow(clippy::needless_range_loop)] // point() borrows self
             for q in 0..nq {
                 let (ti, shift, mut cur) = self.queries[q];
-                self.point(t - ti - shift, &mut cur, masks[q], &mut pts[q]);
+                let mask = masks[q];
+                if mask == 0 {
+                    continue;
+                }
+                let mut p = [0.0f64; 3];
+                let (cx, rest) = cols[q * 3 * BATCH..][..3 * BATCH].split_at_mut(BATCH);
+                let (cy, cz) = rest.split_at_mut(BATCH);
+                for i in 0..len {
+                    let t = (n0 + i) as f64 * period;
+                    // Every axis (the unread ones are not used): no branch per axis.
+                    self.point(t - ti - shift, &mut cur, 7, &mut p);
+                    cx[i] = p[0];
+                    cy[i] = p[1];
+                    cz[i] = p[2];
+                }
                 self.queries[q].2 = cur;
             }
-            let mut row = [0.0; 3];
-            for (a, slot) in row.iter_mut().enumerate() {
+            for a in 0..3 {
                 let origin = self.start_mm[a];
-                let mut acc = 0.0;
+                let acc = &mut dist[..len];
+                acc.fill(0.0);
                 for &(amp, q) in &terms[ranges[a].0..ranges[a].1] {
-                    acc += amp * (pts[q][a] - origin);
+                    let col = &cols[(q * 3 + a) * BATCH..][..len];
+                    for (s, &p) in acc.iter_mut().zip(col) {
+                        *s += amp * (p - origin);
+                    }
                 }
-                *slot = origin + acc;
+                for (row, &s) in rows[..len].iter_mut().zip(acc.iter()) {
+                    row[a] = origin + s;
+                }
             }
-            if n == 0 {
-                row = self.start_mm;
+            if n0 == 0 {
+                rows[0] = self.start_mm;
             }
-            if self.ended && n == self.n_end {
-                row = self.end_mm;
+            if self.ended && n1 == self.n_end + 1 {
+                rows[len - 1] = self.end_mm;
             }
             if let Some(f) = self.filter {
                 for a in 0..3 {
                     let Some(c) = self.comp[a].as_mut() else {
                         continue;
                     };
-                    let d = pts[tau_query][a] - row[a];
-                    let y = f.step(d, &mut c.state);
-                    c.fwd.push_back(y);
+                    let col = &cols[(tau_query * 3 + a) * BATCH..][..len];
+                    let xs = col.iter().zip(&rows[..len]).map(|(&p, row)| p - row[a]);
+                    let fwd = &mut c.fwd;
+                    f.run(xs, &mut c.state, |y| fwd.push_back(y));
                 }
             }
-            self.shaped.push_back(row);
-            self.n_next += 1;
+            self.shaped.extend(&rows[..len]);
+            self.n_next = n1;
         }
+        self.cols = cols;
         // The run's end: the forward pass runs on into zero padding until settled.
         if self.ended && self.n_next > self.n_end {
             if let Some(f) = self.filter {
@@ -429,12 +473,14 @@ impl<'s> RunRender<'s> {
         let mut kept = vec![0.0; keep_to - from];
         let (fwd, _) = c.fwd.as_slices();
         debug_assert_eq!(fwd.len(), c.fwd.len());
-        for i in (keep_to..stop).rev() {
-            f.step(fwd[i - base], &mut state);
-        }
-        for i in (from..keep_to).rev() {
-            kept[i - from] = f.step(fwd[i - base], &mut state);
-        }
+        f.run(
+            fwd[keep_to - base..stop - base].iter().rev().copied(),
+            &mut state,
+            |_| {},
+        );
+        let xs = fwd[from - base..keep_to - base].iter().rev().copied();
+        let mut slots = kept.iter_mut().rev();
+        f.run(xs, &mut state, |y| *slots.next().unwrap() = y);
         let mut lead = Vec::new();
         if lead_in {
             let need = f.settle_run();
