@@ -90,7 +90,14 @@ impl Piece {
                 self.s_cruise_end + td * (self.v_peak - self.half_a * td)
             }
         };
-        s.clamp(0.0, self.length_mm)
+        // f64::clamp without its min ≤ max check (the same result: L ≥ 0, s never NaN).
+        if s < 0.0 {
+            0.0
+        } else if s > self.length_mm {
+            self.length_mm
+        } else {
+            s
+        }
     }
 }
 
@@ -348,6 +355,7 @@ impl<'s> RunRender<'s> {
         cols.resize(nq * 3 * BATCH, 0.0);
         let mut dist = [0.0f64; BATCH];
         let mut rows = [[0.0f64; 3]; BATCH];
+        let mut times = [0.0f64; BATCH];
         loop {
             let n0 = self.n_next;
             let mut n1 = n0;
@@ -365,6 +373,9 @@ impl<'s> RunRender<'s> {
             if len == 0 {
                 break;
             }
+            for (i, t) in times[..len].iter_mut().enumerate() {
+                *t = (n0 + i) as f64 * period;
+            }
             for q in 0..nq {
                 let (ti, shift, mut cur) = self.queries[q];
                 let mask = masks[q];
@@ -375,7 +386,7 @@ impl<'s> RunRender<'s> {
                 let (cx, rest) = cols[q * 3 * BATCH..][..3 * BATCH].split_at_mut(BATCH);
                 let (cy, cz) = rest.split_at_mut(BATCH);
                 for i in 0..len {
-                    let t = (n0 + i) as f64 * period;
+                    let t = times[i];
                     // Every axis (the unread ones are not used): no branch per axis.
                     self.point(t - ti - shift, &mut cur, 7, &mut p);
                     cx[i] = p[0];
@@ -566,28 +577,35 @@ impl<'s> RunRender<'s> {
                     out.push(row);
                 }
             }
-            let end = if last_chunk {
-                (hi + 1) as usize
-            } else {
-                keep_to
-            };
-            for n in self.from..=end.max(self.from) {
-                if !last_chunk && n == end {
-                    break;
-                }
-                let mut row = if n < self.from + self.shaped.len() {
-                    self.shaped[n - self.from]
-                } else {
-                    self.end_mm
-                };
+            if !last_chunk {
+                // A whole chunk: every row shaped, every kept output present.
+                let k = keep_to - self.from;
+                let start = out.len();
+                out.extend_from_slice(&self.shaped.as_slices().0[..k]);
                 for (a, y) in ys.iter().enumerate() {
                     if let Some((kept, _)) = y {
-                        if n - self.from < kept.len() {
-                            row[a] += kept[n - self.from];
+                        for (row, &v) in out[start..].iter_mut().zip(&kept[..k]) {
+                            row[a] += v;
                         }
                     }
                 }
-                out.push(row);
+            } else {
+                let end = (hi + 1) as usize;
+                for n in self.from..=end.max(self.from) {
+                    let mut row = if n < self.from + self.shaped.len() {
+                        self.shaped[n - self.from]
+                    } else {
+                        self.end_mm
+                    };
+                    for (a, y) in ys.iter().enumerate() {
+                        if let Some((kept, _)) = y {
+                            if n - self.from < kept.len() {
+                                row[a] += kept[n - self.from];
+                            }
+                        }
+                    }
+                    out.push(row);
+                }
             }
             if lead_in {
                 out[first_row] = self.start_mm;
