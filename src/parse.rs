@@ -347,8 +347,23 @@ fn code_name(letter: char, code: u32) -> String {
     }
 }
 
+/// A word's name for messages, formatted only when a message is written (no allocation
+/// per word).
+struct CodeName(char, u32);
+
+impl std::fmt::Display for CodeName {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let (letter, code) = (self.0, self.1);
+        if code % 10 == 0 {
+            write!(f, "{letter}{}", code / 10)
+        } else {
+            write!(f, "{letter}{}.{}", code / 10, code % 10)
+        }
+    }
+}
+
 fn classify_g(code: u32) -> Result<G, String> {
-    let name = code_name('G', code);
+    let name = CodeName('G', code);
     Ok(match code {
         0 => G::Motion(Motion::Rapid),
         10 => G::Motion(Motion::Linear),
@@ -420,7 +435,7 @@ fn classify_g(code: u32) -> Result<G, String> {
 }
 
 fn classify_m(code: u32) -> Result<M, String> {
-    let name = code_name('M', code);
+    let name = CodeName('M', code);
     Ok(match code {
         0 | 600 => M::Stop(StopKind::M0),
         10 => M::Stop(StopKind::M1),
