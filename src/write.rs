@@ -565,6 +565,19 @@ mod tests {
         String::from_utf8(b).unwrap()
     }
 
+    /// std's formatter, without the sign of a negative zero (the reference of the tests).
+    fn std_fixed(v: f64, d: usize) -> String {
+        let s = format!("{:.*}", d, v);
+        if s.trim_start_matches('-')
+            .chars()
+            .all(|c| c == '0' || c == '.')
+        {
+            s.trim_start_matches('-').to_string()
+        } else {
+            s
+        }
+    }
+
     /// Against std's formatter, which rounds the exact binary value half to even; the
     /// values are chosen away from ties.
     #[test]
@@ -585,16 +598,7 @@ mod tests {
         ];
         for v in values {
             for d in [0, 1, 3, 6, 9] {
-                let want = format!("{:.*}", d, v);
-                let want = if want
-                    .trim_start_matches('-')
-                    .chars()
-                    .all(|c| c == '0' || c == '.')
-                {
-                    want.trim_start_matches('-').to_string()
-                } else {
-                    want
-                };
+                let want = std_fixed(v, d);
                 if (v * 10f64.powi(d as i32)).fract().abs() == 0.5 {
                     continue;
                 }
@@ -619,16 +623,7 @@ mod tests {
                 if (scaled.abs().fract() - 0.5).abs() < 1e-6 {
                     continue;
                 }
-                let want = format!("{:.*}", d, v);
-                let want = if want
-                    .trim_start_matches('-')
-                    .chars()
-                    .all(|c| c == '0' || c == '.')
-                {
-                    want.trim_start_matches('-').to_string()
-                } else {
-                    want
-                };
+                let want = std_fixed(v, d);
                 assert_eq!(fixed(v, d), want, "{v} at {d}");
             }
         }

@@ -182,22 +182,8 @@ pub fn run<R: BufRead, S: RowSink>(
     let tol = machine.tolerance_mm2;
     let mut done = false;
     while !done {
-        commands.clear();
-        let more = reader.read_into(&mut commands, 2048)?;
-        for c in &commands {
-            if !builder.push(c) {
-                break;
-            }
-        }
-        done = !more || builder.ended();
-        let (blocks, mut junctions) = if done {
-            builder.close();
-            let (b, mut j) = builder.take();
-            j.push(builder.take_last_junction());
-            (b, j)
-        } else {
-            builder.take()
-        };
+        let (blocks, junctions, last) = next_chunk(&mut reader, &mut builder, &mut commands)?;
+        done = last;
         if done && builder.is_empty() {
             return Err(Error::NoMotion {
                 file: file.to_string(),
@@ -209,7 +195,6 @@ pub fn run<R: BufRead, S: RowSink>(
         if reg.base + reg.blocks.len() == 0 && !junctions.is_empty() {
             asm.lead_hold = hold_samples(junctions[0].dwell_s, period);
         }
-        let _ = &mut junctions;
         reg.extend(blocks, junctions, done);
         let open = reg.settle();
         if reg.overrun {
@@ -305,22 +290,8 @@ pub fn plan_only<R: BufRead>(
     let mut handed = 0;
     let mut done = false;
     while !done {
-        commands.clear();
-        let more = reader.read_into(&mut commands, 2048)?;
-        for c in &commands {
-            if !builder.push(c) {
-                break;
-            }
-        }
-        done = !more || builder.ended();
-        let (blocks, junctions) = if done {
-            builder.close();
-            let (b, mut j) = builder.take();
-            j.push(builder.take_last_junction());
-            (b, j)
-        } else {
-            builder.take()
-        };
+        let (blocks, junctions, last) = next_chunk(&mut reader, &mut builder, &mut commands)?;
+        done = last;
         if blocks.is_empty() && !done {
             continue;
         }
@@ -345,6 +316,32 @@ pub fn plan_only<R: BufRead>(
 }
 
 const CHUNK_SLACK: usize = render::CHUNK * 2;
+
+/// Reads the next chunk of commands into the block cutter and takes what it cut: the
+/// blocks, their junctions (with the final one once the program has ended) and whether it
+/// has.
+fn next_chunk<R: BufRead>(
+    reader: &mut Reader<R>,
+    builder: &mut PathBuilder,
+    commands: &mut Vec<Command>,
+) -> Result<(Vec<Block>, Vec<Junction>, bool), Error> {
+    commands.clear();
+    let more = reader.read_into(commands, 2048)?;
+    for c in commands.iter() {
+        if !builder.push(c) {
+            break;
+        }
+    }
+    let done = !more || builder.ended();
+    if !done {
+        let (b, j) = builder.take();
+        return Ok((b, j, false));
+    }
+    builder.close();
+    let (b, mut j) = builder.take();
+    j.push(builder.take_last_junction());
+    Ok((b, j, true))
+}
 
 fn exceeds(line: usize, delta: f64, tol: f64) -> PlanWarning {
     PlanWarning {

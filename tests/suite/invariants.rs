@@ -5,80 +5,61 @@ use cornerplan::machine::{Machine, ShaperKind, ShaperMode};
 use cornerplan::pipeline::{plan_commands, render_plan};
 use cornerplan::profile::Phases;
 
-/// Distance of point (x, y) from the line through the origin with direction (c, s).
-fn off_line(p: &[f64; 3], c: f64, s: f64) -> f64 {
-    (p[0] * s - p[1] * c).abs()
+/// Distance of point p from the line through the origin along the unit vector u.
+fn off_line(p: &[f64; 3], u: [f64; 3]) -> f64 {
+    let along = p[0] * u[0] + p[1] * u[1] + p[2] * u[2];
+    (0..3)
+        .map(|a| (p[a] - along * u[a]).powi(2))
+        .sum::<f64>()
+        .sqrt()
 }
 
-/// A straight line of collinear pieces of uneven length, at angle `deg`, 300 mm long.
-fn collinear_line(deg: f64) -> (String, f64, f64) {
-    let (c, s) = (deg.to_radians().cos(), deg.to_radians().sin());
+/// A straight line of collinear pieces of uneven length along the unit vector u, 300 mm
+/// long (Z words only when the line moves Z).
+fn collinear_line(u: [f64; 3]) -> String {
     let mut text = String::from("G21 G90\nG1 F6000\n");
     let mut d = 0.0;
     for i in 0..40 {
         d += 3.0 + 12.0 * ((i * 7) % 5) as f64 / 4.0;
         let d = d.min(300.0);
-        text.push_str(&format!("X{:.6} Y{:.6}\n", d * c, d * s));
+        text.push_str(&format!("X{:.6} Y{:.6}", d * u[0], d * u[1]));
+        if u[2] != 0.0 {
+            text.push_str(&format!(" Z{:.6}", d * u[2]));
+        }
+        text.push('\n');
     }
-    (text, c, s)
+    text
 }
 
-/// In common mode Z is filtered like X and Y: an XZ and an XYZ line of collinear pieces
-/// stay on their lines (to 1e-6 mm, compensated or not).
+fn planar(deg: f64) -> [f64; 3] {
+    [deg.to_radians().cos(), deg.to_radians().sin(), 0.0]
+}
+
+/// DESIGN.md: in common mode every axis — Z too — is filtered the same way, so a straight
+/// line of collinear pieces stays exactly on its line (to 1e-6 mm, compensated or not): in
+/// the plane at several angles, and along an XZ and an XYZ direction.
 #[test]
-fn three_d_lines_stay_on_their_lines_in_common_mode() {
-    let dirs: [[f64; 3]; 2] = [[0.6, 0.0, -0.8], [0.48, 0.6, -0.64]];
+fn lines_stay_on_their_lines_in_common_mode() {
+    let dirs = [
+        planar(45.0),
+        planar(30.0),
+        planar(-63.0),
+        [0.6, 0.0, -0.8],
+        [0.48, 0.6, -0.64],
+    ];
     for u in dirs {
-        let mut text = String::from("G21 G90\nG1 F6000\n");
-        let mut d = 0.0;
-        for i in 0..30 {
-            d += 2.0 + 9.0 * ((i * 7) % 5) as f64 / 4.0;
-            text.push_str(&format!(
-                "X{:.6} Y{:.6} Z{:.6}\n",
-                d * u[0],
-                d * u[1],
-                d * u[2]
-            ));
-        }
+        let text = collinear_line(u);
         for comp in [true, false] {
             let mut m = paper_with(ShaperMode::Common, 10.0);
             m.compensation.enabled = comp;
             let out = plan_text(&text, &m);
-            // distance from the line through the origin along u
             let worst = out
                 .trajectory
                 .rows
                 .iter()
-                .map(|p| {
-                    let along = p[0] * u[0] + p[1] * u[1] + p[2] * u[2];
-                    ((p[0] - along * u[0]).powi(2)
-                        + (p[1] - along * u[1]).powi(2)
-                        + (p[2] - along * u[2]).powi(2))
-                    .sqrt()
-                })
+                .map(|p| off_line(p, u))
                 .fold(0.0, f64::max);
             assert!(worst < 1e-6, "{u:?} comp={comp}: {worst} mm off the line");
-        }
-    }
-}
-
-/// DESIGN.md: in common mode every axis is filtered the same way, so a straight line made
-/// of collinear pieces stays exactly on its line (to 1e-6 mm, compensated or not).
-#[test]
-fn diagonal_stays_on_its_line_in_common_mode() {
-    for deg in [45.0, 30.0, -63.0] {
-        let (text, c, s) = collinear_line(deg);
-        for comp in [true, false] {
-            let mut m = paper_with(ShaperMode::Common, 10.0);
-            m.compensation.enabled = comp;
-            let out = plan_text(&text, &m);
-            let worst = out
-                .trajectory
-                .rows
-                .iter()
-                .map(|p| off_line(p, c, s))
-                .fold(0.0, f64::max);
-            assert!(worst < 1e-6, "{deg}° comp={comp}: {worst} mm off the line");
         }
     }
 }
@@ -88,14 +69,15 @@ fn diagonal_stays_on_its_line_in_common_mode() {
 /// cruise the uncompensated command is exactly on it (1e-6 mm).
 #[test]
 fn diagonal_stays_in_step_with_per_axis_shapers() {
-    let (text, c, s) = collinear_line(45.0);
+    let u = planar(45.0);
+    let text = collinear_line(u);
     let m = Machine::paper();
     let out = plan_text(&text, &m);
     let worst = out
         .trajectory
         .rows
         .iter()
-        .map(|p| off_line(p, c, s))
+        .map(|p| off_line(p, u))
         .fold(0.0, f64::max);
     assert!(worst < 15e-3, "compensated: {worst} mm off the line");
     assert!(
@@ -107,11 +89,7 @@ fn diagonal_stays_in_step_with_per_axis_shapers() {
     m.compensation.enabled = false;
     let out = plan_text(&text, &m);
     let traj = &out.trajectory;
-    let worst = traj
-        .rows
-        .iter()
-        .map(|p| off_line(p, c, s))
-        .fold(0.0, f64::max);
+    let worst = traj.rows.iter().map(|p| off_line(p, u)).fold(0.0, f64::max);
     assert!(worst < 15e-3, "uncompensated: {worst} mm off the line");
     // Cruise: one block chain from rest to rest at 100 mm/s; accelerating takes 1/3 s.
     // A sample is at cruise when every shifted time t − tᵢ − Δₐ lies in the cruise.
@@ -122,9 +100,9 @@ fn diagonal_stays_in_step_with_per_axis_shapers() {
         let t = traj.time(traj.first_index + i as i64);
         if t > 1.0 / 3.0 + settle + 1e-6 && t < end - 1.0 / 3.0 - 1e-6 {
             assert!(
-                off_line(p, c, s) < 1e-6,
+                off_line(p, u) < 1e-6,
                 "at cruise, t = {t}: {} mm",
-                off_line(p, c, s)
+                off_line(p, u)
             );
             checked += 1;
         }
