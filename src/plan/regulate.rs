@@ -151,6 +151,20 @@ impl<'p> Regulator<'p> {
         self.blocks.len()
     }
 
+    /// The per-junction numbers that grow and shrink with the window.
+    fn columns(&mut self) -> [&mut Vec<f64>; 8] {
+        [
+            &mut self.q,
+            &mut self.eta,
+            &mut self.static_cap,
+            &mut self.v3_unit,
+            &mut self.cap,
+            &mut self.w,
+            &mut self.v,
+            &mut self.delta,
+        ]
+    }
+
     /// Whether local junction j is a stop (the window's open end counts as one).
     fn is_stop(&self, j: usize) -> bool {
         j == self.nb() || self.junctions[j].stop.is_some()
@@ -329,16 +343,7 @@ impl<'p> Regulator<'p> {
             p += b.length_mm;
             self.pos.push(p);
         }
-        for vec in [
-            &mut self.q,
-            &mut self.eta,
-            &mut self.static_cap,
-            &mut self.v3_unit,
-            &mut self.cap,
-            &mut self.w,
-            &mut self.v,
-            &mut self.delta,
-        ] {
+        for vec in self.columns() {
             vec.resize(n + 1, 0.0);
         }
         self.steps.resize(n + 1, 0);
@@ -464,16 +469,7 @@ impl<'p> Regulator<'p> {
         for p in &mut self.pos {
             *p -= shift;
         }
-        for vec in [
-            &mut self.q,
-            &mut self.eta,
-            &mut self.static_cap,
-            &mut self.v3_unit,
-            &mut self.cap,
-            &mut self.w,
-            &mut self.v,
-            &mut self.delta,
-        ] {
+        for vec in self.columns() {
             vec.drain(..k);
         }
         self.steps.drain(..k);
