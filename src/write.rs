@@ -11,55 +11,97 @@ use std::io::{self, Write};
 
 /// Appends `v` with `decimals` digits after the point.
 pub fn push_fixed(buf: &mut Vec<u8>, v: f64, decimals: usize) {
-    const POW10: [u64; 10] = [
-        1,
-        10,
-        100,
-        1000,
-        10_000,
-        100_000,
-        1_000_000,
-        10_000_000,
-        100_000_000,
-        1_000_000_000,
-    ];
-    let scale = POW10[decimals.min(9)];
+    let mut tmp = [0u8; MAX_FIXED];
+    match put_fixed(&mut tmp, 0, v, decimals.min(9)) {
+        Some(n) => buf.extend_from_slice(&tmp[..n]),
+        // Too large for the integer path (or not finite): let the formatter do it.
+        None => {
+            let _ = write!(buf, "{:.*}", decimals, v);
+        }
+    }
+}
+
+/// Longest number [`put_fixed`] writes: a sign, 16 digits and a point.
+const MAX_FIXED: usize = 20;
+
+/// Writes `v` with `d` ≤ 9 decimals at `out[pos..]` and returns where it ends, or `None`
+/// where only the general formatter can (not finite, or |v·10^d| ≥ 9·10^15). The
+/// decimals are a constant in each arm, so the splits of the digits are multiplications.
+#[inline]
+fn put_fixed(out: &mut [u8], pos: usize, v: f64, d: usize) -> Option<usize> {
+    match d {
+        0 => put_fixed_d::<0>(out, pos, v),
+        1 => put_fixed_d::<1>(out, pos, v),
+        2 => put_fixed_d::<2>(out, pos, v),
+        3 => put_fixed_d::<3>(out, pos, v),
+        4 => put_fixed_d::<4>(out, pos, v),
+        5 => put_fixed_d::<5>(out, pos, v),
+        6 => put_fixed_d::<6>(out, pos, v),
+        7 => put_fixed_d::<7>(out, pos, v),
+        8 => put_fixed_d::<8>(out, pos, v),
+        _ => put_fixed_d::<9>(out, pos, v),
+    }
+}
+
+/// 10^k for every digit count an integer part below 9·10^15 can have.
+const POW10: [u64; 17] = {
+    let mut t = [1u64; 17];
+    let mut k = 1;
+    while k < 17 {
+        t[k] = t[k - 1] * 10;
+        k += 1;
+    }
+    t
+};
+
+#[inline(always)]
+fn put_fixed_d<const D: usize>(out: &mut [u8], mut pos: usize, v: f64) -> Option<usize> {
+    let scale = POW10[D];
     let scaled = (v * scale as f64).round();
     if scaled.is_nan() || scaled.abs() >= 9.0e15 {
-        // Too large for the integer path (or not finite): let the formatter do it.
-        let _ = write!(buf, "{:.*}", decimals, v);
-        return;
+        return None;
     }
     let mag = scaled.abs() as u64;
     if scaled < 0.0 && mag != 0 {
-        buf.push(b'-');
+        out[pos] = b'-';
+        pos += 1;
     }
-    // The digits of v·10^p, two at a time, at least p + 1 of them, with the point put back.
-    let d = decimals.min(9);
-    let mut tmp = [b'0'; 24];
-    let mut i = tmp.len();
-    let mut x = mag;
+    let (int, mut frac) = (mag / scale, mag % scale);
+    // The integer part without leading zeros (at least one digit), written from its end.
+    let mut digits = 1;
+    while digits < 16 && int >= POW10[digits] {
+        digits += 1;
+    }
+    let mut i = pos + digits;
+    let mut x = int;
     while x >= 100 {
         let r = (x % 100) as usize;
         x /= 100;
         i -= 2;
-        tmp[i..i + 2].copy_from_slice(&DIGITS2[2 * r..2 * r + 2]);
+        out[i..i + 2].copy_from_slice(&DIGITS2[2 * r..2 * r + 2]);
     }
     if x >= 10 {
-        i -= 2;
-        tmp[i..i + 2].copy_from_slice(&DIGITS2[2 * x as usize..2 * x as usize + 2]);
+        out[i - 2..i].copy_from_slice(&DIGITS2[2 * x as usize..2 * x as usize + 2]);
     } else {
-        i -= 1;
-        tmp[i] = b'0' + x as u8;
+        out[i - 1] = b'0' + x as u8;
     }
-    let start = i.min(tmp.len() - d - 1);
-    let digits = &tmp[start..];
-    let (int, frac) = digits.split_at(digits.len() - d);
-    buf.extend_from_slice(int);
-    if d > 0 {
-        buf.push(b'.');
-        buf.extend_from_slice(frac);
+    pos += digits;
+    if D > 0 {
+        out[pos] = b'.';
+        // Exactly D fraction digits, zero-padded.
+        let mut j = pos + 1 + D;
+        for _ in 0..D / 2 {
+            let r = (frac % 100) as usize;
+            frac /= 100;
+            j -= 2;
+            out[j..j + 2].copy_from_slice(&DIGITS2[2 * r..2 * r + 2]);
+        }
+        if D % 2 == 1 {
+            out[j - 1] = b'0' + frac as u8;
+        }
+        pos += 1 + D;
     }
+    Some(pos)
 }
 
 const DIGITS2: &[u8; 200] = b"\
@@ -174,28 +216,7 @@ impl Layout {
     pub fn encode(&self, buf: &mut Vec<u8>, first_index: i64, rows: &[[f64; 3]]) {
         let cols = self.cols();
         match self.format {
-            Format::Csv => {
-                for (i, row) in rows.iter().enumerate() {
-                    let t = (first_index + i as i64) as f64 * self.period_s;
-                    push_fixed(buf, t, self.time_decimals);
-                    for v in &row[..cols] {
-                        buf.push(b',');
-                        push_fixed(buf, *v, self.precision);
-                    }
-                    buf.push(b'\n');
-                }
-            }
-            Format::Halstreamer => {
-                for row in rows {
-                    for (k, v) in row[..cols].iter().enumerate() {
-                        if k > 0 {
-                            buf.push(b' ');
-                        }
-                        push_fixed(buf, *v, self.precision);
-                    }
-                    buf.push(b'\n');
-                }
-            }
+            Format::Csv | Format::Halstreamer => self.encode_text(buf, first_index, rows),
             Format::Npy => {
                 buf.reserve(rows.len() * 8 * (cols + 1));
                 for (i, row) in rows.iter().enumerate() {
@@ -206,6 +227,56 @@ impl Layout {
                     }
                 }
             }
+        }
+    }
+}
+
+impl Layout {
+    /// CSV or halstreamer lines, built a block of rows at a time on the stack and appended
+    /// with one copy per block.
+    fn encode_text(&self, buf: &mut Vec<u8>, first_index: i64, rows: &[[f64; 3]]) {
+        const ROWS: usize = 64;
+        const ROW_BYTES: usize = 4 * (MAX_FIXED + 1);
+        let cols = self.cols();
+        let csv = self.format == Format::Csv;
+        let sep = if csv { b',' } else { b' ' };
+        let mut block = [0u8; ROWS * ROW_BYTES];
+        buf.reserve(rows.len() * (cols * (self.precision + 5) + 1));
+        for (c, chunk) in rows.chunks(ROWS).enumerate() {
+            let mut pos = 0;
+            for (i, row) in chunk.iter().enumerate() {
+                if csv {
+                    let n = first_index + (c * ROWS + i) as i64;
+                    let t = n as f64 * self.period_s;
+                    pos = put_or_format(buf, &mut block, pos, t, self.time_decimals);
+                    block[pos] = sep;
+                    pos += 1;
+                }
+                for (k, v) in row[..cols].iter().enumerate() {
+                    if k > 0 {
+                        block[pos] = sep;
+                        pos += 1;
+                    }
+                    pos = put_or_format(buf, &mut block, pos, *v, self.precision);
+                }
+                block[pos] = b'\n';
+                pos += 1;
+            }
+            buf.extend_from_slice(&block[..pos]);
+        }
+    }
+}
+
+/// [`put_fixed`] into `block`, or (where it cannot) `block[..pos]` and then the general
+/// formatter's text appended to `buf`, leaving the block empty.
+#[inline]
+fn put_or_format(buf: &mut Vec<u8>, block: &mut [u8], pos: usize, v: f64, d: usize) -> usize {
+    match put_fixed(block, pos, v, d) {
+        Some(end) => end,
+        None => {
+            buf.extend_from_slice(&block[..pos]);
+            let _ = write!(buf, "{:.*}", d, v);
+            0
         }
     }
 }
@@ -229,24 +300,63 @@ pub fn npy_header(rows: u64, cols: usize) -> Vec<u8> {
     h
 }
 
-/// A row sink that encodes batches on `threads` threads (the formatting of floats is the
-/// pipeline's most expensive stage) in a writer thread of its own, and writes them in
-/// order, so the producer keeps planning meanwhile. Built by [`with_parallel_writer`].
+/// Rows an encoder takes at a time.
+const PIECE_ROWS: usize = 1 << 14;
+
+/// A piece of rows on its way to an encoder: its place in the output, the global index
+/// of its first row, the rows.
+type Piece = (u64, i64, Vec<[f64; 3]>);
+
+/// A row sink whose rows are encoded on `threads` encoder threads while a writer thread
+/// writes the encoded pieces in order, so planning, encoding and writing all overlap.
+/// At most a fixed number of pieces is in flight (the producer waits for a free buffer),
+/// which bounds the memory whatever the speed of the disk. Built by
+/// [`with_parallel_writer`].
 pub struct ChannelSink {
-    tx: Option<std::sync::mpsc::SyncSender<(i64, Vec<[f64; 3]>)>>,
+    tx: Option<std::sync::mpsc::SyncSender<Piece>>,
     spare: std::sync::mpsc::Receiver<Vec<[f64; 3]>>,
+    /// Row buffers made so far, at most `pool`.
+    made: usize,
+    pool: usize,
+    next: u64,
+    /// Set by the writer when a write failed: stop producing.
+    failed: std::sync::Arc<std::sync::atomic::AtomicBool>,
     pub rows: u64,
+}
+
+impl ChannelSink {
+    fn buffer(&mut self) -> io::Result<Vec<[f64; 3]>> {
+        if let Ok(v) = self.spare.try_recv() {
+            return Ok(v);
+        }
+        if self.made < self.pool {
+            self.made += 1;
+            return Ok(Vec::with_capacity(PIECE_ROWS));
+        }
+        self.spare.recv().map_err(|_| stopped())
+    }
+}
+
+fn stopped() -> io::Error {
+    io::Error::new(io::ErrorKind::BrokenPipe, "the writer stopped")
 }
 
 impl crate::stream::RowSink for ChannelSink {
     fn rows(&mut self, first_index: i64, rows: &[[f64; 3]]) -> io::Result<()> {
-        let mut v = self.spare.try_recv().unwrap_or_default();
-        v.clear();
-        v.extend_from_slice(rows);
-        self.rows += rows.len() as u64;
-        let tx = self.tx.as_ref().expect("open");
-        tx.send((first_index, v))
-            .map_err(|_| io::Error::new(io::ErrorKind::BrokenPipe, "the writer stopped"))
+        for (k, piece) in rows.chunks(PIECE_ROWS).enumerate() {
+            if self.failed.load(std::sync::atomic::Ordering::Relaxed) {
+                return Err(stopped());
+            }
+            let mut v = self.buffer()?;
+            v.clear();
+            v.extend_from_slice(piece);
+            let first = first_index + (k * PIECE_ROWS) as i64;
+            let tx = self.tx.as_ref().expect("open");
+            tx.send((self.next, first, v)).map_err(|_| stopped())?;
+            self.next += 1;
+            self.rows += piece.len() as u64;
+        }
+        Ok(())
     }
 }
 
@@ -259,70 +369,78 @@ pub fn with_parallel_writer<W: Write + Send, T>(
     threads: usize,
     produce: impl FnOnce(&mut ChannelSink) -> T,
 ) -> (T, u64, io::Result<W>) {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::mpsc::{channel, sync_channel};
+    use std::sync::{Arc, Mutex};
     let threads = threads.max(1);
-    let (tx, rx) = std::sync::mpsc::sync_channel::<(i64, Vec<[f64; 3]>)>(4);
-    let (spare_tx, spare_rx) = std::sync::mpsc::channel();
+    let pool = 2 * threads + 2;
+    let (work_tx, work_rx) = sync_channel::<Piece>(pool);
+    let work_rx = Mutex::new(work_rx);
+    let (done_tx, done_rx) = sync_channel::<(u64, Vec<u8>, Vec<[f64; 3]>)>(pool);
+    let (spare_tx, spare_rx) = channel();
+    let spare_bytes: Mutex<Vec<Vec<u8>>> = Mutex::new(Vec::new());
+    let failed = Arc::new(AtomicBool::new(false));
     std::thread::scope(|scope| {
+        for _ in 0..threads {
+            let done_tx = done_tx.clone();
+            let (work_rx, spare_bytes) = (&work_rx, &spare_bytes);
+            scope.spawn(move || loop {
+                let piece = work_rx.lock().expect("encoder queue").recv();
+                let Ok((seq, first, rows)) = piece else {
+                    return;
+                };
+                let mut bytes = spare_bytes
+                    .lock()
+                    .expect("byte buffers")
+                    .pop()
+                    .unwrap_or_default();
+                bytes.clear();
+                layout.encode(&mut bytes, first, &rows);
+                if done_tx.send((seq, bytes, rows)).is_err() {
+                    return;
+                }
+            });
+        }
+        drop(done_tx);
+        let writer_failed = Arc::clone(&failed);
+        let spare_bytes = &spare_bytes;
         let writer = scope.spawn(move || -> io::Result<W> {
-            let mut bufs: Vec<Vec<u8>> = vec![Vec::new(); threads];
-            let mut failed: Option<io::Error> = None;
-            for (first, rows) in rx {
-                if failed.is_some() {
-                    continue;
-                }
-                let part = rows.len().div_ceil(threads).max(1);
-                if threads == 1 || rows.len() < 4096 {
-                    bufs[0].clear();
-                    layout.encode(&mut bufs[0], first, &rows);
-                    if let Err(e) = out.write_all(&bufs[0]) {
-                        failed = Some(e);
-                    }
-                } else {
-                    std::thread::scope(|s| {
-                        let mut rest = &mut bufs[..];
-                        let mut k = 0;
-                        let mut handles = Vec::new();
-                        while !rest.is_empty() {
-                            let (b, tail) = rest.split_first_mut().unwrap();
-                            rest = tail;
-                            let lo = (k * part).min(rows.len());
-                            let hi = ((k + 1) * part).min(rows.len());
-                            let chunk = &rows[lo..hi];
-                            let f = first + lo as i64;
-                            b.clear();
-                            if rest.is_empty() {
-                                layout.encode(b, f, chunk);
-                            } else {
-                                handles.push(s.spawn(move || layout.encode(b, f, chunk)));
-                            }
-                            k += 1;
-                        }
-                        for h in handles {
-                            h.join().expect("encoder");
-                        }
-                    });
-                    for b in &bufs {
-                        if let Err(e) = out.write_all(b) {
-                            failed = Some(e);
-                            break;
+            // Pieces that arrived before their turn, by sequence number.
+            let mut waiting = std::collections::BTreeMap::new();
+            let mut next = 0u64;
+            let mut error: Option<io::Error> = None;
+            for (seq, bytes, rows) in done_rx {
+                waiting.insert(seq, (bytes, rows));
+                while let Some((bytes, rows)) = waiting.remove(&next) {
+                    next += 1;
+                    if error.is_none() {
+                        if let Err(e) = out.write_all(&bytes) {
+                            writer_failed.store(true, Ordering::Relaxed);
+                            error = Some(e);
                         }
                     }
+                    spare_bytes.lock().expect("byte buffers").push(bytes);
+                    let _ = spare_tx.send(rows);
                 }
-                let _ = spare_tx.send(rows);
             }
-            match failed {
+            match error {
                 Some(e) => Err(e),
                 None => out.flush().map(|_| out),
             }
         });
         let mut sink = ChannelSink {
-            tx: Some(tx),
+            tx: Some(work_tx),
             spare: spare_rx,
+            made: 0,
+            pool,
+            next: 0,
+            failed,
             rows: 0,
         };
         let result = produce(&mut sink);
         let rows = sink.rows;
-        sink.tx = None;
+        // Closing the queue ends the encoders, and then the writer.
+        drop(sink);
         let written = writer.join().expect("writer thread");
         (result, rows, written)
     })
@@ -653,6 +771,62 @@ mod tests {
             String::from_utf8(b).unwrap(),
             "-0.001,1.00,-2.50,0.25\n0.000,1.50,0.00,3.00\n"
         );
+    }
+
+    /// Whole CSV and halstreamer batches against lines built with std's formatter, on
+    /// random rows of every magnitude, with values the integer path cannot take (huge, not
+    /// finite) in the middle of a block.
+    #[test]
+    fn text_batches_match_std_lines() {
+        let mut x = 0x0dd_ba11_cafe_f00du64;
+        let mut rows = Vec::new();
+        for i in 0..1000 {
+            let mut row = [0.0; 3];
+            for v in &mut row {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                let mag = 10f64.powi((x % 12) as i32 - 6);
+                *v = ((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * mag;
+            }
+            if i == 100 {
+                row[1] = 3e17;
+            }
+            if i == 101 {
+                row[0] = f64::INFINITY;
+            }
+            rows.push(row);
+        }
+        for (format, with_z, precision) in [
+            (Format::Csv, true, 6),
+            (Format::Csv, false, 3),
+            (Format::Halstreamer, true, 9),
+            (Format::Halstreamer, false, 0),
+        ] {
+            let layout = Layout::new(format, with_z, precision, 0.001);
+            let mut got = Vec::new();
+            layout.encode(&mut got, -7, &rows);
+            let got = String::from_utf8(got).unwrap();
+            let cols = if with_z { 3 } else { 2 };
+            let sep = if format == Format::Csv { "," } else { " " };
+            for (i, (line, row)) in got.lines().zip(&rows).enumerate() {
+                let mut fields: Vec<String> = Vec::new();
+                if format == Format::Csv {
+                    let t = (i as i64 - 7) as f64 * 0.001;
+                    fields.push(std_fixed(t, layout.time_decimals));
+                }
+                let tie = row[..cols].iter().any(|v| {
+                    let s = v * 10f64.powi(precision as i32);
+                    s.is_finite() && (s.abs().fract() - 0.5).abs() < 1e-6
+                });
+                if tie {
+                    continue;
+                }
+                fields.extend(row[..cols].iter().map(|v| std_fixed(*v, precision)));
+                assert_eq!(line, fields.join(sep), "row {i} in {format:?}");
+            }
+            assert_eq!(got.lines().count(), rows.len());
+        }
     }
 
     /// The .npy header follows format 1.0: magic, a little-endian length, a dict padded
