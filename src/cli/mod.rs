@@ -218,7 +218,9 @@ pub fn write_atomically(
         let mut w = io::BufWriter::with_capacity(1 << 20, file);
         fill(&mut w).with_context(|| format!("cannot write {}", tmp.display()))?;
         w.flush()?;
-        w.into_inner().map_err(|e| e.into_error())?.sync_all().ok();
+        // Renamed into place once complete; not fsync'd (as cp does not): waiting for
+        // the disk would double the time of a large output.
+        drop(w.into_inner().map_err(|e| e.into_error())?);
         std::fs::rename(&tmp, target)
             .with_context(|| format!("cannot move {} to {}", tmp.display(), target.display()))?;
         Ok(())

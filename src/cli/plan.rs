@@ -11,6 +11,7 @@ use cornerplan::batch::{self, Job, Row, SummaryFormat};
 use cornerplan::machine::Machine;
 use cornerplan::parse::ParseOptions;
 use cornerplan::pipeline::{self, Output};
+use cornerplan::stream::{Assume, Broken};
 use cornerplan::write::{write_csv, Format, Layout};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
@@ -106,6 +107,9 @@ fn write_samples(
     w.flush()
 }
 
+/// Commands read before a file output starts streaming (see [`run_streaming`]).
+const FIRST_LOOK: usize = 20_000;
+
 /// One file, no report and no summary: nothing needs the whole plan, so it streams in
 /// constant memory (the same rows as in memory; tests/suite/stream.rs).
 /// Returns None when the program needs the in-memory pipeline (a corner tolerance in mm).
@@ -113,7 +117,13 @@ fn run_streaming(args: &PlanArgs, s: &Settings) -> Result<Option<Exit>> {
     let input = &args.inputs[0];
     let file = input.display().to_string();
     let output = args.output.clone().unwrap_or_else(|| PathBuf::from("-"));
-    let with_z = match super::stream_out::prescan(input, &file, &s.machine, &s.opts) {
+    // Standard output cannot be taken back: read the whole program first, so that a
+    // G-code error is reported before any row and the z column is known. A file is
+    // written under a temporary name, so a look at the program's start is enough: if Z
+    // or a G64 P shows up later, the run stops and starts again knowing.
+    let to_stdout = output.as_os_str() == "-";
+    let look = if to_stdout { usize::MAX } else { FIRST_LOOK };
+    let mut with_z = match super::stream_out::prescan(input, &file, &s.machine, &s.opts, look) {
         Ok(p) if p.mm_tolerance => return Ok(None),
         Ok(p) => p.moves_z,
         Err(e) => {
@@ -121,13 +131,32 @@ fn run_streaming(args: &PlanArgs, s: &Settings) -> Result<Option<Exit>> {
             return Ok(Some(Exit::InputFailed));
         }
     };
-    let layout = Layout::new(
-        args.format.format(),
-        with_z,
-        s.precision,
-        s.machine.sample_period_s,
-    );
-    match super::stream_out::run(input, &file, &output, &s.machine, &s.opts, layout)? {
+    let result = loop {
+        let layout = Layout::new(
+            args.format.format(),
+            with_z,
+            s.precision,
+            s.machine.sample_period_s,
+        );
+        let assume = Assume {
+            z_still: !with_z,
+            no_mm_tolerance: true,
+        };
+        let out =
+            super::stream_out::run(input, &file, &output, &s.machine, &s.opts, layout, assume)?;
+        match out {
+            Err(cornerplan::stream::Error::Assumption {
+                what: Broken::MovesZ,
+                ..
+            }) => with_z = true,
+            Err(cornerplan::stream::Error::Assumption {
+                what: Broken::MmTolerance,
+                ..
+            }) => return Ok(None),
+            other => break other,
+        }
+    };
+    match result {
         Ok(summary) => {
             if !s.quiet {
                 for w in &summary.warnings {

@@ -7,7 +7,7 @@ use cornerplan::machine::Machine;
 use cornerplan::parse::{ParseOptions, ReadError, Reader};
 use cornerplan::plan::PathBuilder;
 use cornerplan::shape::AxisShaping;
-use cornerplan::stream::{self, Summary};
+use cornerplan::stream::{self, Assume, Summary};
 use cornerplan::write::{npy_header, with_parallel_writer, Format, Layout};
 use std::fs::File;
 use std::io::{self, BufReader, Seek, SeekFrom, Write};
@@ -22,13 +22,15 @@ pub struct Prescan {
     pub mm_tolerance: bool,
 }
 
-/// The parser and block cutter alone over the whole program, which also reports G-code
-/// errors before any output exists.
+/// The parser and block cutter alone over the first `max_commands` commands of the
+/// program (all of them with `usize::MAX`, which also reports every G-code error before
+/// any output exists).
 pub fn prescan(
     input: &Path,
     file: &str,
     machine: &Machine,
     opts: &ParseOptions,
+    max_commands: usize,
 ) -> Result<Prescan, ReadError> {
     let src = File::open(input).map_err(|source| ReadError::Io {
         file: file.to_string(),
@@ -39,18 +41,13 @@ pub fn prescan(
     let mut builder = PathBuilder::new(opts.start_mm, machine, shaping.safety_pause_s());
     let mut commands = Vec::new();
     let mut mm_tolerance = machine.tolerance_mm.is_some();
+    let mut read = 0usize;
     loop {
         commands.clear();
         let more = reader.read_into(&mut commands, 4096)?;
+        read += commands.len();
         for c in &commands {
-            if let cornerplan::parse::Command::ExactStop {
-                on: false,
-                tolerance_mm: Some(p),
-                ..
-            } = c
-            {
-                mm_tolerance |= *p > 0.0;
-            }
+            mm_tolerance |= stream::asks_mm_tolerance(c);
             if !builder.push(c) {
                 return Ok(Prescan {
                     moves_z: builder.moves_z(),
@@ -58,7 +55,7 @@ pub fn prescan(
                 });
             }
         }
-        if !more {
+        if !more || read >= max_commands {
             return Ok(Prescan {
                 moves_z: builder.moves_z(),
                 mm_tolerance,
@@ -68,7 +65,8 @@ pub fn prescan(
     }
 }
 
-/// Streams `input` to `output` (`-` for standard output) in `layout`.
+/// Streams `input` to `output` (`-` for standard output) in `layout`, stopping if what
+/// `assume` says fails to hold (see [`stream::run_assuming`]).
 pub fn run(
     input: &Path,
     file: &str,
@@ -76,6 +74,7 @@ pub fn run(
     machine: &Machine,
     opts: &ParseOptions,
     layout: Layout,
+    assume: Assume,
 ) -> Result<Result<Summary, stream::Error>> {
     let threads = std::thread::available_parallelism().map_or(2, |n| n.get());
     let open = || -> Result<BufReader<File>> {
@@ -94,7 +93,7 @@ pub fn run(
         let src = open()?;
         // The lock is not Send: standard output is encoded on this thread.
         let mut sink = StdoutSink { out: lock, layout };
-        let result = stream::run(src, file, machine, opts, &mut sink);
+        let result = stream::run_assuming(src, file, machine, opts, assume, &mut sink);
         match sink.out.flush() {
             Err(e) if e.kind() != io::ErrorKind::BrokenPipe => {
                 return Err(e).context("cannot write to standard output")
@@ -130,7 +129,7 @@ pub fn run(
         w.write_all(&layout.header(0))?;
         let src = open()?;
         let (result, rows, written) = with_parallel_writer(w, layout, threads, |sink| {
-            stream::run(src, file, machine, opts, sink)
+            stream::run_assuming(src, file, machine, opts, assume, sink)
         });
         let w = written.with_context(|| format!("cannot write {}", tmp.display()))?;
         let Ok(summary) = result else {
@@ -141,7 +140,8 @@ pub fn run(
             f.seek(SeekFrom::Start(0))?;
             f.write_all(&npy_header(rows, if layout.with_z { 4 } else { 3 }))?;
         }
-        f.sync_all().ok();
+        // Not fsync'd, as in `write_atomically`.
+        drop(f);
         std::fs::rename(&tmp, output)
             .with_context(|| format!("cannot move {} to {}", tmp.display(), output.display()))?;
         Ok(Ok(summary))

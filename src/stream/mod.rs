@@ -20,6 +20,7 @@ use crate::parse::{Command, ParseOptions, ReadError, Reader};
 use crate::pipeline::compensation_filter;
 use crate::plan::regulate::Regulator;
 use crate::plan::{Block, Junction, PathBuilder, PlanWarning, Planner};
+use crate::profile::Phases;
 use crate::shape::AxisShaping;
 use render::RunRender;
 use std::io::{self, BufRead};
@@ -57,6 +58,28 @@ pub enum Error {
     WindowOverrun { file: String, line: usize },
     #[error("cannot write the samples: {0}")]
     Write(#[from] io::Error),
+    /// An [`Assume`] the caller made does not hold: run again without it.
+    #[error("{file}: {what} (the caller assumed otherwise; run again)")]
+    Assumption { file: String, what: Broken },
+}
+
+/// What a caller may assume about a program it has not read to the end, checked as the
+/// program is read (so that it need not be read twice).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Assume {
+    /// No block moves Z (the rows are laid out without a z column).
+    pub z_still: bool,
+    /// No `G64 P` asks for a corner tolerance in mm (that mode runs in memory).
+    pub no_mm_tolerance: bool,
+}
+
+/// Which [`Assume`] was broken.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum Broken {
+    #[error("a block moves Z")]
+    MovesZ,
+    #[error("a G64 P asks for a corner tolerance in mm")]
+    MmTolerance,
 }
 
 /// What a streamed run produced.
@@ -142,17 +165,64 @@ impl<S: RowSink> Assembler<'_, S> {
     }
 }
 
+/// A block whose junction speeds are final, handed from the planning thread to the
+/// renderer.
+struct Final {
+    block: Block,
+    phases: Phases,
+    /// The block starts a run (the first block, or one after a run break).
+    new_run: bool,
+    /// Pause at the start junction inside a run, s.
+    pause_s: f64,
+    /// Dwell at the start junction, s.
+    dwell_s: f64,
+}
+
+/// What the planning thread sends: the blocks a chunk made final, then the end.
+enum Planned {
+    Blocks(Vec<Final>),
+    /// The program has ended; the dwell at its last junction, s.
+    End {
+        dwell_s: f64,
+    },
+}
+
+/// What the planning thread found besides the blocks.
+struct PlanTotals {
+    blocks: usize,
+    moves_z: bool,
+    regulation_ops: usize,
+    max_window_blocks: usize,
+    warnings: Vec<PlanWarning>,
+}
+
 /// Streams one program from `src` to `sink`.
-pub fn run<R: BufRead, S: RowSink>(
+///
+/// Reading, cutting and the look-ahead run on a thread of their own and hand the blocks
+/// whose speeds are final to this thread, which shapes, compensates and feeds the sink:
+/// the two halves cost about the same per sample, so on two cores they overlap. The rows
+/// are the same as on one thread (each half does the same arithmetic in the same order).
+pub fn run<R: BufRead + Send, S: RowSink>(
     src: R,
     file: &str,
     machine: &Machine,
     opts: &ParseOptions,
     sink: &mut S,
 ) -> Result<Summary, Error> {
-    let mut reader = Reader::new(src, file, opts).map_err(ReadError::from)?;
+    run_assuming(src, file, machine, opts, Assume::default(), sink)
+}
+
+/// [`run`], stopping with [`Error::Assumption`] as soon as what `assume` says fails to
+/// hold (the rows handed out until then are to be thrown away).
+pub fn run_assuming<R: BufRead + Send, S: RowSink>(
+    src: R,
+    file: &str,
+    machine: &Machine,
+    opts: &ParseOptions,
+    assume: Assume,
+    sink: &mut S,
+) -> Result<Summary, Error> {
     let shaping = AxisShaping::for_machine(machine);
-    let planner = Planner::new(machine, &shaping);
     let filter = compensation_filter(machine, &shaping);
     let period = machine.sample_period_s;
     // |d| ≤ Vf·max(τ, settle) (each impulse is at most that far from the mean delay).
@@ -160,29 +230,128 @@ pub fn run<R: BufRead, S: RowSink>(
     let overlap = filter.as_ref().map_or(0, |f| {
         f.overlap(vfast * shaping.settle_s().max(shaping.tau_s), 1e-12)
     });
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Planned>(4);
+    std::thread::scope(|scope| {
+        let planner = scope.spawn(|| plan_blocks(src, file, machine, opts, assume, &shaping, tx));
+        let mut asm = Assembler {
+            sink,
+            out: Vec::with_capacity(BATCH_ROWS + CHUNK_SLACK),
+            out_first: 0,
+            started: false,
+            lead_hold: 0,
+            skip: 0,
+            samples: 0,
+            period_s: period,
+            last_row: [0.0; 3],
+        };
+        let rendered = (|| -> io::Result<()> {
+            let mut run: Option<RunRender> = None;
+            let mut pushed = 0usize;
+            let mut buf = Vec::new();
+            for msg in rx.iter() {
+                match msg {
+                    Planned::Blocks(blocks) => {
+                        for f in blocks {
+                            if f.new_run {
+                                if let Some(mut r) = run.take() {
+                                    r.end();
+                                    asm.take(&mut r, &mut buf)?;
+                                    debug_assert!(r.done);
+                                    asm.next_run(f.block.start_mm, f.dwell_s);
+                                } else {
+                                    asm.lead_hold = hold_samples(f.dwell_s, period);
+                                }
+                                run = Some(RunRender::new(
+                                    &shaping,
+                                    filter.as_ref(),
+                                    period,
+                                    overlap,
+                                ));
+                            }
+                            let r = run.as_mut().expect("a run is open");
+                            r.push(f.block, f.phases, f.pause_s);
+                            pushed += 1;
+                            if pushed % 256 == 0 {
+                                asm.take(r, &mut buf)?;
+                            }
+                        }
+                        if let Some(r) = run.as_mut() {
+                            asm.take(r, &mut buf)?;
+                        }
+                    }
+                    Planned::End { dwell_s } => {
+                        let hold = hold_samples(dwell_s, period);
+                        let mut r = run.take().expect("a program with motion has a run");
+                        r.end();
+                        asm.take(&mut r, &mut buf)?;
+                        let last = asm.last_row;
+                        asm.out.extend(std::iter::repeat_n(last, hold as usize));
+                        asm.flush(true)?;
+                    }
+                }
+            }
+            Ok(())
+        })();
+        // A failed write closes the channel, which stops the planning thread.
+        drop(rx);
+        let totals = planner.join().expect("planning thread");
+        rendered?;
+        let totals = totals?;
+        Ok(Summary {
+            blocks: totals.blocks,
+            samples: asm.samples,
+            first_index: asm.out_first - asm.samples as i64,
+            moves_z: totals.moves_z,
+            regulation_ops: totals.regulation_ops,
+            max_window_blocks: totals.max_window_blocks,
+            warnings: totals.warnings,
+        })
+    })
+}
+
+/// The planning half of [`run`]: reads, cuts and regulates, and sends each block once
+/// both its junction speeds are final. Stops early (with no error of its own) when the
+/// renderer has gone.
+fn plan_blocks<R: BufRead>(
+    src: R,
+    file: &str,
+    machine: &Machine,
+    opts: &ParseOptions,
+    assume: Assume,
+    shaping: &AxisShaping,
+    tx: std::sync::mpsc::SyncSender<Planned>,
+) -> Result<PlanTotals, Error> {
+    let mut reader = Reader::new(src, file, opts).map_err(ReadError::from)?;
+    let planner = Planner::new(machine, shaping);
     let mut builder = PathBuilder::new(opts.start_mm, machine, shaping.safety_pause_s());
     let mut reg = Regulator::new(&planner);
-    let mut asm = Assembler {
-        sink,
-        out: Vec::with_capacity(BATCH_ROWS + CHUNK_SLACK),
-        out_first: 0,
-        started: false,
-        lead_hold: 0,
-        skip: 0,
-        samples: 0,
-        period_s: period,
-        last_row: [0.0; 3],
+    let mut totals = PlanTotals {
+        blocks: 0,
+        moves_z: false,
+        regulation_ops: 0,
+        max_window_blocks: 0,
+        warnings: Vec::new(),
     };
-    let mut summary = Summary::default();
     let mut commands: Vec<Command> = Vec::new();
-    let mut run: Option<RunRender> = None;
-    let mut emitted = 0usize; // blocks handed to the renderer
-    let mut buf = Vec::new();
+    let mut emitted = 0usize; // blocks sent to the renderer
     let mut warnings: Vec<PlanWarning> = Vec::new();
     let tol = machine.tolerance_mm2;
     let mut done = false;
     while !done {
-        let (blocks, junctions, last) = next_chunk(&mut reader, &mut builder, &mut commands)?;
+        let (blocks, junctions, last, mm) = next_chunk(&mut reader, &mut builder, &mut commands)?;
+        let broken = if assume.no_mm_tolerance && mm {
+            Some(Broken::MmTolerance)
+        } else if assume.z_still && builder.moves_z() {
+            Some(Broken::MovesZ)
+        } else {
+            None
+        };
+        if let Some(what) = broken {
+            return Err(Error::Assumption {
+                file: file.to_string(),
+                what,
+            });
+        }
         done = last;
         if done && builder.is_empty() {
             return Err(Error::NoMotion {
@@ -192,9 +361,6 @@ pub fn run<R: BufRead, S: RowSink>(
         if blocks.is_empty() && !done {
             continue;
         }
-        if reg.base + reg.blocks.len() == 0 && !junctions.is_empty() {
-            asm.lead_hold = hold_samples(junctions[0].dwell_s, period);
-        }
         reg.extend(blocks, junctions, done);
         let open = reg.settle();
         if reg.overrun {
@@ -203,9 +369,10 @@ pub fn run<R: BufRead, S: RowSink>(
                 line: reg.blocks.first().map_or(0, |b| b.line),
             });
         }
-        summary.max_window_blocks = summary.max_window_blocks.max(reg.blocks.len());
+        totals.max_window_blocks = totals.max_window_blocks.max(reg.blocks.len());
         let count = reg.final_count(open);
         // Blocks whose both junctions are final.
+        let mut ready = Vec::with_capacity(count.saturating_sub(emitted));
         while emitted + 1 < count {
             let local = emitted - reg.base;
             let block: Block = reg.blocks[local].clone();
@@ -216,47 +383,37 @@ pub fn run<R: BufRead, S: RowSink>(
             }
             let phases = block.phases(v_in, v_out);
             let new_run = emitted == 0 || start.run_break;
-            if new_run {
-                if let Some(mut r) = run.take() {
-                    r.end();
-                    asm.take(&mut r, &mut buf)?;
-                    debug_assert!(r.done);
-                    asm.next_run(block.start_mm, start.dwell_s);
-                }
-                run = Some(RunRender::new(&shaping, filter.as_ref(), period, overlap));
-            }
-            let r = run.as_mut().unwrap();
-            r.push(block, phases, if new_run { 0.0 } else { start.pause_s });
+            ready.push(Final {
+                block,
+                phases,
+                new_run,
+                pause_s: if new_run { 0.0 } else { start.pause_s },
+                dwell_s: start.dwell_s,
+            });
             emitted += 1;
-            if emitted % 256 == 0 {
-                asm.take(r, &mut buf)?;
-            }
         }
-        if let Some(r) = run.as_mut() {
-            asm.take(r, &mut buf)?;
-        }
+        let mut gone = tx.send(Planned::Blocks(ready)).is_err();
         if done {
             let local = emitted - reg.base;
             let end = &reg.junctions[local];
             if reg.delta[local] > tol {
                 warnings.push(exceeds(end.line, reg.delta[local], tol));
             }
-            let hold = hold_samples(end.dwell_s, period);
-            let mut r = run.take().expect("a program with motion has a run");
-            r.end();
-            asm.take(&mut r, &mut buf)?;
-            let last = asm.last_row;
-            asm.out.extend(std::iter::repeat_n(last, hold as usize));
+            gone |= tx
+                .send(Planned::End {
+                    dwell_s: end.dwell_s,
+                })
+                .is_err();
         } else {
             reg.freeze(count);
         }
+        if gone {
+            break;
+        }
     }
-    asm.flush(true)?;
-    summary.blocks = builder.len();
-    summary.samples = asm.samples;
-    summary.first_index = asm.out_first - asm.samples as i64;
-    summary.moves_z = builder.moves_z();
-    summary.regulation_ops = reg.ops;
+    totals.blocks = builder.len();
+    totals.moves_z = builder.moves_z();
+    totals.regulation_ops = reg.ops;
     let mut all: Vec<PlanWarning> = reader
         .take_warnings()
         .into_iter()
@@ -268,8 +425,8 @@ pub fn run<R: BufRead, S: RowSink>(
     all.extend(builder.take_warnings());
     all.extend(warnings);
     all.sort_by_key(|w| w.line);
-    summary.warnings = all;
-    Ok(summary)
+    totals.warnings = all;
+    Ok(totals)
 }
 
 /// Parse and plan only (junction speeds of every block, handed out as they become final),
@@ -290,7 +447,7 @@ pub fn plan_only<R: BufRead>(
     let mut handed = 0;
     let mut done = false;
     while !done {
-        let (blocks, junctions, last) = next_chunk(&mut reader, &mut builder, &mut commands)?;
+        let (blocks, junctions, last, _) = next_chunk(&mut reader, &mut builder, &mut commands)?;
         done = last;
         if blocks.is_empty() && !done {
             continue;
@@ -318,16 +475,18 @@ pub fn plan_only<R: BufRead>(
 const CHUNK_SLACK: usize = render::CHUNK * 2;
 
 /// Reads the next chunk of commands into the block cutter and takes what it cut: the
-/// blocks, their junctions (with the final one once the program has ended) and whether it
-/// has.
+/// blocks, their junctions (with the final one once the program has ended), whether it
+/// has, and whether a command it took asks for a corner tolerance in mm (`G64 P`).
 fn next_chunk<R: BufRead>(
     reader: &mut Reader<R>,
     builder: &mut PathBuilder,
     commands: &mut Vec<Command>,
-) -> Result<(Vec<Block>, Vec<Junction>, bool), Error> {
+) -> Result<(Vec<Block>, Vec<Junction>, bool, bool), Error> {
     commands.clear();
     let more = reader.read_into(commands, 2048)?;
+    let mut mm = false;
     for c in commands.iter() {
+        mm |= asks_mm_tolerance(c);
         if !builder.push(c) {
             break;
         }
@@ -335,12 +494,24 @@ fn next_chunk<R: BufRead>(
     let done = !more || builder.ended();
     if !done {
         let (b, j) = builder.take();
-        return Ok((b, j, false));
+        return Ok((b, j, false, mm));
     }
     builder.close();
     let (b, mut j) = builder.take();
     j.push(builder.take_last_junction());
-    Ok((b, j, true))
+    Ok((b, j, true, mm))
+}
+
+/// `G64 P` with a positive tolerance: the corner tolerance in mm of issue 7.
+pub fn asks_mm_tolerance(c: &Command) -> bool {
+    matches!(
+        c,
+        Command::ExactStop {
+            on: false,
+            tolerance_mm: Some(p),
+            ..
+        } if *p > 0.0
+    )
 }
 
 fn exceeds(line: usize, delta: f64, tol: f64) -> PlanWarning {

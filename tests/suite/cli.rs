@@ -1,6 +1,6 @@
 //! The real binary, each test in its own temporary folder.
 
-use super::common::shipped_path;
+use super::common::{random_path, shipped_path};
 use super::hostile::describe;
 use std::path::Path;
 use std::process::{Command, Output};
@@ -306,7 +306,9 @@ fn shapers_table_and_every_shaper_name() {
 
 /// A single-file run streams unless something needs the whole plan; a corner tolerance in
 /// mm (the flag or a G64 P in the program) runs in memory: either way the CSV is the same
-/// with and without `--report` (which always runs in memory).
+/// with and without `--report` (which always runs in memory). A file output starts
+/// streaming after a look at the program's first 20 000 commands: a Z move or a G64 P
+/// after them makes it start again (with a z column, or in memory).
 #[test]
 fn streamed_and_in_memory_runs_write_the_same_rows() {
     let dir = tempfile::tempdir().unwrap();
@@ -315,7 +317,19 @@ fn streamed_and_in_memory_runs_write_the_same_rows() {
         .unwrap()
         .replacen("G1", "G64 P0.05\nG1", 1);
     std::fs::write(dir.path().join("g64.nc"), text).unwrap();
+    let long = random_path(11, 25_000, 4.0);
+    let late = |tail: &str| long.replace("M2\n", tail);
+    std::fs::write(dir.path().join("late_z.nc"), late("G1 Z-1\nG1 X0 Y0\nM2\n")).unwrap();
+    std::fs::write(
+        dir.path().join("late_g64.nc"),
+        late("G64 P0.05\nG1 X0 Y0\nM2\n"),
+    )
+    .unwrap();
+    std::fs::write(dir.path().join("flat.nc"), random_path(12, 300, 30.0)).unwrap();
     let cases: Vec<Vec<&str>> = vec![
+        vec!["late_z.nc"],
+        vec!["late_g64.nc"],
+        vec!["flat.nc"],
         vec![star.to_str().unwrap()],
         vec![star.to_str().unwrap(), "--tolerance-mm", "0.05"],
         vec!["g64.nc"],
@@ -341,5 +355,12 @@ fn streamed_and_in_memory_runs_write_the_same_rows() {
             std::fs::read(dir.path().join("b.csv")).unwrap(),
         );
         assert!(x == y, "{case:?}: streamed and in-memory outputs differ");
+        let header = x.split(|&b| b == b'\n').next().unwrap();
+        let want: &[u8] = if case[0] == "late_z.nc" {
+            b"t,x,y,z"
+        } else {
+            b"t,x,y"
+        };
+        assert_eq!(header, want, "{case:?}");
     }
 }
