@@ -1,28 +1,34 @@
 //! Whole-program benchmark of the streaming pipeline on large generated programs.
 //!
-//! Run (release):
-//!   cargo run --release --example bench_large -- [SEGMENTS...]      (default: 10000 1000000 10000000)
+//! Run (release; the CLI binary is measured too, so build both):
+//!   cargo build --release --bin cornerplan --example bench_large
+//!   target/release/examples/bench_large [SEGMENTS...]      (default: 10000 1000000 10000000)
 //!
 //! For each size it writes a deterministic engraving-like program (smooth random curves of
 //! 0.1–0.5 mm chords at F6000 with a retract and plunge every 5000 segments) to a temporary
-//! folder, then, each in a fresh child process so that peak memory is its own:
+//! folder, then, each in a fresh child process so that peak memory is its own, with the
+//! outputs of the previous step deleted and `sync`ed first (so that no write-back of an
+//! earlier file competes):
 //! - `plan`: parse and plan only (junction speeds) → blocks/s;
-//! - `run`: parse, plan, shape, compensate and write CSV to a file (the CLI's streaming
-//!   path, encoding on all cores) → samples/s, peak RSS (VmHWM);
-//! - `produce`: the same without writing (rows dropped) → samples/s of the planning side;
-//! - `fmt`: format and write the same rows alone (read back from an .npy of them, written
-//!   beforehand and not timed) → samples/s, and the ratio run/fmt.
+//! - `cli`: the real binary, `cornerplan PROGRAM -o out.csv` (parse, plan, shape,
+//!   compensate, CSV to a file, encoding on all cores) → samples/s, peak RSS (VmHWM of the
+//!   child, read every 5 ms while it runs), CPU seconds;
+//! - `produce`: the library's streaming pipeline without writing (rows dropped) →
+//!   samples/s of the planning side;
+//! - `fmt`: format and write the same rows alone, with the same parallel writer (read back
+//!   from an .npy of them, written beforehand and not timed) → samples/s, and the ratio
+//!   cli/fmt.
 //!
 //! `BENCH_TOLERANCE=0.3` plans with that δ̂ tolerance (mm²) instead of the default 10, so
-//! that the regulation lowers most corners.
+//! that the regulation lowers most corners (plan and produce only).
 //!
 //! Instruction counts (repeatable on a shared machine):
 //!   bench_large --gen 100000 /tmp/p.nc
 //!   valgrind --tool=callgrind bench_large --child produce /tmp/p.nc /dev/null
 //!
-//! Then a batch: 4 copies of the 1 M program (or of the largest size given, if smaller)
-//! run one after the other and then all at once, one process per core; it prints the
-//! aggregate samples/s of both and their ratio.
+//! Then a batch: 16 copies of a 50 000-segment program in one folder, run by the CLI's
+//! batch mode with `--jobs 1` and then with one job per core; it prints both wall times,
+//! the speed-up and the CPU seconds per wall second of each.
 
 use cornerplan::machine::Machine;
 use cornerplan::parse::ParseOptions;
@@ -105,12 +111,8 @@ fn child(mode: &str, input: &Path, out: &Path) {
                 peak_rss_kb()
             );
         }
-        "run" | "npy" => {
-            let format = if mode == "run" {
-                Format::Csv
-            } else {
-                Format::Npy
-            };
+        "npy" => {
+            let format = Format::Npy;
             let layout = Layout::new(format, true, 6, m.sample_period_s);
             let mut w = BufWriter::with_capacity(1 << 20, File::create(out).unwrap());
             w.write_all(&layout.header(0)).unwrap();
@@ -216,6 +218,81 @@ fn measure(mode: &str, input: &Path, out: &Path) -> String {
     String::from_utf8(o.stdout).unwrap().trim().to_string()
 }
 
+/// Deletes `files` and waits for the disk to take what is still in the page cache.
+fn flush_disk(files: &[&Path]) {
+    for f in files {
+        let _ = std::fs::remove_file(f);
+    }
+    let _ = Command::new("sync").status();
+}
+
+struct CliRun {
+    secs: f64,
+    rss_kb: u64,
+    cpu_s: f64,
+}
+
+/// CPU seconds of the waited-for children of this process (utime + stime of
+/// /proc/self/stat, in clock ticks of 1/100 s).
+fn children_cpu_s() -> f64 {
+    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    // Fields after the command name in parentheses: cutime and cstime are the 14th and
+    // 15th of them.
+    let rest = s.rsplit_once(')').map_or("", |(_, r)| r);
+    let f: Vec<f64> = rest
+        .split_whitespace()
+        .map(|w| w.parse().unwrap_or(0.0))
+        .collect();
+    (f.get(13).unwrap_or(&0.0) + f.get(14).unwrap_or(&0.0)) / 100.0
+}
+
+/// Runs the CLI binary (next to this example's folder) with `args`: wall time, peak RSS
+/// and CPU time.
+fn measure_cli(args: &[&std::ffi::OsStr]) -> CliRun {
+    let exe = std::env::current_exe().unwrap();
+    let bin = exe
+        .parent()
+        .and_then(Path::parent)
+        .unwrap()
+        .join("cornerplan");
+    assert!(
+        bin.exists(),
+        "{} not found: build it with `cargo build --release --bin cornerplan`",
+        bin.display()
+    );
+    let cpu0 = children_cpu_s();
+    let t0 = Instant::now();
+    let mut child = Command::new(&bin)
+        .args(args)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let status = format!("/proc/{}/status", child.id());
+    let mut rss_kb = 0;
+    let code = loop {
+        if let Some(code) = child.try_wait().unwrap() {
+            break code;
+        }
+        let s = std::fs::read_to_string(&status).unwrap_or_default();
+        if let Some(v) = s
+            .lines()
+            .find(|l| l.starts_with("VmHWM:"))
+            .and_then(|l| l.split_whitespace().nth(1))
+            .and_then(|v| v.parse().ok())
+        {
+            rss_kb = rss_kb.max(v);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    };
+    let secs = t0.elapsed().as_secs_f64();
+    assert!(code.success(), "cornerplan {args:?} failed");
+    CliRun {
+        secs,
+        rss_kb,
+        cpu_s: children_cpu_s() - cpu0,
+    }
+}
+
 fn field(s: &str, key: &str) -> f64 {
     s.split_whitespace()
         .find_map(|w| w.strip_prefix(&format!("{key}=")))
@@ -252,69 +329,66 @@ fn main() {
         let csv = dir.join("out.csv");
         let npy = dir.join("out.npy");
         let plan = measure("plan", &programs.last().unwrap().1, &csv);
-        let run = measure("run", &programs.last().unwrap().1, &csv);
+        flush_disk(&[&csv]);
+        let cli = measure_cli(&[
+            programs.last().unwrap().1.as_os_str(),
+            "-o".as_ref(),
+            csv.as_os_str(),
+        ]);
+        flush_disk(&[&csv]);
         let produce = measure("produce", &programs.last().unwrap().1, &csv);
         measure("npy", &programs.last().unwrap().1, &npy);
+        flush_disk(&[]);
         let fmt = measure("fmt", &npy, &csv);
-        let ratio = field(&run, "secs") / field(&fmt, "secs");
+        let samples = field(&produce, "samples");
+        let ratio = cli.secs / field(&fmt, "secs");
         println!("{n:>9} segments  plan: {plan}");
-        println!("{n:>9} segments  run:  {run}");
-        println!("{n:>9} segments  produce (no output): {produce}");
-        println!("{n:>9} segments  fmt:  {fmt}  run/fmt={ratio:.2}");
         println!(
-            "{n:>9} segments  ns/sample={:.1}",
-            1e9 * field(&run, "secs") / field(&run, "samples")
+            "{n:>9} segments  cli:  samples={samples} secs={:.3} samples_per_s={:.0} rss_kb={} cpu_s={:.2}",
+            cli.secs,
+            samples / cli.secs,
+            cli.rss_kb,
+            cli.cpu_s
         );
-        let _ = std::fs::remove_file(&csv);
-        let _ = std::fs::remove_file(&npy);
-        let _ = std::fs::remove_file(dir.join(format!("prog_{n}.nc")));
+        println!("{n:>9} segments  produce (no output): {produce}");
+        println!("{n:>9} segments  fmt:  {fmt}  cli/fmt={ratio:.2}");
+        flush_disk(&[&csv, &npy, &dir.join(format!("prog_{n}.nc"))]);
         programs.last_mut().unwrap().1 = PathBuf::new();
     }
-    // Batch: 4 programs of the batch size, serial then one process per core.
-    let n = sizes
-        .iter()
-        .copied()
-        .filter(|&n| n <= 1_000_000)
-        .max()
-        .unwrap_or(sizes[0]);
-    let p = dir.join("batch.nc");
-    generate(&p, n);
-    let exe = std::env::current_exe().unwrap();
-    let copies = 4;
-    let t0 = Instant::now();
-    let mut samples = 0.0;
-    for i in 0..copies {
-        let r = measure("run", &p, &dir.join(format!("b{i}.csv")));
-        samples += field(&r, "samples");
+    // Batch: many files of a typical size, one job and then one job per core.
+    let files = 16;
+    let src = dir.join("batch");
+    std::fs::create_dir_all(&src).unwrap();
+    for i in 0..files {
+        generate(&src.join(format!("f{i:02}.nc")), 50_000);
     }
-    let serial = t0.elapsed().as_secs_f64();
-    let t0 = Instant::now();
-    let mut children = Vec::new();
-    let mut pending: Vec<usize> = (0..copies).collect();
-    let mut running = Vec::new();
-    while !pending.is_empty() || !running.is_empty() {
-        while running.len() < threads() && !pending.is_empty() {
-            let i = pending.remove(0);
-            let c = Command::new(&exe)
-                .args(["--child", "run"])
-                .arg(&p)
-                .arg(dir.join(format!("b{i}.csv")))
-                .stdout(std::process::Stdio::null())
-                .spawn()
-                .unwrap();
-            running.push(c);
-        }
-        let mut c = running.remove(0);
-        assert!(c.wait().unwrap().success());
-        children.push(());
+    let out = dir.join("batch_out");
+    let mut secs = Vec::new();
+    for jobs in [1, threads()] {
+        let _ = std::fs::remove_dir_all(&out);
+        flush_disk(&[]);
+        let jobs_arg = jobs.to_string();
+        let r = measure_cli(&[
+            src.as_os_str(),
+            "-o".as_ref(),
+            out.as_os_str(),
+            "--jobs".as_ref(),
+            jobs_arg.as_ref(),
+            "--quiet".as_ref(),
+        ]);
+        println!(
+            "batch {files} x 50000 segments, --jobs {jobs}: {:.2} s, CPU {:.2} s ({:.2} cores busy), rss_kb={}",
+            r.secs,
+            r.cpu_s,
+            r.cpu_s / r.secs,
+            r.rss_kb
+        );
+        secs.push(r.secs);
     }
-    let parallel = t0.elapsed().as_secs_f64();
     println!(
-        "batch {copies} x {n} segments: serial {serial:.2} s ({:.0} samples/s), {} at once {parallel:.2} s ({:.0} samples/s), speed-up {:.2}",
-        samples / serial,
+        "batch speed-up with {} jobs: {:.2}",
         threads(),
-        samples / parallel,
-        serial / parallel
+        secs[0] / secs[1]
     );
     let _ = std::fs::remove_dir_all(&dir);
 }

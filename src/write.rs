@@ -126,29 +126,24 @@ pub fn time_decimals(period_s: f64, precision: usize) -> usize {
 
 /// Writes `t,x,y[,z]` rows: one a sample, t = n·T.
 pub fn write_csv<W: Write>(
-    mut out: W,
+    out: W,
     traj: &Trajectory,
     with_z: bool,
     precision: usize,
 ) -> io::Result<()> {
-    let precision = precision.min(9);
-    let td = time_decimals(traj.period_s, precision);
-    out.write_all(if with_z { b"t,x,y,z\n" } else { b"t,x,y\n" })?;
-    let cols = if with_z { 3 } else { 2 };
-    let mut buf = Vec::with_capacity(1 << 16);
-    for (i, row) in traj.rows.iter().enumerate() {
-        push_fixed(&mut buf, traj.time(traj.first_index + i as i64), td);
-        for v in &row[..cols] {
-            buf.push(b',');
-            push_fixed(&mut buf, *v, precision);
-        }
-        buf.push(b'\n');
-        if buf.len() > (1 << 16) - 256 {
-            out.write_all(&buf)?;
-            buf.clear();
-        }
+    let layout = Layout::new(Format::Csv, with_z, precision, traj.period_s);
+    write_trajectory(out, traj, layout)
+}
+
+/// Writes a whole trajectory in `layout`: its header, then its rows.
+pub fn write_trajectory<W: Write>(mut out: W, traj: &Trajectory, layout: Layout) -> io::Result<()> {
+    out.write_all(&layout.header(traj.rows.len() as u64))?;
+    let mut buf = Vec::new();
+    for (i, rows) in traj.rows.chunks(1 << 14).enumerate() {
+        buf.clear();
+        layout.encode(&mut buf, traj.first_index + (i << 14) as i64, rows);
+        out.write_all(&buf)?;
     }
-    out.write_all(&buf)?;
     out.flush()
 }
 

@@ -12,7 +12,7 @@ use cornerplan::machine::Machine;
 use cornerplan::parse::ParseOptions;
 use cornerplan::pipeline::{self, Output};
 use cornerplan::stream::{Assume, Broken};
-use cornerplan::write::{write_csv, Format, Layout};
+use cornerplan::write::{write_trajectory, Format, Layout};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 use std::io::{self, IsTerminal, Write};
@@ -91,20 +91,13 @@ fn write_samples(
     format: Format,
     precision: usize,
 ) -> io::Result<()> {
-    let traj = &out.trajectory;
-    let with_z = out.plan.path.moves_z;
-    if format == Format::Csv {
-        return write_csv(w, traj, with_z, precision);
-    }
-    let layout = Layout::new(format, with_z, precision, traj.period_s);
-    w.write_all(&layout.header(traj.rows.len() as u64))?;
-    let mut buf = Vec::new();
-    for (i, rows) in traj.rows.chunks(1 << 14).enumerate() {
-        buf.clear();
-        layout.encode(&mut buf, traj.first_index + (i << 14) as i64, rows);
-        w.write_all(&buf)?;
-    }
-    w.flush()
+    let layout = Layout::new(
+        format,
+        out.plan.path.moves_z,
+        precision,
+        out.trajectory.period_s,
+    );
+    write_trajectory(w, &out.trajectory, layout)
 }
 
 /// Commands read before a file output starts streaming (see [`run_streaming`]).
