@@ -312,7 +312,7 @@ pub fn run_assuming<R: BufRead + Send, S: RowSink>(
 /// The planning half of [`run`]: reads, cuts and regulates, and sends each block once
 /// both its junction speeds are final. Stops early (with no error of its own) when the
 /// renderer has gone.
-fn plan_blocks<R: BufRead>(
+fn plan_blocks<R: BufRead + Send>(
     src: R,
     file: &str,
     machine: &Machine,
@@ -321,7 +321,22 @@ fn plan_blocks<R: BufRead>(
     shaping: &AxisShaping,
     tx: std::sync::mpsc::SyncSender<Planned>,
 ) -> Result<PlanTotals, Error> {
-    let mut reader = Reader::new(src, file, opts).map_err(ReadError::from)?;
+    let reader = Reader::new(src, file, opts).map_err(ReadError::from)?;
+    with_reader_thread(reader, |chunks| {
+        plan_chunks(chunks, file, machine, opts, assume, shaping, tx)
+    })
+}
+
+/// [`plan_blocks`] on the chunks of a reader thread.
+fn plan_chunks(
+    reader: &mut Chunks,
+    file: &str,
+    machine: &Machine,
+    opts: &ParseOptions,
+    assume: Assume,
+    shaping: &AxisShaping,
+    tx: std::sync::mpsc::SyncSender<Planned>,
+) -> Result<PlanTotals, Error> {
     let planner = Planner::new(machine, shaping);
     let mut builder = PathBuilder::new(opts.start_mm, machine, shaping.safety_pause_s());
     let mut reg = Regulator::new(&planner);
@@ -338,7 +353,7 @@ fn plan_blocks<R: BufRead>(
     let tol = machine.tolerance_mm2;
     let mut done = false;
     while !done {
-        let (blocks, junctions, last, mm) = next_chunk(&mut reader, &mut builder, &mut commands)?;
+        let (blocks, junctions, last, mm) = next_chunk(reader, &mut builder, &mut commands)?;
         let broken = if assume.no_mm_tolerance && mm {
             Some(Broken::MmTolerance)
         } else if assume.z_still && builder.moves_z() {
@@ -414,8 +429,7 @@ fn plan_blocks<R: BufRead>(
     totals.blocks = builder.len();
     totals.moves_z = builder.moves_z();
     totals.regulation_ops = reg.ops;
-    let mut all: Vec<PlanWarning> = reader
-        .take_warnings()
+    let mut all: Vec<PlanWarning> = std::mem::take(&mut reader.warnings)
         .into_iter()
         .map(|w| PlanWarning {
             line: w.line,
@@ -431,14 +445,26 @@ fn plan_blocks<R: BufRead>(
 
 /// Parse and plan only (junction speeds of every block, handed out as they become final),
 /// for throughput measurements of those stages: returns (blocks, regulation ops).
-pub fn plan_only<R: BufRead>(
+pub fn plan_only<R: BufRead + Send>(
     src: R,
     file: &str,
     machine: &Machine,
     opts: &ParseOptions,
     mut speed: impl FnMut(usize, f64),
 ) -> Result<(usize, usize), Error> {
-    let mut reader = Reader::new(src, file, opts).map_err(ReadError::from)?;
+    let reader = Reader::new(src, file, opts).map_err(ReadError::from)?;
+    with_reader_thread(reader, |reader| {
+        plan_only_chunks(reader, file, machine, opts, &mut speed)
+    })
+}
+
+fn plan_only_chunks(
+    reader: &mut Chunks,
+    file: &str,
+    machine: &Machine,
+    opts: &ParseOptions,
+    speed: &mut impl FnMut(usize, f64),
+) -> Result<(usize, usize), Error> {
     let shaping = AxisShaping::for_machine(machine);
     let planner = Planner::new(machine, &shaping);
     let mut builder = PathBuilder::new(opts.start_mm, machine, shaping.safety_pause_s());
@@ -447,7 +473,7 @@ pub fn plan_only<R: BufRead>(
     let mut handed = 0;
     let mut done = false;
     while !done {
-        let (blocks, junctions, last, _) = next_chunk(&mut reader, &mut builder, &mut commands)?;
+        let (blocks, junctions, last, _) = next_chunk(reader, &mut builder, &mut commands)?;
         done = last;
         if blocks.is_empty() && !done {
             continue;
@@ -477,13 +503,12 @@ const CHUNK_SLACK: usize = render::CHUNK * 2;
 /// Reads the next chunk of commands into the block cutter and takes what it cut: the
 /// blocks, their junctions (with the final one once the program has ended), whether it
 /// has, and whether a command it took asks for a corner tolerance in mm (`G64 P`).
-fn next_chunk<R: BufRead>(
-    reader: &mut Reader<R>,
+fn next_chunk(
+    reader: &mut Chunks,
     builder: &mut PathBuilder,
     commands: &mut Vec<Command>,
 ) -> Result<(Vec<Block>, Vec<Junction>, bool, bool), Error> {
-    commands.clear();
-    let more = reader.read_into(commands, 2048)?;
+    let more = reader.next(commands)?;
     let mut mm = false;
     for c in commands.iter() {
         mm |= asks_mm_tolerance(c);
@@ -500,6 +525,66 @@ fn next_chunk<R: BufRead>(
     let (b, mut j) = builder.take();
     j.push(builder.take_last_junction());
     Ok((b, j, true, mm))
+}
+
+/// A chunk of commands read ahead: the commands, whether more may follow, and the
+/// warnings of the lines they came from.
+type Chunk = Result<(Vec<Command>, bool, Vec<crate::parse::Warning>), ReadError>;
+
+/// The chunks of commands a reader thread reads ahead, in order.
+struct Chunks {
+    rx: std::sync::mpsc::Receiver<Chunk>,
+    spare: std::sync::mpsc::Sender<Vec<Command>>,
+    /// Warnings of the chunks taken so far (those of chunks read ahead but never taken
+    /// are not the program's: they lie after its end).
+    warnings: Vec<crate::parse::Warning>,
+}
+
+impl Chunks {
+    /// The next chunk into `commands` (replacing what was there); false once the program
+    /// has no more.
+    fn next(&mut self, commands: &mut Vec<Command>) -> Result<bool, ReadError> {
+        let Ok(chunk) = self.rx.recv() else {
+            commands.clear();
+            return Ok(false);
+        };
+        let (mut got, more, warnings) = chunk?;
+        std::mem::swap(commands, &mut got);
+        let _ = self.spare.send(got);
+        self.warnings.extend(warnings);
+        Ok(more)
+    }
+}
+
+/// Runs `consume` on the chunks `reader` reads on a thread of its own, a few chunks ahead:
+/// the same commands, errors and warnings, in the same order, as reading in place.
+fn with_reader_thread<R: BufRead + Send, T>(
+    mut reader: Reader<'_, R>,
+    consume: impl FnOnce(&mut Chunks) -> T,
+) -> T {
+    let (tx, rx) = std::sync::mpsc::sync_channel::<Chunk>(4);
+    let (spare_tx, spare_rx) = std::sync::mpsc::channel::<Vec<Command>>();
+    std::thread::scope(|scope| {
+        scope.spawn(move || loop {
+            let mut commands = spare_rx.try_recv().unwrap_or_default();
+            commands.clear();
+            let chunk = reader
+                .read_into(&mut commands, 2048)
+                .map(|more| (commands, more, reader.take_warnings()));
+            let last = !matches!(chunk, Ok((_, true, _)));
+            // A closed channel: the consumer has what it needs.
+            if tx.send(chunk).is_err() || last {
+                return;
+            }
+        });
+        let mut chunks = Chunks {
+            rx,
+            spare: spare_tx,
+            warnings: Vec::new(),
+        };
+        consume(&mut chunks)
+        // Dropping the chunks closes the channel, which stops a reader still ahead.
+    })
 }
 
 /// `G64 P` with a positive tolerance: the corner tolerance in mm of issue 7.
