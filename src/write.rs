@@ -21,13 +21,14 @@ pub fn push_fixed(buf: &mut Vec<u8>, v: f64, decimals: usize) {
     }
 }
 
-/// Longest number [`put_fixed`] writes: a sign, 16 digits and a point.
-const MAX_FIXED: usize = 20;
+/// Room [`put_fixed`] needs at the position it writes to (it copies a 32-byte scratch;
+/// the longest number, a sign, 16 digits and a point, is 18 bytes).
+const MAX_FIXED: usize = 32;
 
 /// Writes `v` with `d` ≤ 9 decimals at `out[pos..]` and returns where it ends, or `None`
 /// where only the general formatter can (not finite, or |v·10^d| ≥ 9·10^15). The
 /// decimals are a constant in each arm, so the splits of the digits are multiplications.
-#[inline]
+#[inline(always)]
 fn put_fixed(out: &mut [u8], pos: usize, v: f64, d: usize) -> Option<usize> {
     match d {
         0 => put_fixed_d::<0>(out, pos, v),
@@ -54,54 +55,166 @@ const POW10: [u64; 17] = {
     t
 };
 
+/// `v·10^D` rounded half away from zero (as `f64::round` does), or `None` where
+/// [`put_fixed`] gives up (not finite, or a magnitude of 9·10^15 or more). Integer
+/// arithmetic on the truncation, so that no call to the C library's `round` is made:
+/// below 2^53 the truncation and the fraction `y − trunc(y)` are exact, so the result is
+/// the same.
 #[inline(always)]
-fn put_fixed_d<const D: usize>(out: &mut [u8], mut pos: usize, v: f64) -> Option<usize> {
-    let scale = POW10[D];
-    let scaled = (v * scale as f64).round();
-    if scaled.is_nan() || scaled.abs() >= 9.0e15 {
+fn scaled_round<const D: usize>(v: f64) -> Option<i64> {
+    let y = v * POW10[D] as f64;
+    // Not NaN, and in range with room for the rounding step.
+    if y.is_nan() || y.abs() >= 9.0e15 + 1.0 {
         return None;
     }
-    let mag = scaled.abs() as u64;
-    if scaled < 0.0 && mag != 0 {
-        out[pos] = b'-';
-        pos += 1;
+    let t = y as i64;
+    let frac = y - t as f64;
+    let r = if frac >= 0.5 {
+        t + 1
+    } else if frac <= -0.5 {
+        t - 1
+    } else {
+        t
+    };
+    (r.unsigned_abs() < 9_000_000_000_000_000).then_some(r)
+}
+
+/// Two digits of `n % 100`.
+#[inline(always)]
+fn pair(n: u64) -> [u8; 2] {
+    let r = (n % 100) as usize;
+    [DIGITS2[2 * r], DIGITS2[2 * r + 1]]
+}
+
+/// Writes `v` with `D` decimals at `out[pos..]` (which has [`MAX_FIXED`] bytes of room)
+/// and returns where it ends. Eight digits are made at a time ([`digits8`]): one block
+/// when all of v·10^D has at most eight, else one for the integer and one for the
+/// fraction part when each is below 10^8 (every coordinate and time a machine has);
+/// longer ones take the two-digit loop of [`put_fixed_long`].
+#[inline(always)]
+fn put_fixed_d<const D: usize>(out: &mut [u8], pos: usize, v: f64) -> Option<usize> {
+    let r = scaled_round::<D>(v)?;
+    let mag = r.unsigned_abs();
+    let sign = usize::from(r < 0);
+    if D < 8 && mag < 100_000_000 {
+        // All digits in one block: its integer digits, then its fraction again one
+        // place to the right behind the point.
+        let all = digits8(mag as u32);
+        let zeros = ((all.trailing_zeros() / 8) as usize).min(7 - D);
+        let ascii = all + ASCII_ZEROS;
+        let mut tmp = [0u8; 40];
+        let start = 8 + sign - zeros;
+        tmp[start..start + 8].copy_from_slice(&ascii.to_le_bytes());
+        let int_end = start + 8 - D;
+        if D > 0 {
+            let frac = (ascii >> (8 * (8 - D))).to_le_bytes();
+            tmp[int_end + 1..int_end + 9].copy_from_slice(&frac);
+            tmp[int_end] = b'.';
+        }
+        tmp[8] = if sign == 1 { b'-' } else { tmp[8] };
+        out[pos..pos + 32].copy_from_slice(&tmp[8..40]);
+        return Some(pos + int_end - 8 + if D > 0 { 1 + D } else { 0 });
     }
-    let (int, mut frac) = (mag / scale, mag % scale);
+    let (int, frac) = (mag / POW10[D], mag % POW10[D]);
+    if D > 8 || int >= 100_000_000 {
+        return Some(put_fixed_long::<D>(out, pos, r));
+    }
+    let int_digits = digits8(int as u32);
+    // Leading zeros are the low zero bytes of the digit values (the first byte is the
+    // most significant digit); at least one digit is kept.
+    let zeros = ((int_digits.trailing_zeros() / 8) as usize).min(7);
+    let digits = 8 - zeros;
+    // The text starts at tmp[8]; each eight-digit block is stored whole, ending where
+    // its last digit goes, the fraction first so that the integer part overwrites the
+    // fraction block's leading zeros, then the point and the sign.
+    let mut tmp = [0u8; 40];
+    let int_end = 8 + sign + digits;
+    if D > 0 {
+        let f = (digits8(frac as u32) + ASCII_ZEROS).to_le_bytes();
+        let start = int_end + 1 + D - 8;
+        tmp[start..start + 8].copy_from_slice(&f);
+    }
+    let i = (int_digits + ASCII_ZEROS).to_le_bytes();
+    tmp[int_end - 8..int_end].copy_from_slice(&i);
+    if D > 0 {
+        tmp[int_end] = b'.';
+    }
+    tmp[8] = if sign == 1 { b'-' } else { tmp[8] };
+    out[pos..pos + 32].copy_from_slice(&tmp[8..40]);
+    Some(pos + sign + digits + if D > 0 { 1 + D } else { 0 })
+}
+
+const ASCII_ZEROS: u64 = 0x3030_3030_3030_3030;
+
+/// The eight decimal digit values of `x` < 10^8, most significant in the lowest byte
+/// (so `to_le_bytes` gives them in reading order), by splitting into halves, quarters and
+/// single digits in the lanes of one u64: /10^4 by division, then /100 and /10 in 32- and
+/// 16-bit lanes by multiply-and-shift (exact for lane values below 10^4 and 100; checked
+/// for every x in the tests).
+#[inline(always)]
+fn digits8(x: u32) -> u64 {
+    let x = x as u64;
+    let (hi, lo) = (x / 10_000, x % 10_000);
+    let v = hi | (lo << 32);
+    let h = ((v * 10_486) >> 20) & 0x0000_007F_0000_007F;
+    let v = h | ((v - h * 100) << 16);
+    let t = ((v * 103) >> 10) & 0x000F_000F_000F_000F;
+    t | ((v - t * 10) << 8)
+}
+
+/// [`put_fixed_d`] for any magnitude: the digits two at a time from the end.
+#[inline(never)]
+fn put_fixed_long<const D: usize>(out: &mut [u8], pos: usize, r: i64) -> usize {
+    let mag = r.unsigned_abs();
+    let (int, mut frac) = (mag / POW10[D], mag % POW10[D]);
+    // Built in a 32-byte scratch (every index masked into it, so no bounds checks) and
+    // copied out whole; the caller's buffer has room for it.
+    let mut tmp = [0u8; 32];
+    let mut len = 0;
+    if r < 0 {
+        tmp[0] = b'-';
+        len = 1;
+    }
     // The integer part without leading zeros (at least one digit), written from its end.
     let mut digits = 1;
     while digits < 16 && int >= POW10[digits] {
         digits += 1;
     }
-    let mut i = pos + digits;
+    let mut i = len + digits;
     let mut x = int;
     while x >= 100 {
-        let r = (x % 100) as usize;
+        let p = pair(x);
         x /= 100;
         i -= 2;
-        out[i..i + 2].copy_from_slice(&DIGITS2[2 * r..2 * r + 2]);
+        tmp[i & 31] = p[0];
+        tmp[(i + 1) & 31] = p[1];
     }
     if x >= 10 {
-        out[i - 2..i].copy_from_slice(&DIGITS2[2 * x as usize..2 * x as usize + 2]);
+        let p = pair(x);
+        tmp[(i - 2) & 31] = p[0];
+        tmp[(i - 1) & 31] = p[1];
     } else {
-        out[i - 1] = b'0' + x as u8;
+        tmp[(i - 1) & 31] = b'0' + x as u8;
     }
-    pos += digits;
+    len += digits;
     if D > 0 {
-        out[pos] = b'.';
+        tmp[len & 31] = b'.';
         // Exactly D fraction digits, zero-padded.
-        let mut j = pos + 1 + D;
+        let mut j = len + 1 + D;
         for _ in 0..D / 2 {
-            let r = (frac % 100) as usize;
+            let p = pair(frac);
             frac /= 100;
             j -= 2;
-            out[j..j + 2].copy_from_slice(&DIGITS2[2 * r..2 * r + 2]);
+            tmp[j & 31] = p[0];
+            tmp[(j + 1) & 31] = p[1];
         }
         if D % 2 == 1 {
-            out[j - 1] = b'0' + frac as u8;
+            tmp[(j - 1) & 31] = b'0' + frac as u8;
         }
-        pos += 1 + D;
+        len += 1 + D;
     }
-    Some(pos)
+    out[pos..pos + 32].copy_from_slice(&tmp);
+    pos + len
 }
 
 const DIGITS2: &[u8; 200] = b"\
@@ -264,7 +377,7 @@ impl Layout {
 
 /// [`put_fixed`] into `block`, or (where it cannot) `block[..pos]` and then the general
 /// formatter's text appended to `buf`, leaving the block empty.
-#[inline]
+#[inline(always)]
 fn put_or_format(buf: &mut Vec<u8>, block: &mut [u8], pos: usize, v: f64, d: usize) -> usize {
     match put_fixed(block, pos, v, d) {
         Some(end) => end,
@@ -739,6 +852,96 @@ mod tests {
                 let want = std_fixed(v, d);
                 assert_eq!(fixed(v, d), want, "{v} at {d}");
             }
+        }
+    }
+
+    /// The integer rounding against `f64::round` (half away from zero) on exact halves,
+    /// their neighbours one ulp away, and random values up to the limit.
+    #[test]
+    fn integer_rounding_is_f64_round() {
+        let check = |v: f64| {
+            let y = v * 1e6;
+            let want = y.round();
+            match scaled_round::<6>(v) {
+                Some(r) => assert_eq!(r as f64, want, "{v:e}"),
+                None => assert!(want.is_nan() || want.abs() >= 9.0e15, "{v:e}"),
+            }
+        };
+        let mut x = 0x2545_f491_4f6c_dd1du64;
+        for k in 0..200_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let n = (x >> 20) as f64 * if k % 2 == 0 { 1.0 } else { -1.0 };
+            let half = (n + 0.5) / 1e6;
+            for v in [half, half.next_up(), half.next_down(), n / 1e6] {
+                check(v);
+            }
+            let mag = 10f64.powi((x % 22) as i32 - 10);
+            check(((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * mag);
+        }
+        for v in [
+            0.0,
+            -0.0,
+            0.5e-6,
+            -0.5e-6,
+            8.999_999_999_999_999e9,
+            9e9,
+            -9e9,
+            1e300,
+        ] {
+            check(v);
+        }
+        check(f64::NAN);
+        check(f64::INFINITY);
+    }
+
+    /// The lane arithmetic of `digits8` against plain division, for every x below 10^8.
+    #[test]
+    fn eight_digits_at_a_time() {
+        let reference = |x: u32| {
+            let mut d = [0u8; 8];
+            let mut y = x;
+            for k in (0..8).rev() {
+                d[k] = (y % 10) as u8;
+                y /= 10;
+            }
+            u64::from_le_bytes(d)
+        };
+        for x in 0..100_000_000 {
+            assert_eq!(digits8(x), reference(x), "{x}");
+        }
+    }
+
+    /// The eight-at-a-time path against the two-digit loop, for every decimal count it
+    /// takes, on values of every magnitude and sign.
+    #[test]
+    fn both_digit_paths_agree() {
+        fn check<const D: usize>(v: f64) {
+            let (mut a, mut b) = ([0u8; 64], [0u8; 64]);
+            let Some(n) = put_fixed_d::<D>(&mut a, 3, v) else {
+                return;
+            };
+            let m = put_fixed_long::<D>(&mut b, 3, scaled_round::<D>(v).unwrap());
+            assert_eq!(&a[3..n], &b[3..m], "{v:e} at {D}");
+        }
+        let mut x = 0x9e37_79b9_7f4a_7c15u64;
+        for _ in 0..100_000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let mag = 10f64.powi((x % 20) as i32 - 9);
+            let v = ((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * mag;
+            check::<0>(v);
+            check::<1>(v);
+            check::<2>(v);
+            check::<3>(v);
+            check::<4>(v);
+            check::<5>(v);
+            check::<6>(v);
+            check::<7>(v);
+            check::<8>(v);
+            check::<9>(v);
         }
     }
 
