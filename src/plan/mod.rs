@@ -317,9 +317,15 @@ impl PathBuilder {
     /// the end of the last taken block stays open (a later dwell or stop may still land on
     /// it) and is handed out with the next call.
     pub fn take(&mut self) -> (Vec<Block>, Vec<Junction>) {
-        let blocks = std::mem::take(&mut self.blocks);
+        // The next chunk is likely as long as this one: reserve for it once rather than
+        // growing from empty (a reallocation and copy at every doubling). Capped, so that
+        // one long arc's chords do not keep a large buffer reserved.
+        let cap = self.blocks.len().min(1 << 14);
+        let blocks = std::mem::replace(&mut self.blocks, Vec::with_capacity(cap));
         let open = self.junctions.pop().expect("the open junction");
-        let junctions = std::mem::replace(&mut self.junctions, vec![open]);
+        let mut next = Vec::with_capacity(cap + 1);
+        next.push(open);
+        let junctions = std::mem::replace(&mut self.junctions, next);
         self.base += blocks.len();
         (blocks, junctions)
     }
@@ -400,7 +406,11 @@ impl PathBuilder {
                         j.add_stop(reason);
                         j.pause_s = j.pause_s.max(self.pause_s);
                     }
-                    if turning_angle(prev.dir, block.dir) >= PI - 1e-9 {
+                    // A turn of more than a right angle has dot(u, u') <= 0: only then can it
+                    // be a reversal, so the atan2 is skipped for the usual gentle corner.
+                    if dot(prev.dir, block.dir) <= 0.0
+                        && turning_angle(prev.dir, block.dir) >= PI - 1e-9
+                    {
                         j.add_stop(StopReason::Reversal);
                     }
                 } else {
