@@ -39,7 +39,9 @@ fn main() {
     let mut check = 0.0;
     loop {
         commands.clear();
-        let more = reader.read_into(&mut commands, 2048).expect("a valid program");
+        let more = reader
+            .read_into(&mut commands, 2048)
+            .expect("a valid program");
         n_commands += commands.len();
         for c in &commands {
             if let Command::Move { end_mm, .. } = c {

@@ -127,18 +127,19 @@ pub fn parse(src: &[u8], file: &str, opts: &ParseOptions) -> Result<Program, Par
     // A UTF-8 byte-order mark (Windows editors) is not part of line 1's columns.
     let src = src.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(src);
     let mut it = Interp::new(file, opts);
+    let mut commands = Vec::new();
     let mut pos = 0;
     let mut line_no = 0;
     while pos < src.len() {
         let (end, next) = lex::next_line(src, pos);
         line_no += 1;
-        if it.line(&src[pos..end], line_no)? == Flow::End {
+        if it.line(&src[pos..end], line_no, &mut commands)? == Flow::End {
             break;
         }
         pos = next;
     }
     Ok(Program {
-        commands: it.commands,
+        commands,
         warnings: it.warnings,
         lines: line_no,
     })
@@ -162,7 +163,8 @@ pub enum ReadError {
 pub struct Reader<'a, R> {
     interp: Interp<'a>,
     src: R,
-    buf: Vec<u8>,
+    /// The start of a line that the reader's buffer cut, completed from the next fill.
+    carry: Vec<u8>,
     line_no: usize,
     started: bool,
     done: bool,
@@ -174,7 +176,7 @@ impl<'a, R: std::io::BufRead> Reader<'a, R> {
         Ok(Reader {
             interp: Interp::new(file, opts),
             src,
-            buf: Vec::with_capacity(256),
+            carry: Vec::with_capacity(256),
             line_no: 0,
             started: false,
             done: false,
@@ -184,38 +186,119 @@ impl<'a, R: std::io::BufRead> Reader<'a, R> {
     /// Reads lines until at least `min` commands are in `out` (appended) or the program
     /// ends; returns false once it has ended.
     pub fn read_into(&mut self, out: &mut Vec<Command>, min: usize) -> Result<bool, ReadError> {
+        // Lines are read in place from the reader's buffer (no copy of each line); only
+        // a line that the buffer's end cuts is gathered in `carry`. A piece of text up to
+        // and including a `\n` always ends on a line end, so such pieces are cut exactly
+        // as `parse` cuts the whole file.
         while !self.done && out.len() < min {
-            self.buf.clear();
-            let n = self
-                .src
-                .read_until(b'\n', &mut self.buf)
-                .map_err(|source| ReadError::Io {
-                    file: self.interp.file.to_string(),
-                    source,
-                })?;
-            if n == 0 {
+            let buf = match self.src.fill_buf() {
+                Ok(buf) => buf,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+                Err(source) => {
+                    return Err(ReadError::Io {
+                        file: self.interp.file.to_string(),
+                        source,
+                    })
+                }
+            };
+            if buf.is_empty() {
+                // End of input: the last line has no line end.
                 self.done = true;
+                if !self.carry.is_empty() {
+                    let carry = std::mem::take(&mut self.carry);
+                    self.pieces(&carry, out)?;
+                }
                 break;
             }
-            let mut chunk: &[u8] = &self.buf;
-            if !self.started {
-                self.started = true;
-                chunk = chunk.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(chunk);
-            }
             let mut pos = 0;
-            while pos < chunk.len() {
-                let (end, next) = lex::next_line(chunk, pos);
-                self.line_no += 1;
-                if self.interp.line(&chunk[pos..end], self.line_no)? == Flow::End {
-                    self.done = true;
-                    break;
+            while pos < buf.len() && !self.done && out.len() < min {
+                let rest = &buf[pos..];
+                let stop = lex::find_line_end(rest);
+                match stop {
+                    // The common case: a whole line ending in `\n`, nothing carried.
+                    Some(k) if rest[k] == b'\n' && self.started && self.carry.is_empty() => {
+                        self.line_no += 1;
+                        if self.interp.line(&rest[..k], self.line_no, out)? == Flow::End {
+                            self.done = true;
+                        }
+                        pos += k + 1;
+                    }
+                    _ => {
+                        let nl = stop.and_then(|k| {
+                            rest[k..].iter().position(|&b| b == b'\n').map(|j| k + j)
+                        });
+                        let Some(j) = nl else {
+                            self.carry.extend_from_slice(rest);
+                            pos = buf.len();
+                            break;
+                        };
+                        if self.carry.is_empty() {
+                            Self::piece(
+                                &mut self.interp,
+                                &mut self.line_no,
+                                &mut self.started,
+                                &mut self.done,
+                                &rest[..=j],
+                                out,
+                            )?;
+                        } else {
+                            self.carry.extend_from_slice(&rest[..=j]);
+                            let r = Self::piece(
+                                &mut self.interp,
+                                &mut self.line_no,
+                                &mut self.started,
+                                &mut self.done,
+                                &self.carry,
+                                out,
+                            );
+                            self.carry.clear();
+                            r?;
+                        }
+                        pos += j + 1;
+                    }
                 }
-                pos = next;
             }
-            out.append(&mut self.interp.commands);
+            self.src.consume(pos);
         }
-        out.append(&mut self.interp.commands);
         Ok(!self.done)
+    }
+
+    fn pieces(&mut self, text: &[u8], out: &mut Vec<Command>) -> Result<(), ParseError> {
+        Self::piece(
+            &mut self.interp,
+            &mut self.line_no,
+            &mut self.started,
+            &mut self.done,
+            text,
+            out,
+        )
+    }
+
+    /// Interprets a piece of text that ends with a line end or the input: its lines, as
+    /// [`parse`] cuts them (the first piece may start with a byte-order mark).
+    fn piece(
+        interp: &mut Interp<'a>,
+        line_no: &mut usize,
+        started: &mut bool,
+        done: &mut bool,
+        mut text: &[u8],
+        out: &mut Vec<Command>,
+    ) -> Result<(), ParseError> {
+        if !*started {
+            *started = true;
+            text = text.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(text);
+        }
+        let mut pos = 0;
+        while pos < text.len() {
+            let (end, next) = lex::next_line(text, pos);
+            *line_no += 1;
+            if interp.line(&text[pos..end], *line_no, out)? == Flow::End {
+                *done = true;
+                break;
+            }
+            pos = next;
+        }
+        Ok(())
     }
 
     /// The warnings so far (taken).
@@ -466,6 +549,21 @@ enum Flow {
 
 const NONE: usize = usize::MAX;
 
+#[cfg(test)]
+thread_local! {
+    /// Tests turn the common-block shortcut off to compare it with the general path.
+    static SIMPLE_BLOCKS: std::cell::Cell<bool> = const { std::cell::Cell::new(true) };
+}
+
+/// Runs `f` with [`Interp::simple_block`] off (general path only), for tests.
+#[cfg(test)]
+fn without_simple_blocks<T>(f: impl FnOnce() -> T) -> T {
+    SIMPLE_BLOCKS.with(|on| on.set(false));
+    let r = f();
+    SIMPLE_BLOCKS.with(|on| on.set(true));
+    r
+}
+
 fn slot_of(letter: u8) -> usize {
     usize::from(letter - b'A')
 }
@@ -485,7 +583,6 @@ struct Interp<'a> {
     feed_mm_s: Option<f64>,
     coord_sys: u32,
     moved: bool,
-    commands: Vec<Command>,
     warnings: Vec<Warning>,
     words: Vec<Word>,
     scratch: Vec<u8>,
@@ -514,7 +611,6 @@ impl<'a> Interp<'a> {
             feed_mm_s: None,
             coord_sys: 540,
             moved: false,
-            commands: Vec::new(),
             warnings: Vec::new(),
             words: Vec::with_capacity(32),
             scratch: Vec::with_capacity(32),
@@ -560,10 +656,14 @@ impl<'a> Interp<'a> {
         });
     }
 
-    fn line(&mut self, line: &[u8], no: usize) -> Result<Flow, ParseError> {
+    fn line(&mut self, line: &[u8], no: usize, out: &mut Vec<Command>) -> Result<Flow, ParseError> {
         let mut words = std::mem::take(&mut self.words);
         let mut scratch = std::mem::take(&mut self.scratch);
-        let lexed = lex::lex_line(line, &mut words, &mut scratch);
+        let lexed = if lex::lex_simple(line, &mut words) {
+            Ok(LineKind::Words)
+        } else {
+            lex::lex_line(line, &mut words, &mut scratch)
+        };
         self.scratch = scratch;
         let first_content = !self.seen_content;
         if first_content && !line.trim_ascii().is_empty() {
@@ -579,20 +679,127 @@ impl<'a> Interp<'a> {
             Ok(LineKind::Percent) => Ok(Flow::Continue),
             Ok(LineKind::Skip) => Ok(Flow::Continue),
             Ok(LineKind::Words) if words.is_empty() => Ok(Flow::Continue),
-            Ok(LineKind::Words) => self.block(line, no, &words),
+            Ok(LineKind::Words) => match self.simple_block(no, &words, out) {
+                Some(flow) => Ok(flow),
+                None => self.block(line, no, &words, out),
+            },
         };
         self.words = words;
         result
     }
 
+    /// The common block, interpreted without the general checks, none of which can fire
+    /// on it: at most one G word, G0 or G1, and X Y Z F each at most once (N words
+    /// ignored), with G0 or G1 in force after it. None, with nothing changed, when the
+    /// block is not of that shape or would be refused: [`Interp::block`] then reads it
+    /// and says why. Bit for bit what `block` does with such a block.
+    #[inline]
+    fn simple_block(&mut self, no: usize, words: &[Word], out: &mut Vec<Command>) -> Option<Flow> {
+        #[cfg(test)]
+        if !SIMPLE_BLOCKS.with(|on| on.get()) {
+            return None;
+        }
+        self.simple_block_inner(no, words, out)
+    }
+
+    #[inline]
+    fn simple_block_inner(
+        &mut self,
+        no: usize,
+        words: &[Word],
+        out: &mut Vec<Command>,
+    ) -> Option<Flow> {
+        let mut motion = self.motion;
+        let mut g_word = false;
+        let mut seen = 0u8;
+        let mut axis = [None; 3];
+        let mut f_word = None;
+        for w in words {
+            let bit = match w.letter {
+                b'X' => 0,
+                b'Y' => 1,
+                b'Z' => 2,
+                b'F' => 3,
+                b'G' => 4,
+                b'N' => continue,
+                _ => return None,
+            };
+            if seen & (1 << bit) != 0 {
+                return None;
+            }
+            seen |= 1 << bit;
+            match bit {
+                0..=2 => axis[bit] = Some(w.value),
+                3 => f_word = Some(w.value),
+                _ => {
+                    g_word = true;
+                    // Exactly 0 or 1; other spellings of G0/G1 (G00.0000001) take the
+                    // general path, which rounds them the same way.
+                    motion = Some(if w.value == 0.0 {
+                        Motion::Rapid
+                    } else if w.value == 1.0 {
+                        Motion::Linear
+                    } else {
+                        return None;
+                    });
+                }
+            }
+        }
+        if matches!(motion, Some(Motion::Cw | Motion::Ccw)) {
+            return None;
+        }
+        let unit = if self.inch { 25.4 } else { 1.0 };
+        let feed = match f_word {
+            Some(f) if f < 0.0 => return None,
+            Some(f) => Some(f * unit / 60.0),
+            None => self.feed_mm_s,
+        };
+        let has_axes = axis.iter().any(Option::is_some);
+        let mut end = self.pos;
+        if has_axes {
+            match motion {
+                None => return None,
+                Some(Motion::Linear) if !feed.is_some_and(|f| f > 0.0) => return None,
+                _ => {}
+            }
+            for (k, v) in axis.iter().enumerate() {
+                let Some(v) = v else { continue };
+                let v = v * unit;
+                end[k] = if self.incremental { self.pos[k] + v } else { v };
+                if !end[k].is_finite() || end[k].abs() > lex::MAX_ABS {
+                    return None;
+                }
+            }
+        }
+        // Accepted: now the state changes, in `block`'s order.
+        self.feed_mm_s = feed;
+        if g_word {
+            self.motion = motion;
+            self.cancelled = false;
+        }
+        if has_axes {
+            match motion {
+                Some(Motion::Rapid) => self.push_move(end, true, f64::INFINITY, no, out),
+                _ => self.push_move(end, false, feed.unwrap_or(0.0), no, out),
+            }
+        }
+        Some(Flow::Continue)
+    }
+
     /// Interprets one block, in LinuxCNC's order of execution: feed, dwell,
     /// plane, units, path control, distance mode, G92, motion, stop.
-    fn block(&mut self, line: &[u8], no: usize, words: &[Word]) -> Result<Flow, ParseError> {
+    fn block(
+        &mut self,
+        line: &[u8],
+        no: usize,
+        words: &[Word],
+        out: &mut Vec<Command>,
+    ) -> Result<Flow, ParseError> {
         let mut gs = std::mem::take(&mut self.gs);
         let mut ms = std::mem::take(&mut self.ms);
         gs.clear();
         ms.clear();
-        let r = self.block_inner(line, no, words, &mut gs, &mut ms);
+        let r = self.block_inner(line, no, words, &mut gs, &mut ms, out);
         self.gs = gs;
         self.ms = ms;
         r
@@ -605,6 +812,7 @@ impl<'a> Interp<'a> {
         words: &[Word],
         gs: &mut Vec<(G, usize)>,
         ms: &mut Vec<(M, usize)>,
+        out: &mut Vec<Command>,
     ) -> Result<Flow, ParseError> {
         let mut slot = [NONE; 26];
         for (k, w) in words.iter().enumerate() {
@@ -862,7 +1070,7 @@ impl<'a> Interp<'a> {
                     "negative dwell time: G4 P is in seconds and must be 0 or more".to_string(),
                 ));
             }
-            self.commands.push(Command::Dwell { seconds, line: no });
+            out.push(Command::Dwell { seconds, line: no });
         }
 
         // Modes.
@@ -885,7 +1093,7 @@ impl<'a> Interp<'a> {
                     }
                     self.coord_sys = c;
                 }
-                G::ExactStop => self.commands.push(Command::ExactStop {
+                G::ExactStop => out.push(Command::ExactStop {
                     on: true,
                     tolerance_mm: None,
                     line: no,
@@ -906,7 +1114,7 @@ impl<'a> Interp<'a> {
                     } else {
                         None
                     };
-                    self.commands.push(Command::ExactStop {
+                    out.push(Command::ExactStop {
                         on: false,
                         tolerance_mm,
                         line: no,
@@ -953,7 +1161,7 @@ impl<'a> Interp<'a> {
         }
         if g92_word.is_none() {
             if has_axes {
-                self.motion_block(line, no, words, &slot, axis_slots, motion_word, unit)?;
+                self.motion_block(line, no, words, &slot, axis_slots, motion_word, unit, out)?;
             } else if arc_line {
                 let centre_word = [b'I', b'J', b'K', b'R']
                     .iter()
@@ -976,7 +1184,7 @@ impl<'a> Interp<'a> {
         // Stops.
         for &(m, _) in ms.iter() {
             if let M::Stop(kind) = m {
-                self.commands.push(Command::Stop { kind, line: no });
+                out.push(Command::Stop { kind, line: no });
                 if matches!(kind, StopKind::M2 | StopKind::M30) {
                     return Ok(Flow::End);
                 }
@@ -995,6 +1203,7 @@ impl<'a> Interp<'a> {
         axis_slots: [usize; 3],
         motion_word: Option<usize>,
         unit: f64,
+        out: &mut Vec<Command>,
     ) -> Result<(), ParseError> {
         let first_axis = axis_slots.iter().copied().filter(|&s| s != NONE).min();
         let blame = motion_word.or(first_axis).unwrap_or(0);
@@ -1028,7 +1237,7 @@ impl<'a> Interp<'a> {
             }
         }
         if motion == Motion::Rapid {
-            self.push_move(end, true, f64::INFINITY, no);
+            self.push_move(end, true, f64::INFINITY, no, out);
             return Ok(());
         }
         let name = match motion {
@@ -1056,7 +1265,7 @@ impl<'a> Interp<'a> {
             Some(f) => f,
         };
         if motion == Motion::Linear {
-            self.push_move(end, false, feed, no);
+            self.push_move(end, false, feed, no, out);
             return Ok(());
         }
 
@@ -1142,12 +1351,11 @@ impl<'a> Interp<'a> {
             turns,
             radius_tol_mm: if self.inch { 0.0005 * 25.4 } else { 0.005 },
         };
-        let mut chords = std::mem::take(&mut self.commands);
         let mut at = self.pos;
         let mut moved = false;
         let result = arc::linearize(&spec, self.opts.arc_tolerance_mm, &mut |q| {
             if q != at {
-                chords.push(Command::Move {
+                out.push(Command::Move {
                     end_mm: q,
                     rapid: false,
                     feed_mm_s: feed,
@@ -1157,18 +1365,25 @@ impl<'a> Interp<'a> {
                 moved = true;
             }
         });
-        self.commands = chords;
         result.map_err(|m| self.error_word(line, no, &words[blame], m))?;
         self.pos = at;
         self.moved |= moved;
         Ok(())
     }
 
-    fn push_move(&mut self, end: [f64; 3], rapid: bool, feed_mm_s: f64, no: usize) {
-        if end == self.pos {
+    fn push_move(
+        &mut self,
+        end: [f64; 3],
+        rapid: bool,
+        feed_mm_s: f64,
+        no: usize,
+        out: &mut Vec<Command>,
+    ) {
+        // Element by element, as `==` on the arrays, without the slice comparison call.
+        if end[0] == self.pos[0] && end[1] == self.pos[1] && end[2] == self.pos[2] {
             return;
         }
-        self.commands.push(Command::Move {
+        out.push(Command::Move {
             end_mm: end,
             rapid,
             feed_mm_s,

@@ -53,8 +53,7 @@ fn is_blank(b: u8) -> bool {
 /// old-Mac style, is one too). `\n\n` is two line ends: an empty line between.
 #[inline]
 pub(crate) fn next_line(src: &[u8], pos: usize) -> (usize, usize) {
-    let rest = &src[pos..];
-    match rest.iter().position(|&b| b == b'\n' || b == b'\r') {
+    match find_line_end(&src[pos..]) {
         None => (src.len(), src.len()),
         Some(i) => {
             let end = pos + i;
@@ -71,6 +70,114 @@ pub(crate) fn next_line(src: &[u8], pos: usize) -> (usize, usize) {
             }
             (end, j)
         }
+    }
+}
+
+/// Index of the first `\n` or `\r` in `s`.
+///
+/// Eight bytes at a time: a byte b of the word w is zero in w ^ (b·0x0101..) exactly where
+/// it equals b, and (x − 0x0101..) & !x & 0x8080.. marks the lowest zero byte of x
+/// correctly (a borrow can only mark bytes above a true zero), so the lowest mark is the
+/// answer.
+#[inline]
+pub(crate) fn find_line_end(s: &[u8]) -> Option<usize> {
+    const LO: u64 = 0x0101_0101_0101_0101;
+    const HI: u64 = 0x8080_8080_8080_8080;
+    let mut chunks = s.chunks_exact(8);
+    let mut base = 0;
+    for chunk in chunks.by_ref() {
+        let mut bytes = [0u8; 8];
+        bytes.copy_from_slice(chunk);
+        let w = u64::from_le_bytes(bytes);
+        let lf = w ^ (LO * u64::from(b'\n'));
+        let cr = w ^ (LO * u64::from(b'\r'));
+        let marks = ((lf.wrapping_sub(LO) & !lf) | (cr.wrapping_sub(LO) & !cr)) & HI;
+        if marks != 0 {
+            return Some(base + (marks.trailing_zeros() / 8) as usize);
+        }
+        base += 8;
+    }
+    chunks
+        .remainder()
+        .iter()
+        .position(|&b| b == b'\n' || b == b'\r')
+        .map(|k| base + k)
+}
+
+/// Splits the common line — letters each followed at once by a plain number
+/// (`G1 X12.5 Y-3`), blanks between the words, nothing else — into the words
+/// [`lex_line`] would give, without its other cases. False for any other line (a comment,
+/// an `O` word, blanks inside a number, a long mantissa, a value out of range ...): then
+/// `words` is to be discarded and `lex_line` reads the line.
+#[inline]
+pub(crate) fn lex_simple(line: &[u8], words: &mut Vec<Word>) -> bool {
+    words.clear();
+    let n = line.len();
+    let mut i = 0;
+    loop {
+        while i < n && is_blank(line[i]) {
+            i += 1;
+        }
+        if i == n {
+            return true;
+        }
+        let start = i;
+        let letter = line[i].to_ascii_uppercase();
+        if !letter.is_ascii_uppercase() || letter == b'O' {
+            return false;
+        }
+        i += 1;
+        let negative = i < n && line[i] == b'-';
+        if i < n && (line[i] == b'-' || line[i] == b'+') {
+            i += 1;
+        }
+        let mut mantissa: u64 = 0;
+        let run = i;
+        while i < n && line[i].is_ascii_digit() {
+            mantissa = mantissa
+                .wrapping_mul(10)
+                .wrapping_add(u64::from(line[i] - b'0'));
+            i += 1;
+        }
+        let mut count = i - run;
+        let mut frac = 0;
+        if i < n && line[i] == b'.' {
+            i += 1;
+            let run = i;
+            while i < n && line[i].is_ascii_digit() {
+                mantissa = mantissa
+                    .wrapping_mul(10)
+                    .wrapping_add(u64::from(line[i] - b'0'));
+                i += 1;
+            }
+            frac = i - run;
+            count += frac;
+        }
+        if count == 0 {
+            return false;
+        }
+        let end = i;
+        // Only another word or the line's end may follow: after blanks, a digit or a
+        // point would continue this number (`X1 2` is X12) and a sign spoils it.
+        while i < n && is_blank(line[i]) {
+            i += 1;
+        }
+        if i < n && !line[i].is_ascii_alphabetic() {
+            return false;
+        }
+        let exact = count <= 19 && mantissa <= 1 << 53;
+        let Some(value) = exact_decimal(negative, mantissa, exact, frac) else {
+            return false;
+        };
+        if value.abs() > MAX_ABS {
+            return false;
+        }
+        words.push(Word {
+            letter,
+            value,
+            start,
+            end,
+        });
     }
 }
 
@@ -210,10 +317,13 @@ fn lex_word(line: &[u8], start: usize, scratch: &mut Vec<u8>) -> Result<Word, Le
         let end = close.unwrap_or(n);
         return Err(flow_control(line, start, end));
     }
-    scratch.clear();
+    let num_start = i;
     let mut end = i;
+    let mut signed = false;
+    let mut negative = false;
     if i < n && (line[i] == b'+' || line[i] == b'-') {
-        scratch.push(line[i]);
+        signed = true;
+        negative = line[i] == b'-';
         i += 1;
         end = i;
         while i < n && is_blank(line[i]) {
@@ -222,19 +332,36 @@ fn lex_word(line: &[u8], start: usize, scratch: &mut Vec<u8>) -> Result<Word, Le
     }
     let mut digits = false;
     let mut dot = false;
+    // The digits as one integer (wrapping, so only meaningful for at most 19 digits), how
+    // many there are, and how many come after the point: value = mantissa / 10^frac.
+    let mut mantissa: u64 = 0;
+    let mut count = 0usize;
+    let mut frac = 0usize;
     while i < n {
-        let b = line[i];
-        if b.is_ascii_digit() {
-            digits = true;
-            scratch.push(b);
+        let run = i;
+        while i < n && line[i].is_ascii_digit() {
+            mantissa = mantissa
+                .wrapping_mul(10)
+                .wrapping_add(u64::from(line[i] - b'0'));
             i += 1;
+        }
+        if i > run {
+            digits = true;
+            count += i - run;
+            if dot {
+                frac += i - run;
+            }
             end = i;
-        } else if b == b'.' {
+        }
+        if i == n {
+            break;
+        }
+        let b = line[i];
+        if b == b'.' {
             if dot {
                 return Err(malformed(line, start, i));
             }
             dot = true;
-            scratch.push(b);
             i += 1;
             end = i;
         } else if is_blank(b) {
@@ -243,11 +370,13 @@ fn lex_word(line: &[u8], start: usize, scratch: &mut Vec<u8>) -> Result<Word, Le
             break;
         }
     }
+    // Exact in an f64: at most 2^53 (and at most 19 digits, so nothing wrapped).
+    let exact = count <= 19 && mantissa <= 1 << 53;
     if !digits {
-        if scratch.is_empty() && i < n && matches!(line[i], b'#' | b'[') {
+        if !signed && !dot && i < n && matches!(line[i], b'#' | b'[') {
             return Err(bad_char(line, i));
         }
-        if scratch.is_empty() {
+        if !signed && !dot {
             return Err(err(
                 start,
                 start + 1,
@@ -262,10 +391,20 @@ fn lex_word(line: &[u8], start: usize, scratch: &mut Vec<u8>) -> Result<Word, Le
     if i < n && matches!(line[i], b'+' | b'-') {
         return Err(malformed(line, start, i));
     }
-    let text = std::str::from_utf8(scratch).unwrap_or("");
-    let value: f64 = match text.parse() {
-        Ok(v) => v,
-        Err(_) => return Err(malformed(line, start, i)),
+    let value = match exact_decimal(negative, mantissa, exact, frac) {
+        Some(v) => v,
+        None => {
+            // Long mantissas and long fractions: std's correctly rounded parser.
+            scratch.clear();
+            scratch.extend(line[num_start..end].iter().filter(|&&b| !is_blank(b)));
+            match std::str::from_utf8(scratch)
+                .ok()
+                .and_then(|t| t.parse().ok())
+            {
+                Some(v) => v,
+                None => return Err(malformed(line, start, i)),
+            }
+        }
     };
     if !value.is_finite() || value.abs() > MAX_ABS {
         return Err(err(
@@ -283,6 +422,27 @@ fn lex_word(line: &[u8], start: usize, scratch: &mut Vec<u8>) -> Result<Word, Le
         start,
         end,
     })
+}
+
+/// 10^0 ..= 10^22: every power of ten an f64 holds exactly.
+const POW10: [f64; 23] = [
+    1e0, 1e1, 1e2, 1e3, 1e4, 1e5, 1e6, 1e7, 1e8, 1e9, 1e10, 1e11, 1e12, 1e13, 1e14, 1e15, 1e16,
+    1e17, 1e18, 1e19, 1e20, 1e21, 1e22,
+];
+
+/// The value of `±mantissa / 10^frac` when both are exact f64s, else None.
+///
+/// One IEEE division of two exact operands is correctly rounded, so this is the f64 nearest
+/// the decimal, the same value `str::parse::<f64>` returns (Clinger's fast path); the
+/// sign is applied after, which round-to-nearest-even keeps symmetric (`-0` is `-0.0`).
+#[inline]
+fn exact_decimal(negative: bool, mantissa: u64, exact: bool, frac: usize) -> Option<f64> {
+    if !exact || frac >= POW10.len() {
+        return None;
+    }
+    // Exact: `mantissa` is at most 2^53.
+    let v = mantissa as f64 / POW10[frac];
+    Some(if negative { -v } else { v })
 }
 
 /// A malformed number: report everything number-like from the letter on.

@@ -983,3 +983,198 @@ fn huge_words_are_cut_in_messages() {
     );
     assert!(e.to_string().len() < 1000);
 }
+
+// ---------------------------------------------------------------- fast paths
+//
+// The shortcuts for the common line (number fast path, plain-line lexer, common-block
+// interpreter, in-place line reading) are checked against what they stand in for: std's
+// `str::parse::<f64>`, the general lexer, the general block interpreter and `parse`.
+
+mod fast_paths {
+    use super::*;
+    use proptest::prelude::*;
+
+    /// The value the lexer gives `X<text>`, through the general lexer and, when it takes
+    /// the line, the plain-line lexer; both must agree.
+    fn lexed(text: &str) -> Option<f64> {
+        let line = format!("X{text}");
+        let mut words = Vec::new();
+        let mut scratch = Vec::new();
+        let general = match lex::lex_line(line.as_bytes(), &mut words, &mut scratch) {
+            Ok(LineKind::Words) => Some(words[0].value),
+            _ => None,
+        };
+        if lex::lex_simple(line.as_bytes(), &mut words) {
+            assert_eq!(words.len(), 1, "{text}");
+            assert_eq!(
+                Some(words[0].value.to_bits()),
+                general.map(f64::to_bits),
+                "{text}"
+            );
+        }
+        general
+    }
+
+    /// std's value, or None where the lexer must refuse it (beyond 1e9).
+    fn std_value(text: &str) -> Option<f64> {
+        let v: f64 = text.parse().expect("a decimal std reads");
+        (v.abs() <= lex::MAX_ABS).then_some(v)
+    }
+
+    fn same_as_std(text: &str) {
+        assert_eq!(
+            lexed(text).map(f64::to_bits),
+            std_value(text).map(f64::to_bits),
+            "{text}"
+        );
+    }
+
+    #[test]
+    fn decimal_edge_cases_match_std() {
+        for text in [
+            "0",
+            "-0",
+            "-0.0",
+            "+0.",
+            ".5",
+            "-.5",
+            "5.",
+            "0.1",
+            "0.3",
+            "-45.6789",
+            "12.3456",
+            // 2^53, 2^53 + 1 (not exact: std's parser), and a mantissa past 2^53.
+            "9007199254740992",
+            "9007199254740993",
+            "900719925.4740993",
+            "0.9007199254740992",
+            "0.9007199254740993",
+            // 10^22 is the last exact power of ten; 10^-23 needs std's parser.
+            "0.0000000000000000000001",
+            "0.00000000000000000000001",
+            "1.0000000000000000000000",
+            "00000000000000000000000000001.5",
+            "999999999.9999999",
+            "999999999.99999999999",
+            "1000000000",
+            "1000000000.0000001",
+            "-1000000000.5",
+            "123456789.123456789",
+            "0.1234567890123456789012345678901234567890",
+            "4503599627370497.5",
+        ] {
+            same_as_std(text);
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(5000))]
+
+        /// Any decimal the lexer reads has std's value, bit for bit (the lexer takes no
+        /// exponents, so none are generated): short and long mantissas, leading and
+        /// trailing zeros.
+        #[test]
+        fn decimals_match_std(text in "[+-]?[0-9]{0,25}(\\.[0-9]{0,30})?") {
+            prop_assume!(text.bytes().any(|b| b.is_ascii_digit()));
+            same_as_std(&text);
+        }
+
+        /// Mantissas around and beyond 2^53 with the point anywhere.
+        #[test]
+        fn long_mantissas_match_std(m in prop_oneof![0u64..1 << 54, any::<u64>()], point in 0usize..22, neg in any::<bool>()) {
+            let digits = m.to_string();
+            let k = point.min(digits.len());
+            let text = format!("{}{}.{}", if neg { "-" } else { "" }, &digits[..digits.len() - k], &digits[digits.len() - k..]);
+            same_as_std(&text);
+        }
+
+        /// The plain-line lexer gives the general lexer's words whenever it takes a line.
+        #[test]
+        fn plain_lines_lex_as_the_general_lexer(line in "([GXYZFNOgxyz]|[+-]|[0-9]{1,20}|\\.| |\t|;|\\(|\\)|#|\\*){0,30}") {
+            let mut fast = Vec::new();
+            if lex::lex_simple(line.as_bytes(), &mut fast) {
+                let mut words = Vec::new();
+                let mut scratch = Vec::new();
+                let kind = lex::lex_line(line.as_bytes(), &mut words, &mut scratch);
+                prop_assert!(matches!(kind, Ok(LineKind::Words)), "{:?}", line);
+                prop_assert_eq!(fast.len(), words.len());
+                for (a, b) in fast.iter().zip(&words) {
+                    prop_assert_eq!((a.letter, a.value.to_bits(), a.start, a.end), (b.letter, b.value.to_bits(), b.start, b.end));
+                }
+            }
+        }
+
+        #[test]
+        fn line_end_search_matches_a_byte_scan(bytes in proptest::collection::vec(prop_oneof![Just(b'\n'), Just(b'\r'), any::<u8>(), Just(b'X')], 0..40), from in 0usize..40) {
+            let s = &bytes[from.min(bytes.len())..];
+            prop_assert_eq!(lex::find_line_end(s), s.iter().position(|&b| b == b'\n' || b == b'\r'));
+        }
+
+        /// The common-block shortcut changes nothing: the same commands, warnings, line
+        /// count and errors as the general interpreter alone.
+        #[test]
+        fn common_blocks_match_the_general_path(src in "(((G0|G1|G00|G01|G1.0|G2|G3|G80|G91|G90|G20|G21|G4 P0.5|G64 P0.1|G61|M2|X-?[0-9]{1,3}\\.?[0-9]{0,4}|Y-?[0-9]{0,2}\\.[0-9]{1,3}|Z-?[0-9]{1,2}|F-?[0-9]{1,4}|I1|J-1|R2|N[0-9]{1,3}|A1|E2|X|X1e3|X 1|X1.2.3|;c|\\(c\\)) ?){0,8}(\n|\r\n)){0,25}") {
+            let opts = ParseOptions::default();
+            let fast = parse(src.as_bytes(), "p", &opts);
+            let general = without_simple_blocks(|| parse(src.as_bytes(), "p", &opts));
+            match (fast, general) {
+                (Ok(a), Ok(b)) => {
+                    prop_assert_eq!(a.commands, b.commands);
+                    prop_assert_eq!(a.warnings, b.warnings);
+                    prop_assert_eq!(a.lines, b.lines);
+                }
+                (Err(a), Err(b)) => prop_assert_eq!(a.to_string(), b.to_string()),
+                (a, b) => prop_assert!(false, "{:?} vs {:?}", a.map(|p| p.commands), b.map(|p| p.commands)),
+            }
+        }
+
+        /// The streamed reader, however its input is cut into buffer fills and however
+        /// many commands are asked for at a time, gives `parse`'s commands, warnings,
+        /// line count and error.
+        #[test]
+        fn reader_matches_parse_on_any_buffer_size(
+            src in prop_oneof![
+                "(\u{FEFF})?(((G1 X[0-9]\\.[0-9]{1,3} Y-?[0-9]{1,2}|G0 Z1|F600|G2 X1 I1|M2|%|;c|\\(c\\)|X1 Y2 \\(c|/G1 X9|O100|G91|G4 P1|M0) ?){0,3}(\n|\r\n|\r|\r\r\n|\n\n)){0,20}",
+                proptest::collection::vec(prop_oneof![Just(b'\n'), Just(b'\r'), Just(b'G'), Just(b'1'), Just(b'X'), Just(b' '), any::<u8>()], 0..120)
+                    .prop_map(|b| String::from_utf8_lossy(&b).into_owned()),
+            ],
+            cap in 1usize..24,
+            min in 1usize..6,
+        ) {
+            let opts = ParseOptions::default();
+            let whole = parse(src.as_bytes(), "p", &opts);
+            let mut reader = Reader::new(std::io::BufReader::with_capacity(cap, src.as_bytes()), "p", &opts).unwrap();
+            let mut commands = Vec::new();
+            let streamed = loop {
+                let want = commands.len() + min;
+                match reader.read_into(&mut commands, want) {
+                    Ok(true) => continue,
+                    Ok(false) => break Ok(commands),
+                    Err(e) => break Err(e.to_string()),
+                }
+            };
+            match (whole, streamed) {
+                (Ok(p), Ok(c)) => {
+                    prop_assert_eq!(p.commands, c);
+                    prop_assert_eq!(p.warnings, reader.take_warnings());
+                    prop_assert_eq!(p.lines, reader.lines());
+                }
+                (Err(a), Err(b)) => prop_assert_eq!(a.to_string(), b),
+                (a, b) => prop_assert!(false, "{:?} vs {:?}", a.map(|p| p.commands), b),
+            }
+        }
+    }
+
+    #[test]
+    fn the_generated_program_takes_the_shortcuts() {
+        let mut words = Vec::new();
+        assert!(lex::lex_simple(b"G1 X12.3456 Y-45.6789", &mut words));
+        assert_eq!(words.len(), 3);
+        let opts = ParseOptions::default();
+        let mut it = Interp::new("p", &opts);
+        let mut out = Vec::new();
+        it.feed_mm_s = Some(100.0);
+        assert_eq!(it.simple_block(1, &words, &mut out), Some(Flow::Continue));
+        assert_eq!(out.len(), 1);
+    }
+}
