@@ -114,7 +114,8 @@ fn child(mode: &str, input: &Path, out: &Path) {
         "npy" => {
             let format = Format::Npy;
             let layout = Layout::new(format, true, 6, m.sample_period_s);
-            let mut w = BufWriter::with_capacity(1 << 20, File::create(out).unwrap());
+            // As the CLI: pieces larger than the buffer go straight to the file.
+            let mut w = BufWriter::with_capacity(1 << 14, File::create(out).unwrap());
             w.write_all(&layout.header(0)).unwrap();
             let (res, rows, w) = with_parallel_writer(w, layout, threads(), |sink| {
                 stream::run(src(), "bench.nc", &m, &opts, sink)
@@ -162,7 +163,8 @@ fn child(mode: &str, input: &Path, out: &Path) {
             let mut header = vec![0u8; NPY_HEADER_LEN];
             r.read_exact(&mut header).unwrap();
             let layout = Layout::new(Format::Csv, true, 6, m.sample_period_s);
-            let mut w = BufWriter::with_capacity(1 << 20, File::create(out).unwrap());
+            // As the CLI: pieces larger than the buffer go straight to the file.
+            let mut w = BufWriter::with_capacity(1 << 14, File::create(out).unwrap());
             w.write_all(&layout.header(0)).unwrap();
             let t0 = Instant::now();
             let (_, rows, w) = with_parallel_writer(w, layout, threads(), |sink| {

@@ -65,6 +65,9 @@ pub fn prescan(
     }
 }
 
+/// Buffer of the output file (only the header is ever buffered: see [`run`]).
+pub const WRITE_BUFFER: usize = 1 << 14;
+
 /// Streams `input` to `output` (`-` for standard output) in `layout`, stopping if what
 /// `assume` says fails to hold (see [`stream::run_assuming`]).
 pub fn run(
@@ -125,7 +128,9 @@ pub fn run(
                 tmp.display()
             )
         })?;
-        let mut w = io::BufWriter::with_capacity(1 << 20, f);
+        // Small: the encoders hand over pieces of hundreds of kB, which a buffer smaller
+        // than them passes straight to the file instead of copying.
+        let mut w = io::BufWriter::with_capacity(WRITE_BUFFER, f);
         w.write_all(&layout.header(0))?;
         let src = open()?;
         let (result, rows, written) = with_parallel_writer(w, layout, threads, |sink| {
