@@ -350,13 +350,24 @@ impl Layout {
         let sep = if csv { b',' } else { b' ' };
         let mut block = [0u8; ROWS * ROW_BYTES];
         buf.reserve(rows.len() * (cols * (self.precision + 5) + 1));
+        let last = first_index + rows.len() as i64;
+        let mut clock = if csv {
+            Clock::new(self.period_s, self.time_decimals, first_index.max(0), last)
+        } else {
+            None
+        };
         for (c, chunk) in rows.chunks(ROWS).enumerate() {
             let mut pos = 0;
             for (i, row) in chunk.iter().enumerate() {
                 if csv {
                     let n = first_index + (c * ROWS + i) as i64;
-                    let t = n as f64 * self.period_s;
-                    pos = put_or_format(buf, &mut block, pos, t, self.time_decimals);
+                    pos = match clock.as_mut().filter(|_| n >= 0) {
+                        Some(clock) => clock.put(&mut block, pos),
+                        None => {
+                            let t = n as f64 * self.period_s;
+                            put_or_format(buf, &mut block, pos, t, self.time_decimals)
+                        }
+                    };
                     block[pos] = sep;
                     pos += 1;
                 }
@@ -372,6 +383,81 @@ impl Layout {
             }
             buf.extend_from_slice(&block[..pos]);
         }
+    }
+}
+
+/// The CSV time column from sample n ≥ 0 on, counted in integers: t·10^d = n·P with P =
+/// T·10^d a whole number, kept as whole seconds (whose digits are kept until they change)
+/// and the fraction. The same text as `put_fixed(n·T, d)`: the product n·T·10^d is within
+/// n·P·4·10^-16 of n·P, which rounds to n·P while n·P < 10^15 (a guard of [`Clock::new`];
+/// checked against the float path in the tests).
+struct Clock {
+    step: u64,
+    /// 10^d.
+    unit: u64,
+    decimals: usize,
+    secs: u64,
+    frac: u64,
+    /// The digits of `secs` and their count.
+    secs_text: [u8; 24],
+    secs_len: usize,
+}
+
+impl Clock {
+    /// A clock at sample `first` ≥ 0 for samples before `end`, where the integer path
+    /// holds: 1 ≤ d ≤ 8, T·10^d whole and below 10^d, and n·P < 10^15 up to `end`.
+    fn new(period_s: f64, decimals: usize, first: i64, end: i64) -> Option<Clock> {
+        if !(1..=8).contains(&decimals) {
+            return None;
+        }
+        let unit = POW10[decimals];
+        let p = period_s * unit as f64;
+        let step = p.round();
+        if step < 1.0 || step >= unit as f64 || (p - step).abs() > 1e-9 * step {
+            return None;
+        }
+        let step = step as u64;
+        let end = u64::try_from(end.max(0)).ok()?;
+        if end.checked_mul(step)? >= 1_000_000_000_000_000 {
+            return None;
+        }
+        let at = first as u64 * step;
+        let mut clock = Clock {
+            step,
+            unit,
+            decimals,
+            secs: at / unit,
+            frac: at % unit,
+            secs_text: [0; 24],
+            secs_len: 0,
+        };
+        clock.spell_secs();
+        Some(clock)
+    }
+
+    fn spell_secs(&mut self) {
+        let mut tmp = [0u8; MAX_FIXED + 8];
+        let end = put_fixed_long::<0>(&mut tmp, 0, self.secs as i64);
+        self.secs_text[..end].copy_from_slice(&tmp[..end]);
+        self.secs_len = end;
+    }
+
+    /// Writes this sample's time at `out[pos..]` (room as for [`put_fixed`]) and moves to
+    /// the next sample.
+    #[inline(always)]
+    fn put(&mut self, out: &mut [u8], pos: usize) -> usize {
+        let n = self.secs_len;
+        out[pos..pos + 24].copy_from_slice(&self.secs_text);
+        out[pos + n] = b'.';
+        let digits = (digits8(self.frac as u32) + ASCII_ZEROS) >> (8 * (8 - self.decimals));
+        out[pos + n + 1..pos + n + 9].copy_from_slice(&digits.to_le_bytes());
+        self.frac += self.step;
+        if self.frac >= self.unit {
+            self.frac -= self.unit;
+            self.secs += 1;
+            self.spell_secs();
+        }
+        pos + n + 1 + self.decimals
     }
 }
 
@@ -942,6 +1028,42 @@ mod tests {
             check::<7>(v);
             check::<8>(v);
             check::<9>(v);
+        }
+    }
+
+    /// The integer clock of the CSV time column against the float path, for periods whose
+    /// decimals it takes (and some it must refuse), across zero and whole seconds, far out.
+    #[test]
+    fn clock_matches_float_times() {
+        for (period, first) in [
+            (0.001, -5),
+            (0.001, 999_990),
+            (0.00025, 0),
+            (0.0005, 123_456_789),
+            (0.004, 3),
+            (0.1, 0),
+            (0.000125, 7_999_999_000),
+            (1.0 / 3000.0, 0),
+            (2.5, 0),
+        ] {
+            for precision in [0, 3, 6] {
+                let layout = Layout::new(Format::Csv, false, precision, period);
+                let rows = vec![[0.0; 3]; 3000];
+                let mut got = Vec::new();
+                layout.encode(&mut got, first, &rows);
+                let got = String::from_utf8(got).unwrap();
+                for (i, line) in got.lines().enumerate() {
+                    let t = (first + i as i64) as f64 * period;
+                    let mut want = Vec::new();
+                    push_fixed(&mut want, t, layout.time_decimals);
+                    let want = String::from_utf8(want).unwrap();
+                    assert_eq!(
+                        line.split(',').next().unwrap(),
+                        want,
+                        "{period} {first} {i}"
+                    );
+                }
+            }
         }
     }
 
