@@ -66,8 +66,9 @@ pub struct AxisIntegrals {
     plant: Plant,
     window_s: f64,
     step: f64,
-    /// Per knot: [I_s, I_s', I_r, I_r'].
-    table: Vec<[f64; 4]>,
+    /// Per knot: [I_s, I_s', I_r, I_r'] (a fixed length, so a clamped knot index needs no
+    /// bounds check).
+    table: Box<[[f64; 4]; KNOTS + 1]>,
 }
 
 /// Knots of the table; with exact derivatives the cubic Hermite error is far below 1e-9.
@@ -81,9 +82,11 @@ impl AxisIntegrals {
             plant: Plant::new(axis),
             window_s: shaper.duration(),
             step: shaper.duration() / KNOTS as f64,
-            table: Vec::new(),
+            table: Box::new([[0.0; 4]; KNOTS + 1]),
         };
-        me.table = (0..=KNOTS).map(|k| me.exact(k as f64 * me.step)).collect();
+        for k in 0..=KNOTS {
+            me.table[k] = me.exact(k as f64 * me.step);
+        }
         me
     }
 
@@ -113,7 +116,8 @@ impl AxisIntegrals {
     }
 
     /// (I_s(w), I_r(w)) by Hermite interpolation; 0 for w ≤ 0.
-    #[inline]
+    // Inlined into the δ̂ walk: a call there spills every live float register.
+    #[inline(always)]
     pub fn lookup(&self, w: f64) -> (f64, f64) {
         if w <= 0.0 {
             return (0.0, 0.0);
@@ -173,6 +177,22 @@ impl Estimator {
             out[a] = d;
         }
         out
+    }
+
+    /// Adds one event's terms to δ̂ₐ per axis: [`Estimator::per_axis`] one event at a time,
+    /// with the same expressions, so summing events in order gives the same bits.
+    // Inlined into the δ̂ walk, like the lookups.
+    #[inline(always)]
+    pub fn add(&self, d: &mut [f64; 3], tau_s: f64, step: [f64; 3], slope: [f64; 3]) {
+        for (a, integrals) in self.axes.iter().enumerate() {
+            let Some(ax) = integrals else { continue };
+            let w = ax.window_s();
+            if tau_s >= w {
+                continue;
+            }
+            let (is, ir) = ax.lookup(w - tau_s);
+            d[a] += step[a] * is + slope[a] * ir;
+        }
     }
 
     /// The longest window of the shaped axes.

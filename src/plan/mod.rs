@@ -14,7 +14,9 @@ use crate::machine::Machine;
 use crate::parse::{Command, StopKind};
 use crate::profile::Phases;
 use crate::shape::AxisShaping;
-use deviation::{AxisIntegrals, Estimator, Event};
+#[cfg(test)]
+use deviation::Event;
+use deviation::{AxisIntegrals, Estimator};
 use regulate::Regulator;
 use serde::Serialize;
 use std::f64::consts::PI;
@@ -51,6 +53,47 @@ impl Block {
             self.feed_mm_s,
             self.accel_mm_s2,
         )
+    }
+}
+
+/// What a δ̂ estimate reads of a block's feed profile: the phases that last at least
+/// [`crate::profile::MIN_PHASE_S`], as [`Phases::segments`] lists them. The regulator keeps
+/// one per block and renews it when an end speed changes, so the estimates of the junctions
+/// behind do not each rebuild the trapezoid.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct Segments {
+    count: usize,
+    dur: [f64; 3],
+    acc: [f64; 3],
+}
+
+impl Segments {
+    pub(crate) fn of(ph: &Phases) -> Self {
+        let mut me = Segments::default();
+        for (d, a) in ph.segments() {
+            me.dur[me.count] = d;
+            me.acc[me.count] = a;
+            me.count += 1;
+        }
+        me
+    }
+
+    /// [`Phases::first_accel`].
+    fn first_accel(&self) -> f64 {
+        if self.count > 0 {
+            self.acc[0]
+        } else {
+            0.0
+        }
+    }
+
+    /// [`Phases::last_accel`].
+    fn last_accel(&self) -> f64 {
+        if self.count > 0 {
+            self.acc[self.count - 1]
+        } else {
+            0.0
+        }
     }
 }
 
@@ -154,6 +197,10 @@ pub struct Junction {
     /// the written command must stay within it of the programmed path near this corner.
     /// None: the Eq. 17 regulation on δ̂ applies.
     pub tolerance_mm: Option<f64>,
+    /// Turning angle q between the blocks that meet here, rad (0 before the first block
+    /// and after the last): the cutter measures it for its reversal rule, and the planner's
+    /// caps need it again.
+    pub q_rad: f64,
 }
 
 impl Junction {
@@ -165,6 +212,7 @@ impl Junction {
             run_break: false,
             line,
             tolerance_mm,
+            q_rad: 0.0,
         }
     }
     fn add_stop(&mut self, reason: StopReason) {
@@ -400,7 +448,8 @@ impl PathBuilder {
                         j.add_stop(reason);
                         j.pause_s = j.pause_s.max(self.pause_s);
                     }
-                    if turning_angle(prev.dir, block.dir) >= PI - 1e-9 {
+                    j.q_rad = turning_angle(prev.dir, block.dir);
+                    if j.q_rad >= PI - 1e-9 {
                         j.add_stop(StopReason::Reversal);
                     }
                 } else {
@@ -576,8 +625,96 @@ impl Planner {
         }
     }
 
+    /// δ̂ at junction j (mm²), δ̂ₐ per axis (mm) and the highest index of `speeds` the
+    /// estimate read (it also reads `speeds[j - 1]` through `segs[j - 1]`). `segs[b]` is
+    /// [`Segments::of`] block b between `speeds[b]` and `speeds[b + 1]`.
+    ///
+    /// The events of the velocity command from junction j onward (Eq. 17 superposed, see
+    /// [`Estimator::per_axis`]) summed as they are met, in the order and with the
+    /// expressions of the event list they replace, so every sum is the same bit for bit;
+    /// junction i of `junctions` starts block i and the one after the last block is an end.
+    pub(crate) fn delta_walk(
+        &self,
+        blocks: &[Block],
+        junctions: &[Junction],
+        speeds: &[f64],
+        segs: &[Segments],
+        j: usize,
+    ) -> (f64, [f64; 3], usize) {
+        let Some(est) = &self.estimator else {
+            return (0.0, [0.0; 3], j);
+        };
+        let window = est.window_s();
+        let mut d = [0.0; 3];
+        let n = blocks.len();
+        let zero = [0.0; 3];
+        let mut tau = 0.0;
+        let mut jj = j;
+        let end = loop {
+            // the junction jj at time tau
+            let u_in = if jj > 0 { blocks[jj - 1].dir } else { zero };
+            let a_in = if jj > 0 {
+                segs[jj - 1].last_accel()
+            } else {
+                0.0
+            };
+            let u_out = if jj < n { blocks[jj].dir } else { zero };
+            let a_out = if jj < n { segs[jj].first_accel() } else { 0.0 };
+            let read = if jj < n { jj + 1 } else { jj };
+            let v = speeds[jj];
+            let junction = &junctions[jj];
+            let step = std::array::from_fn(|a| v * (u_out[a] - u_in[a]));
+            let rest_between = junction.pause_s > 0.0 || junction.run_break;
+            if rest_between {
+                est.add(&mut d, tau, step, std::array::from_fn(|a| -a_in * u_in[a]));
+                if junction.run_break || jj == n {
+                    break read;
+                }
+                tau += junction.pause_s;
+                if tau < window {
+                    est.add(&mut d, tau, zero, std::array::from_fn(|a| a_out * u_out[a]));
+                }
+            } else {
+                est.add(
+                    &mut d,
+                    tau,
+                    step,
+                    std::array::from_fn(|a| a_out * u_out[a] - a_in * u_in[a]),
+                );
+            }
+            if jj == n {
+                break read;
+            }
+            // phase changes inside block jj
+            let u = blocks[jj].dir;
+            let sg = &segs[jj];
+            for i in 0..sg.count {
+                let (dur, acc) = (sg.dur[i], sg.acc[i]);
+                if i > 0 {
+                    let la = sg.acc[i - 1];
+                    if la != acc && tau < window {
+                        est.add(
+                            &mut d,
+                            tau,
+                            zero,
+                            std::array::from_fn(|a| (acc - la) * u[a]),
+                        );
+                    }
+                }
+                tau += dur;
+            }
+            if tau >= window {
+                break read;
+            }
+            jj += 1;
+        };
+        (d.iter().map(|d| d * d).sum(), d, end)
+    }
+
+    /// The reference walk (the estimate before [`Planner::delta_walk`]), kept for its test.
     /// Events of the velocity command from junction `j` onward, within `window` s. Junction
     /// i of `junctions` starts block i; the one after the last block is an end.
+    #[cfg(test)]
     fn events(
         &self,
         blocks: &[Block],
@@ -654,7 +791,8 @@ impl Planner {
         }
     }
 
-    /// δ̂ at junction j (mm²) and δ̂ₐ per axis (mm).
+    /// δ̂ at junction j (mm²) and δ̂ₐ per axis (mm), from [`Planner::events`].
+    #[cfg(test)]
     fn delta(
         &self,
         blocks: &[Block],

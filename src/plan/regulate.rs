@@ -28,9 +28,7 @@
 //! was too short and [`Regulator::overrun`] says so (the streaming pipeline fails rather than
 //! write a different plan).
 
-use super::{eta, turning_angle, Block, Junction, Planner};
-use crate::plan::deviation::Event;
-use std::collections::BTreeSet;
+use super::{eta, turning_angle, Block, Junction, Planner, Segments};
 
 /// The working state over blocks `base .. base + blocks.len()` of the program. Local index
 /// i is global junction/block `base + i`; junction `blocks.len()` is the window's end (the
@@ -53,14 +51,22 @@ pub struct Regulator<'p> {
     pub v: Vec<f64>,
     pub delta: Vec<f64>,
     pub delta_axis: Vec<[f64; 3]>,
-    /// Global indices of the junctions above the tolerance that can still be lowered.
-    violators: BTreeSet<usize>,
+    /// Per block: what the δ̂ estimates read of its profile at the current speeds.
+    segs: Vec<Segments>,
+    /// Per junction: how many junctions past it its last δ̂ estimate read a speed of.
+    reads: Vec<usize>,
+    /// Per junction: above the tolerance and can still be lowered.
+    violator: Vec<bool>,
+    violators: usize,
+    /// No junction below this one is a violator.
+    violator_floor: usize,
     /// Local junctions `..frozen` have been handed out.
     frozen: usize,
     pub ops: usize,
     pub overrun: bool,
-    buf: Vec<Event>,
     k_steps_max: u32,
+    /// η(0), the Eq. 20 normalisation.
+    eta0: f64,
     /// S of the module notes, mm.
     settle_mm: f64,
     /// Vf·t_last: how far ahead a δ̂ estimate reads, mm.
@@ -113,12 +119,16 @@ impl<'p> Regulator<'p> {
             v: Vec::new(),
             delta: Vec::new(),
             delta_axis: Vec::new(),
-            violators: BTreeSet::new(),
+            segs: Vec::new(),
+            reads: Vec::new(),
+            violator: Vec::new(),
+            violators: 0,
+            violator_floor: 0,
             frozen: 0,
             ops: 0,
             overrun: false,
-            buf: Vec::new(),
             k_steps_max,
+            eta0: eta(0.0, m.eta_c),
             // the weakest block acceleration: per-axis limits only lower A along a block,
             // never below the smallest axis limit
             settle_mm: 1.01 * vmax * vmax
@@ -179,8 +189,9 @@ impl<'p> Regulator<'p> {
         }
         if j > 0 && j < self.nb() {
             let (a, b) = (&self.blocks[j - 1], &self.blocks[j]);
-            q = turning_angle(a.dir, b.dir);
-            e = eta(q, m.eta_c) / eta(0.0, m.eta_c);
+            q = self.junctions[j].q_rad;
+            debug_assert_eq!(q.to_bits(), turning_angle(a.dir, b.dir).to_bits());
+            e = eta(q, m.eta_c) / self.eta0;
             v3 = m.max_feed_mm_s * e;
             if self.junctions[j].stop.is_none() {
                 let half = (q / 2.0).sin();
@@ -276,23 +287,70 @@ impl<'p> Regulator<'p> {
         changed
     }
 
-    /// Re-estimates δ̂ at local junctions `lo ..= hi` and keeps the violator set.
-    fn estimate(&mut self, lo: usize, hi: usize) {
-        let tol = self.planner.machine.tolerance_mm2;
-        for j in lo..=hi.min(self.nb()) {
-            let (d, da) =
-                self.planner
-                    .delta(&self.blocks, &self.junctions, &self.v, j, &mut self.buf);
-            self.delta[j] = d;
-            self.delta_axis[j] = da;
-            let g = self.base + j;
-            let regulated = self.options.regulated.as_ref().is_none_or(|r| r[g]);
-            if d > tol && regulated && !self.is_stop(j) && self.steps[j] < self.k_steps_max {
-                self.violators.insert(g);
+    /// Rebuilds the profile segments of blocks `lo .. hi` (the blocks between junctions
+    /// `lo ..= hi`) from the current speeds.
+    fn renew_segments(&mut self, lo: usize, hi: usize) {
+        for b in lo..hi.min(self.nb()) {
+            let ph = self.blocks[b].phases(self.v[b], self.v[b + 1]);
+            self.segs[b] = Segments::of(&ph);
+        }
+    }
+
+    fn set_violator(&mut self, j: usize, on: bool) {
+        if self.violator[j] != on {
+            self.violator[j] = on;
+            if on {
+                self.violators += 1;
+                self.violator_floor = self.violator_floor.min(j);
             } else {
-                self.violators.remove(&g);
+                self.violators -= 1;
             }
         }
+    }
+
+    /// The lowest violator (local index).
+    fn first_violator(&mut self) -> Option<usize> {
+        if self.violators == 0 {
+            return None;
+        }
+        while !self.violator[self.violator_floor] {
+            self.violator_floor += 1;
+        }
+        Some(self.violator_floor)
+    }
+
+    /// Re-estimates δ̂ at local junctions `lo ..= hi` and keeps the violator set.
+    fn estimate(&mut self, lo: usize, hi: usize) {
+        for j in lo..=hi.min(self.nb()) {
+            self.estimate_at(j);
+        }
+    }
+
+    /// Re-estimates δ̂ at local junctions `lo ..= hi` whose estimate can read a speed in
+    /// `changed` (local junctions whose V changed): the others would read what they read
+    /// last time and give the same δ̂.
+    fn estimate_seeing(&mut self, lo: usize, hi: usize, changed: Option<(usize, usize)>) {
+        let Some((a, b)) = changed else { return };
+        // junction j reads speeds j − 1 ..= j + reads[j]
+        for j in lo..=hi.min(self.nb()).min(b + 1) {
+            if j + self.reads[j] >= a {
+                self.estimate_at(j);
+            }
+        }
+    }
+
+    fn estimate_at(&mut self, j: usize) {
+        let tol = self.planner.machine.tolerance_mm2;
+        let (d, da, end) =
+            self.planner
+                .delta_walk(&self.blocks, &self.junctions, &self.v, &self.segs, j);
+        self.delta[j] = d;
+        self.delta_axis[j] = da;
+        self.reads[j] = end - j;
+        let g = self.base + j;
+        let regulated = self.options.regulated.as_ref().is_none_or(|r| r[g]);
+        let on = d > tol && regulated && !self.is_stop(j) && self.steps[j] < self.k_steps_max;
+        self.set_violator(j, on);
     }
 
     /// The first junction whose δ̂ window can see a speed at `lo`.
@@ -305,13 +363,14 @@ impl<'p> Regulator<'p> {
         first.saturating_sub(1)
     }
 
-    /// After W or V changed at `[lo, hi]`: re-estimates every δ̂ that can see it.
-    fn after_change(&mut self, lo: usize, hi: usize) {
+    /// After W or V changed at `[lo, hi]` (V at `changed`): re-estimates every δ̂ that can
+    /// see it.
+    fn after_change(&mut self, lo: usize, hi: usize, changed: Option<(usize, usize)>) {
         let first = self.reach_back(lo);
         if self.frozen > 0 && first < self.frozen {
             self.overrun = true;
         }
-        self.estimate(first.max(self.frozen), hi + 1);
+        self.estimate_seeing(first.max(self.frozen), hi + 1, changed);
     }
 
     /// Appends blocks with their starting junctions (`junctions.len() == blocks.len()`, or
@@ -348,6 +407,9 @@ impl<'p> Regulator<'p> {
         }
         self.steps.resize(n + 1, 0);
         self.delta_axis.resize(n + 1, [0.0; 3]);
+        self.segs.resize(n + 1, Segments::default());
+        self.reads.resize(n + 1, 0);
+        self.violator.resize(n + 1, false);
         if added == 0 && old == n && !ended {
             return;
         }
@@ -360,6 +422,8 @@ impl<'p> Regulator<'p> {
             Some((lo, _)) => lo.min(old),
             None => old,
         };
+        // the new blocks and every block whose end speeds changed
+        self.renew_segments(lo_v.saturating_sub(1), n);
         // The old end's flags changed too: everything that could see it is re-estimated.
         let first = self.reach_back(lo_v);
         if self.frozen > 0 && first < self.frozen {
@@ -394,10 +458,9 @@ impl<'p> Regulator<'p> {
             } else {
                 self.pos[cs] - self.reach_mm.max(self.settle_mm)
             };
-            let Some(&g) = self.violators.first() else {
+            let Some(j) = self.first_violator() else {
                 return (!self.ended).then(|| self.first_uncertain(ok_until));
             };
-            let j = g - self.base;
             if self.pos[j] > ok_until {
                 return Some(self.first_uncertain(ok_until).min(j));
             }
@@ -417,16 +480,19 @@ impl<'p> Regulator<'p> {
             self.ops += 1;
             let mut lo = j;
             let mut hi = j;
+            let mut changed = None;
             if let Some(l) = self.backward_from(j, j) {
                 lo = l;
-                if let Some((a, b)) = self.forward_from(l, j) {
+                changed = self.forward_from(l, j);
+                if let Some((a, b)) = changed {
                     lo = lo.min(a);
                     hi = b;
+                    self.renew_segments(a.saturating_sub(1), b + 1);
                 }
             }
-            self.after_change(lo, hi);
+            self.after_change(lo, hi, changed);
             if self.steps[j] >= self.k_steps_max {
-                self.violators.remove(&g);
+                self.set_violator(j, false);
             }
         }
     }
@@ -474,6 +540,11 @@ impl<'p> Regulator<'p> {
         }
         self.steps.drain(..k);
         self.delta_axis.drain(..k);
+        self.segs.drain(..k);
+        self.reads.drain(..k);
+        let dropped = self.violator.drain(..k).filter(|&v| v).count();
+        self.violators -= dropped;
+        self.violator_floor = self.violator_floor.saturating_sub(k);
         self.base += k;
         self.frozen -= k;
     }
@@ -503,6 +574,106 @@ impl<'p> Regulator<'p> {
             delta: self.delta,
             delta_axis: self.delta_axis,
             ops: self.ops,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::machine::Machine;
+    use crate::parse::{parse, ParseOptions};
+    use crate::plan::build_path;
+    use crate::shape::AxisShaping;
+
+    /// Corners of 10–100° on 3–40 mm segments between runs of short chords, with a dwell
+    /// and a plunge now and then: δ̂ binds at a low tolerance, so the regulation lowers
+    /// many junctions and re-estimates their neighbours many times.
+    fn program() -> String {
+        let mut s = String::from("G21 G90 G94\nG1 F6000\n");
+        let (mut x, mut y, mut h) = (0.0f64, 0.0f64, 0.0f64);
+        let mut seed = 12345u64;
+        let mut uniform = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for i in 0..1500 {
+            let chords = (i / 40) % 3 == 2;
+            let (len, turn) = if chords {
+                (0.2 + 0.6 * uniform(), 16.0 * uniform() - 8.0)
+            } else {
+                (3.0 + 37.0 * uniform(), 10.0 + 90.0 * uniform())
+            };
+            h += if uniform() < 0.5 { -turn } else { turn }.to_radians();
+            x += len * h.cos();
+            y += len * h.sin();
+            s.push_str(&format!("G1 X{x:.4} Y{y:.4}\n"));
+            if i % 400 == 399 {
+                s.push_str("G4 P0.2\nG1 Z1\nG1 Z0\n");
+            }
+        }
+        s.push_str("M2\n");
+        s
+    }
+
+    /// Every δ̂ the regulator keeps (cached profile segments, re-estimated only where a
+    /// speed it reads changed) equals, bit for bit, the reference walk over the event list
+    /// (the estimator before the cache) on the final speeds, per axis too; fed whole and
+    /// in chunks of 97 blocks, the regulator makes the same lowerings.
+    #[test]
+    fn kept_estimates_equal_the_reference_walk() {
+        let mut m = Machine::paper();
+        m.tolerance_mm2 = 0.05;
+        let shaping = AxisShaping::for_machine(&m);
+        let planner = Planner::new(&m, &shaping);
+        let text = program();
+        let prog = parse(text.as_bytes(), "t.nc", &ParseOptions::default()).unwrap();
+        let path = build_path(&prog.commands, [0.0; 3], &m, shaping.safety_pause_s());
+        let mut whole = Regulator::new(&planner);
+        whole.extend(path.blocks.clone(), path.junctions.clone(), true);
+        whole.settle();
+        assert!(whole.ops > 200, "only {} lowerings", whole.ops);
+        let mut buf = Vec::new();
+        for j in 0..=whole.nb() {
+            let (d, da) = planner.delta(&whole.blocks, &whole.junctions, &whole.v, j, &mut buf);
+            assert_eq!(whole.delta[j].to_bits(), d.to_bits(), "δ̂ at {j}");
+            for a in 0..3 {
+                assert_eq!(
+                    whole.delta_axis[j][a].to_bits(),
+                    da[a].to_bits(),
+                    "δ̂ₐ at {j}"
+                );
+            }
+        }
+        // the streaming use: chunks, handed-out junctions dropped
+        let mut reg = Regulator::new(&planner);
+        let n = path.blocks.len();
+        let mut speeds = Vec::new();
+        let mut at = 0;
+        while at < n {
+            let end = (at + 97).min(n);
+            let done = end == n;
+            let junctions = path.junctions[at..if done { end + 1 } else { end }].to_vec();
+            reg.extend(path.blocks[at..end].to_vec(), junctions, done);
+            at = end;
+            let open = reg.settle();
+            assert!(!reg.overrun);
+            let count = reg.final_count(open);
+            while speeds.len() < count {
+                let g = speeds.len();
+                speeds.push((reg.speed(g), reg.delta_at(g)));
+            }
+            if !done {
+                reg.freeze(count);
+            }
+        }
+        assert_eq!(reg.ops, whole.ops);
+        assert_eq!(speeds.len(), n + 1);
+        for (g, &(v, d)) in speeds.iter().enumerate() {
+            assert_eq!(v.to_bits(), whole.v[g].to_bits(), "speed at {g}");
+            assert_eq!(d.to_bits(), whole.delta[g].to_bits(), "δ̂ at {g}");
         }
     }
 }
