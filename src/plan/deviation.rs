@@ -125,8 +125,16 @@ impl AxisIntegrals {
         if self.step == 0.0 {
             return (0.0, 0.0);
         }
+        self.interpolate(w)
+    }
+
+    /// [`AxisIntegrals::lookup`] for 0 < w (so the table has a step).
+    #[inline(always)]
+    fn interpolate(&self, w: f64) -> (f64, f64) {
         let x = (w / self.step).min(KNOTS as f64);
-        let k = (x as usize).min(KNOTS - 1);
+        // 0 < x ≤ KNOTS: the narrow cast floors it as the wide one would, with less
+        // saturation code
+        let k = (x as i32 as usize).min(KNOTS - 1);
         let u = x - k as f64;
         let (p, q) = (&self.table[k], &self.table[k + 1]);
         let h = self.step;
@@ -190,7 +198,8 @@ impl Estimator {
             if tau_s >= w {
                 continue;
             }
-            let (is, ir) = ax.lookup(w - tau_s);
+            // tau_s < w: w − tau_s > 0, and the window is not empty
+            let (is, ir) = ax.interpolate(w - tau_s);
             d[a] += step[a] * is + slope[a] * ir;
         }
     }

@@ -97,6 +97,76 @@ impl Segments {
     }
 }
 
+/// What a δ̂ walk reads at junction i and along block i, computed once per change of the
+/// speeds it depends on (V at i − 1, i, i + 1) rather than by every walk that passes: the
+/// junction's event (a velocity step and a slope change; at a rest, the slope change
+/// before and after the pause), then the block's phases and the slope change between
+/// each two of them.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct Leg {
+    step: [f64; 3],
+    slope: [f64; 3],
+    /// At a rest: the slope change when motion resumes.
+    resume: [f64; 3],
+    rest: bool,
+    /// A rest that the walk does not cross (a run break or the end).
+    ends_walk: bool,
+    pause_s: f64,
+    phases: usize,
+    dur: [f64; 3],
+    /// Whether the path acceleration changes between phase i and i + 1, and by how much
+    /// per axis.
+    changes: [bool; 2],
+    change: [[f64; 3]; 2],
+}
+
+impl Leg {
+    /// Junction j's leg: `segs[b]` is block b's profile between the speeds at b and b + 1;
+    /// junction `blocks.len()` is an end.
+    pub(crate) fn new(
+        blocks: &[Block],
+        junctions: &[Junction],
+        speeds: &[f64],
+        segs: &[Segments],
+        j: usize,
+    ) -> Self {
+        let n = blocks.len();
+        let zero = [0.0; 3];
+        let u_in = if j > 0 { blocks[j - 1].dir } else { zero };
+        let a_in = if j > 0 { segs[j - 1].last_accel() } else { 0.0 };
+        let u_out = if j < n { blocks[j].dir } else { zero };
+        let a_out = if j < n { segs[j].first_accel() } else { 0.0 };
+        let v = speeds[j];
+        let junction = &junctions[j];
+        let rest = junction.pause_s > 0.0 || junction.run_break;
+        let mut me = Leg {
+            step: std::array::from_fn(|a| v * (u_out[a] - u_in[a])),
+            rest,
+            ends_walk: junction.run_break || j == n,
+            pause_s: junction.pause_s,
+            ..Leg::default()
+        };
+        if rest {
+            me.slope = std::array::from_fn(|a| -a_in * u_in[a]);
+            me.resume = std::array::from_fn(|a| a_out * u_out[a]);
+        } else {
+            me.slope = std::array::from_fn(|a| a_out * u_out[a] - a_in * u_in[a]);
+        }
+        if j < n {
+            let sg = &segs[j];
+            let u = blocks[j].dir;
+            me.phases = sg.count;
+            me.dur = sg.dur;
+            for i in 1..sg.count {
+                let (la, acc) = (sg.acc[i - 1], sg.acc[i]);
+                me.changes[i - 1] = la != acc;
+                me.change[i - 1] = std::array::from_fn(|a| (acc - la) * u[a]);
+            }
+        }
+        me
+    }
+}
+
 /// The largest path rate along unit direction `u` such that no axis's rate exceeds its
 /// limit: min over axes of limitₐ/|uₐ|.
 pub(crate) fn along(u: [f64; 3], limits: [Option<f64>; 3]) -> f64 {
@@ -625,83 +695,47 @@ impl Planner {
         }
     }
 
-    /// δ̂ at junction j (mm²), δ̂ₐ per axis (mm) and the highest index of `speeds` the
-    /// estimate read (it also reads `speeds[j - 1]` through `segs[j - 1]`). `segs[b]` is
-    /// [`Segments::of`] block b between `speeds[b]` and `speeds[b + 1]`.
+    /// δ̂ at junction j (mm²), δ̂ₐ per axis (mm) and the highest junction whose speed the
+    /// estimate read (it also reads the speed at j − 1, through the profile of block j − 1).
+    /// `legs[i]` is [`Leg::new`] of junction i and block i; the last leg is the end.
     ///
     /// The events of the velocity command from junction j onward (Eq. 17 superposed, see
-    /// [`Estimator::per_axis`]) summed as they are met, in the order and with the
-    /// expressions of the event list they replace, so every sum is the same bit for bit;
-    /// junction i of `junctions` starts block i and the one after the last block is an end.
-    pub(crate) fn delta_walk(
-        &self,
-        blocks: &[Block],
-        junctions: &[Junction],
-        speeds: &[f64],
-        segs: &[Segments],
-        j: usize,
-    ) -> (f64, [f64; 3], usize) {
+    /// [`Estimator::per_axis`]) summed as they are met, in the order of the event list they
+    /// replace and with its numbers (each leg computes them with the same expressions), so
+    /// every sum is the same bit for bit.
+    pub(crate) fn delta_walk(&self, legs: &[Leg], j: usize) -> (f64, [f64; 3], usize) {
         let Some(est) = &self.estimator else {
             return (0.0, [0.0; 3], j);
         };
         let window = est.window_s();
         let mut d = [0.0; 3];
-        let n = blocks.len();
+        let n = legs.len() - 1;
         let zero = [0.0; 3];
         let mut tau = 0.0;
         let mut jj = j;
         let end = loop {
             // the junction jj at time tau
-            let u_in = if jj > 0 { blocks[jj - 1].dir } else { zero };
-            let a_in = if jj > 0 {
-                segs[jj - 1].last_accel()
-            } else {
-                0.0
-            };
-            let u_out = if jj < n { blocks[jj].dir } else { zero };
-            let a_out = if jj < n { segs[jj].first_accel() } else { 0.0 };
+            let leg = &legs[jj];
             let read = if jj < n { jj + 1 } else { jj };
-            let v = speeds[jj];
-            let junction = &junctions[jj];
-            let step = std::array::from_fn(|a| v * (u_out[a] - u_in[a]));
-            let rest_between = junction.pause_s > 0.0 || junction.run_break;
-            if rest_between {
-                est.add(&mut d, tau, step, std::array::from_fn(|a| -a_in * u_in[a]));
-                if junction.run_break || jj == n {
+            est.add(&mut d, tau, leg.step, leg.slope);
+            if leg.rest {
+                if leg.ends_walk {
                     break read;
                 }
-                tau += junction.pause_s;
+                tau += leg.pause_s;
                 if tau < window {
-                    est.add(&mut d, tau, zero, std::array::from_fn(|a| a_out * u_out[a]));
+                    est.add(&mut d, tau, zero, leg.resume);
                 }
-            } else {
-                est.add(
-                    &mut d,
-                    tau,
-                    step,
-                    std::array::from_fn(|a| a_out * u_out[a] - a_in * u_in[a]),
-                );
             }
             if jj == n {
                 break read;
             }
             // phase changes inside block jj
-            let u = blocks[jj].dir;
-            let sg = &segs[jj];
-            for i in 0..sg.count {
-                let (dur, acc) = (sg.dur[i], sg.acc[i]);
-                if i > 0 {
-                    let la = sg.acc[i - 1];
-                    if la != acc && tau < window {
-                        est.add(
-                            &mut d,
-                            tau,
-                            zero,
-                            std::array::from_fn(|a| (acc - la) * u[a]),
-                        );
-                    }
+            for i in 0..leg.phases {
+                if i > 0 && leg.changes[i - 1] && tau < window {
+                    est.add(&mut d, tau, zero, leg.change[i - 1]);
                 }
-                tau += dur;
+                tau += leg.dur[i];
             }
             if tau >= window {
                 break read;

@@ -28,7 +28,7 @@
 //! was too short and [`Regulator::overrun`] says so (the streaming pipeline fails rather than
 //! write a different plan).
 
-use super::{eta, turning_angle, Block, Junction, Planner, Segments};
+use super::{eta, turning_angle, Block, Junction, Leg, Planner, Segments};
 
 /// The working state over blocks `base .. base + blocks.len()` of the program. Local index
 /// i is global junction/block `base + i`; junction `blocks.len()` is the window's end (the
@@ -53,6 +53,8 @@ pub struct Regulator<'p> {
     pub delta_axis: Vec<[f64; 3]>,
     /// Per block: what the δ̂ estimates read of its profile at the current speeds.
     segs: Vec<Segments>,
+    /// Per junction: what the δ̂ walks read there at the current speeds.
+    legs: Vec<Leg>,
     /// Per junction: how many junctions past it its last δ̂ estimate read a speed of.
     reads: Vec<usize>,
     /// Per junction: above the tolerance and can still be lowered.
@@ -120,6 +122,7 @@ impl<'p> Regulator<'p> {
             delta: Vec::new(),
             delta_axis: Vec::new(),
             segs: Vec::new(),
+            legs: Vec::new(),
             reads: Vec::new(),
             violator: Vec::new(),
             violators: 0,
@@ -287,12 +290,19 @@ impl<'p> Regulator<'p> {
         changed
     }
 
-    /// Rebuilds the profile segments of blocks `lo .. hi` (the blocks between junctions
-    /// `lo ..= hi`) from the current speeds.
+    /// Rebuilds the profile segments of blocks `lo .. hi` and the legs of junctions
+    /// `lo ..= hi` from the current speeds.
     fn renew_segments(&mut self, lo: usize, hi: usize) {
-        for b in lo..hi.min(self.nb()) {
+        if self.planner.estimator.is_none() {
+            return;
+        }
+        let hi = hi.min(self.nb());
+        for b in lo..hi {
             let ph = self.blocks[b].phases(self.v[b], self.v[b + 1]);
             self.segs[b] = Segments::of(&ph);
+        }
+        for j in lo..=hi {
+            self.legs[j] = Leg::new(&self.blocks, &self.junctions, &self.v, &self.segs, j);
         }
     }
 
@@ -341,9 +351,7 @@ impl<'p> Regulator<'p> {
 
     fn estimate_at(&mut self, j: usize) {
         let tol = self.planner.machine.tolerance_mm2;
-        let (d, da, end) =
-            self.planner
-                .delta_walk(&self.blocks, &self.junctions, &self.v, &self.segs, j);
+        let (d, da, end) = self.planner.delta_walk(&self.legs, j);
         self.delta[j] = d;
         self.delta_axis[j] = da;
         self.reads[j] = end - j;
@@ -408,6 +416,7 @@ impl<'p> Regulator<'p> {
         self.steps.resize(n + 1, 0);
         self.delta_axis.resize(n + 1, [0.0; 3]);
         self.segs.resize(n + 1, Segments::default());
+        self.legs.resize(n + 1, Leg::default());
         self.reads.resize(n + 1, 0);
         self.violator.resize(n + 1, false);
         if added == 0 && old == n && !ended {
@@ -541,6 +550,7 @@ impl<'p> Regulator<'p> {
         self.steps.drain(..k);
         self.delta_axis.drain(..k);
         self.segs.drain(..k);
+        self.legs.drain(..k);
         self.reads.drain(..k);
         let dropped = self.violator.drain(..k).filter(|&v| v).count();
         self.violators -= dropped;
