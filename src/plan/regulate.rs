@@ -649,13 +649,8 @@ mod tests {
         for j in 0..=whole.nb() {
             let (d, da) = planner.delta(&whole.blocks, &whole.junctions, &whole.v, j, &mut buf);
             assert_eq!(whole.delta[j].to_bits(), d.to_bits(), "δ̂ at {j}");
-            for a in 0..3 {
-                assert_eq!(
-                    whole.delta_axis[j][a].to_bits(),
-                    da[a].to_bits(),
-                    "δ̂ₐ at {j}"
-                );
-            }
+            let bits = |x: [f64; 3]| x.map(f64::to_bits);
+            assert_eq!(bits(whole.delta_axis[j]), bits(da), "δ̂ₐ at {j}");
         }
         // the streaming use: chunks, handed-out junctions dropped
         let mut reg = Regulator::new(&planner);
