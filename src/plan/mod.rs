@@ -267,10 +267,6 @@ pub struct Junction {
     /// the written command must stay within it of the programmed path near this corner.
     /// None: the Eq. 17 regulation on δ̂ applies.
     pub tolerance_mm: Option<f64>,
-    /// Turning angle q between the blocks that meet here, rad (0 before the first block
-    /// and after the last): the cutter measures it for its reversal rule, and the planner's
-    /// caps need it again.
-    pub q_rad: f64,
 }
 
 impl Junction {
@@ -282,7 +278,6 @@ impl Junction {
             run_break: false,
             line,
             tolerance_mm,
-            q_rad: 0.0,
         }
     }
     fn add_stop(&mut self, reason: StopReason) {
@@ -518,8 +513,7 @@ impl PathBuilder {
                         j.add_stop(reason);
                         j.pause_s = j.pause_s.max(self.pause_s);
                     }
-                    j.q_rad = turning_angle(prev.dir, block.dir);
-                    if j.q_rad >= PI - 1e-9 {
+                    if turning_angle(prev.dir, block.dir) >= PI - 1e-9 {
                         j.add_stop(StopReason::Reversal);
                     }
                 } else {

@@ -192,8 +192,7 @@ impl<'p> Regulator<'p> {
         }
         if j > 0 && j < self.nb() {
             let (a, b) = (&self.blocks[j - 1], &self.blocks[j]);
-            q = self.junctions[j].q_rad;
-            debug_assert_eq!(q.to_bits(), turning_angle(a.dir, b.dir).to_bits());
+            q = turning_angle(a.dir, b.dir);
             e = eta(q, m.eta_c) / self.eta0;
             v3 = m.max_feed_mm_s * e;
             if self.junctions[j].stop.is_none() {
