@@ -257,30 +257,14 @@ impl<'s> RunRender<'s> {
         self.n_end = ((self.end_s + self.shaping.settle_s()) / self.period_s).ceil() as usize + 1;
     }
 
-    /// Run::coordinate on the window of blocks for the axes in `mask` (the same
-    /// arithmetic per axis); the other axes of `out` are left as they are. `cursor` is an
-    /// [`QueryCursor`] into `pieces`.
+    /// The piece `Run::coordinate`'s search lands on for `t` (0 < t < the run's end),
+    /// through `cursor`: the last piece starting at or before `t` (the search's result
+    /// does not depend on where it starts). Returns the piece and the time up to which
+    /// later (larger) times stay on it.
     #[inline(always)]
-    #[allow(clippy::needless_range_loop)]
-    fn point(&self, t: f64, cursor: &mut QueryCursor, mask: u8, out: &mut [f64; 3]) {
-        let set = |out: &mut [f64; 3], p: &[f64; 3]| {
-            for a in 0..3 {
-                if mask & (1 << a) != 0 {
-                    out[a] = p[a];
-                }
-            }
-        };
-        if t <= 0.0 {
-            return set(out, &self.start_mm);
-        }
-        if t >= self.end_s {
-            return set(out, &self.end_mm);
-        }
-        let pieces = &self.pieces[..];
-        let p = if t >= cursor.lo && t < cursor.hi {
-            // Still in the cursor's piece: the search below would stay there.
-            &pieces[cursor.piece]
-        } else {
+    fn locate(&self, t: f64, cursor: &mut QueryCursor) -> (usize, f64) {
+        if !(t >= cursor.lo && t < cursor.hi) {
+            let pieces = &self.pieces[..];
             let last = pieces.len() - 1;
             let mut b = cursor.piece.min(last);
             while b < last && t >= pieces[b + 1].start_s {
@@ -302,20 +286,80 @@ impl<'s> RunRender<'s> {
             } else {
                 pieces[b].end_s
             };
-            &pieces[b]
+        }
+        (cursor.piece, cursor.hi)
+    }
+
+    /// Run::coordinate at the times `ts` (nondecreasing) for the axes in `mask`, written
+    /// to `cols[a][..ts.len()]`; the other axes' columns are left as they are.
+    fn positions(&self, ts: &[f64], cursor: &mut QueryCursor, mask: u8, cols: [&mut [f64]; 3]) {
+        match mask {
+            1 => self.positions_for::<1>(ts, cursor, cols),
+            2 => self.positions_for::<2>(ts, cursor, cols),
+            3 => self.positions_for::<3>(ts, cursor, cols),
+            4 => self.positions_for::<4>(ts, cursor, cols),
+            5 => self.positions_for::<5>(ts, cursor, cols),
+            6 => self.positions_for::<6>(ts, cursor, cols),
+            7 => self.positions_for::<7>(ts, cursor, cols),
+            _ => {}
+        }
+    }
+
+    /// [`RunRender::positions`] for the axes in `MASK`. The same arithmetic per sample as
+    /// one lookup at a time: times at or before 0 give the run's start, at or after its
+    /// end the run's end, and the rest are cut into stretches that fall on one piece, so
+    /// the lookup and the checks against the run's ends run once per stretch.
+    #[inline(always)]
+    fn positions_for<const MASK: u8>(
+        &self,
+        ts: &[f64],
+        cursor: &mut QueryCursor,
+        cols: [&mut [f64]; 3],
+    ) {
+        let n = ts.len();
+        // Every column exactly n long: no bounds check per store.
+        let mut cols = cols.map(|c| &mut c[..n]);
+        let fill = |cols: &mut [&mut [f64]; 3], from: usize, to: usize, p: &[f64; 3]| {
+            for a in 0..3 {
+                if MASK & (1 << a) != 0 {
+                    cols[a][from..to].fill(p[a]);
+                }
+            }
         };
-        let tau = t - p.start_s;
-        if tau >= p.duration_s {
-            return set(out, &p.end_mm);
-        }
-        let s = p.distance_at(tau);
-        if s >= p.length_mm {
-            return set(out, &p.end_mm);
-        }
-        let f = s / p.length_mm;
-        for a in 0..3 {
-            if mask & (1 << a) != 0 {
-                out[a] = p.start_mm[a] + p.span_mm[a] * f;
+        let lead = ts.partition_point(|&t| t <= 0.0);
+        fill(&mut cols, 0, lead, &self.start_mm);
+        let mut i = lead;
+        while i < n {
+            let t = ts[i];
+            if t >= self.end_s {
+                fill(&mut cols, i, n, &self.end_mm);
+                break;
+            }
+            let (b, hi) = self.locate(t, cursor);
+            // Later times below both stay on piece b and before the run's end.
+            let bound = hi.min(self.end_s);
+            let p = &self.pieces[b];
+            loop {
+                let tau = ts[i] - p.start_s;
+                let s = p.distance_at(tau);
+                if tau >= p.duration_s || s >= p.length_mm {
+                    for a in 0..3 {
+                        if MASK & (1 << a) != 0 {
+                            cols[a][i] = p.end_mm[a];
+                        }
+                    }
+                } else {
+                    let f = s / p.length_mm;
+                    for a in 0..3 {
+                        if MASK & (1 << a) != 0 {
+                            cols[a][i] = p.start_mm[a] + p.span_mm[a] * f;
+                        }
+                    }
+                }
+                i += 1;
+                if i == n || !(ts[i] < bound) {
+                    break;
+                }
             }
         }
     }
@@ -356,6 +400,7 @@ impl<'s> RunRender<'s> {
         let mut dist = [0.0f64; BATCH];
         let mut rows = [[0.0f64; 3]; BATCH];
         let mut times = [0.0f64; BATCH];
+        let mut tqs = [0.0f64; BATCH];
         loop {
             let n0 = self.n_next;
             let mut n1 = n0;
@@ -382,17 +427,17 @@ impl<'s> RunRender<'s> {
                 if mask == 0 {
                     continue;
                 }
-                let mut p = [0.0f64; 3];
                 let (cx, rest) = cols[q * 3 * BATCH..][..3 * BATCH].split_at_mut(BATCH);
                 let (cy, cz) = rest.split_at_mut(BATCH);
-                for i in 0..len {
-                    let t = times[i];
-                    // Every axis (the unread ones are not used): no branch per axis.
-                    self.point(t - ti - shift, &mut cur, 7, &mut p);
-                    cx[i] = p[0];
-                    cy[i] = p[1];
-                    cz[i] = p[2];
+                for (tq, &t) in tqs[..len].iter_mut().zip(&times[..len]) {
+                    *tq = t - ti - shift;
                 }
+                self.positions(
+                    &tqs[..len],
+                    &mut cur,
+                    mask,
+                    [&mut cx[..len], &mut cy[..len], &mut cz[..len]],
+                );
                 self.queries[q].2 = cur;
             }
             for a in 0..3 {
