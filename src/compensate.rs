@@ -139,6 +139,39 @@ impl Butterworth {
         }
     }
 
+    /// [`Butterworth::run`] on two inputs at once, each with its own state: `ya[i]` is the
+    /// output for `xa[i]` (the same arithmetic as two separate runs; two independent
+    /// recurrences in one loop share its overhead and overlap their latencies). With
+    /// `rev` the inputs are taken from the last to the first.
+    pub(crate) fn run_pair(
+        &self,
+        x: [&[f64]; 2],
+        state: [&mut [[f64; 2]]; 2],
+        y: [&mut [f64]; 2],
+        rev: bool,
+    ) {
+        match (self.sections.len(), rev) {
+            (1, false) => pair_n::<1, false>(&self.sections, x, state, y),
+            (1, true) => pair_n::<1, true>(&self.sections, x, state, y),
+            (2, false) => pair_n::<2, false>(&self.sections, x, state, y),
+            (2, true) => pair_n::<2, true>(&self.sections, x, state, y),
+            (3, false) => pair_n::<3, false>(&self.sections, x, state, y),
+            (3, true) => pair_n::<3, true>(&self.sections, x, state, y),
+            (4, false) => pair_n::<4, false>(&self.sections, x, state, y),
+            (4, true) => pair_n::<4, true>(&self.sections, x, state, y),
+            _ => {
+                let [sa, sb] = state;
+                let [ya, yb] = y;
+                let n = x[0].len();
+                for i in 0..n {
+                    let i = if rev { n - 1 - i } else { i };
+                    ya[i] = self.step(x[0][i], sa);
+                    yb[i] = self.step(x[1][i], sb);
+                }
+            }
+        }
+    }
+
     /// Samples after which restarting the backward pass from zero state changes no kept
     /// output by more than `tol_mm`, for an input bounded by `d_max_mm`: with h the impulse
     /// response, |y_fwd| ≤ Σ|h|·d_max, and the dropped part of the backward sum at a kept
@@ -207,6 +240,50 @@ fn run_n<const N: usize>(
         out(v);
     }
     state.copy_from_slice(&st);
+}
+
+/// [`Butterworth::run_pair`] for a cascade of exactly N sections, the two states in
+/// locals, inputs taken backwards when `REV`.
+#[inline(always)]
+fn pair_n<const N: usize, const REV: bool>(
+    sections: &[[f64; 6]],
+    x: [&[f64]; 2],
+    state: [&mut [[f64; 2]]; 2],
+    y: [&mut [f64]; 2],
+) {
+    let c: [[f64; 6]; N] = sections.try_into().expect("N sections");
+    let n = x[0].len();
+    let (xa, xb) = (&x[0][..n], &x[1][..n]);
+    let [ya, yb] = y;
+    let (ya, yb) = (&mut ya[..n], &mut yb[..n]);
+    // st[k][j][lane]: section k's state j of each input.
+    let mut st = [[[0.0f64; 2]; 2]; N];
+    for (lane, s) in state.iter().enumerate() {
+        for k in 0..N {
+            st[k][0][lane] = s[k][0];
+            st[k][1][lane] = s[k][1];
+        }
+    }
+    for i in 0..n {
+        let i = if REV { n - 1 - i } else { i };
+        let mut v = [xa[i], xb[i]];
+        for k in 0..N {
+            let mut out = [0.0f64; 2];
+            for l in 0..2 {
+                out[l] = c[k][0] * v[l] + st[k][0][l];
+                st[k][0][l] = c[k][1] * v[l] - c[k][4] * out[l] + st[k][1][l];
+                st[k][1][l] = c[k][2] * v[l] - c[k][5] * out[l];
+            }
+            v = out;
+        }
+        ya[i] = v[0];
+        yb[i] = v[1];
+    }
+    for (lane, s) in state.into_iter().enumerate() {
+        for k in 0..N {
+            s[k] = [st[k][0][lane], st[k][1][lane]];
+        }
+    }
 }
 
 /// Below this (mm) the filtered distortion is cut: lead-in and tail end there (DESIGN.md).

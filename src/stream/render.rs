@@ -163,6 +163,8 @@ pub struct RunRender<'s> {
     comp: [Option<AxisComp>; 3],
     /// Scratch: per query and axis a column of positions for one batch.
     cols: Vec<f64>,
+    /// Scratch: the backward pass of a whole chunk of the two compensated axes.
+    kept: [Vec<f64>; 2],
     /// Local index of the first written row (lead-in), once known.
     pub first: Option<i64>,
     pub done: bool,
@@ -228,6 +230,7 @@ impl<'s> RunRender<'s> {
                 })
             }),
             cols: Vec::new(),
+            kept: [Vec::new(), Vec::new()],
             first: None,
             done: false,
         }
@@ -364,6 +367,16 @@ impl<'s> RunRender<'s> {
         }
     }
 
+    /// The two compensated axes, when there are exactly two (the common case: X and Y
+    /// of a 2-axis machine); their filter passes then run together.
+    fn pair(&self) -> Option<[usize; 2]> {
+        let mut axes = (0..3).filter(|&a| self.comp[a].is_some());
+        match (axes.next(), axes.next(), axes.next()) {
+            (Some(a0), Some(a1), None) => Some([a0, a1]),
+            _ => None,
+        }
+    }
+
     /// Computes every shaped sample (and forward-filtered distortion) the known blocks
     /// allow.
     #[allow(clippy::needless_range_loop)]
@@ -397,6 +410,7 @@ impl<'s> RunRender<'s> {
         let period = self.period_s;
         let mut cols = std::mem::take(&mut self.cols);
         cols.resize(nq * 3 * BATCH, 0.0);
+        let pair = self.pair();
         let mut dist = [0.0f64; BATCH];
         let mut rows = [[0.0f64; 3]; BATCH];
         let mut times = [0.0f64; BATCH];
@@ -460,7 +474,28 @@ impl<'s> RunRender<'s> {
             if self.ended && n1 == self.n_end + 1 {
                 rows[len - 1] = self.end_mm;
             }
-            if let Some(f) = self.filter {
+            if let (Some(f), Some([a0, a1])) = (self.filter, pair) {
+                // Both distortions in one pass of the cascade.
+                let mut d = [[0.0f64; BATCH]; 2];
+                let mut y = [[0.0f64; BATCH]; 2];
+                for (d, a) in d.iter_mut().zip([a0, a1]) {
+                    let col = &cols[(tau_query * 3 + a) * BATCH..][..len];
+                    for ((d, &p), row) in d[..len].iter_mut().zip(col).zip(&rows[..len]) {
+                        *d = p - row[a];
+                    }
+                }
+                let (lo, hi) = self.comp.split_at_mut(a1);
+                let (ca, cb) = (lo[a0].as_mut().unwrap(), hi[0].as_mut().unwrap());
+                let [ya, yb] = &mut y;
+                f.run_pair(
+                    [&d[0][..len], &d[1][..len]],
+                    [&mut ca.state, &mut cb.state],
+                    [&mut ya[..len], &mut yb[..len]],
+                    false,
+                );
+                ca.fwd.extend(&ya[..len]);
+                cb.fwd.extend(&yb[..len]);
+            } else if let Some(f) = self.filter {
                 for a in 0..3 {
                     let Some(c) = self.comp[a].as_mut() else {
                         continue;
@@ -580,6 +615,45 @@ impl<'s> RunRender<'s> {
                 c.fwd.make_contiguous();
             }
             self.shaped.make_contiguous();
+            if let (false, false, Some([a0, a1])) = (last_chunk, lead_in, self.pair()) {
+                // A whole chunk of both axes in one backward pass, added to the rows as
+                // they are copied out.
+                let k = keep_to - self.from;
+                let stop = k + self.overlap;
+                let (fa, fb) = (
+                    self.comp[a0].as_ref().unwrap().fwd.as_slices().0,
+                    self.comp[a1].as_ref().unwrap().fwd.as_slices().0,
+                );
+                let [ka, kb] = &mut self.kept;
+                ka.resize(stop, 0.0);
+                kb.resize(stop, 0.0);
+                let mut sa = vec![[0.0f64; 2]; f.sections.len()];
+                let mut sb = sa.clone();
+                f.run_pair(
+                    [&fa[k..stop], &fb[k..stop]],
+                    [&mut sa, &mut sb],
+                    [&mut ka[k..stop], &mut kb[k..stop]],
+                    true,
+                );
+                f.run_pair(
+                    [&fa[..k], &fb[..k]],
+                    [&mut sa, &mut sb],
+                    [&mut ka[..k], &mut kb[..k]],
+                    true,
+                );
+                let start = out.len();
+                out.extend_from_slice(&self.shaped.as_slices().0[..k]);
+                for ((row, &va), &vb) in out[start..].iter_mut().zip(&ka[..k]).zip(&kb[..k]) {
+                    row[a0] += va;
+                    row[a1] += vb;
+                }
+                self.shaped.drain(..k);
+                for c in self.comp.iter_mut().flatten() {
+                    c.fwd.drain(..k);
+                }
+                self.from = keep_to;
+                continue;
+            }
             let mut ys: [Option<(Vec<f64>, Vec<f64>)>; 3] = [None, None, None];
             let mut lo = 0i64;
             let mut hi = if last_chunk { self.n_end as i64 } else { 0 };
