@@ -409,7 +409,8 @@ impl<'s> RunRender<'s> {
         // one sample at a time), then the forward filter over the batch.
         let period = self.period_s;
         let mut cols = std::mem::take(&mut self.cols);
-        cols.resize(nq * 3 * BATCH, 0.0);
+        // Per query and axis a column, then the pair's filter inputs and outputs.
+        cols.resize((nq * 3 + 4) * BATCH, 0.0);
         let pair = self.pair();
         let mut dist = [0.0f64; BATCH];
         let mut rows = [[0.0f64; 3]; BATCH];
@@ -476,19 +477,21 @@ impl<'s> RunRender<'s> {
             }
             if let (Some(f), Some([a0, a1])) = (self.filter, pair) {
                 // Both distortions in one pass of the cascade.
-                let mut d = [[0.0f64; BATCH]; 2];
-                let mut y = [[0.0f64; BATCH]; 2];
-                for (d, a) in d.iter_mut().zip([a0, a1]) {
+                // Inputs and outputs in the scratch past the columns (not zeroed per batch).
+                let (cols, scratch) = cols.split_at_mut(nq * 3 * BATCH);
+                let (d, y) = scratch.split_at_mut(2 * BATCH);
+                let (da, db) = d.split_at_mut(BATCH);
+                let (ya, yb) = y.split_at_mut(BATCH);
+                for (d, a) in [&mut da[..len], &mut db[..len]].into_iter().zip([a0, a1]) {
                     let col = &cols[(tau_query * 3 + a) * BATCH..][..len];
-                    for ((d, &p), row) in d[..len].iter_mut().zip(col).zip(&rows[..len]) {
+                    for ((d, &p), row) in d.iter_mut().zip(col).zip(&rows[..len]) {
                         *d = p - row[a];
                     }
                 }
                 let (lo, hi) = self.comp.split_at_mut(a1);
                 let (ca, cb) = (lo[a0].as_mut().unwrap(), hi[0].as_mut().unwrap());
-                let [ya, yb] = &mut y;
                 f.run_pair(
-                    [&d[0][..len], &d[1][..len]],
+                    [&da[..len], &db[..len]],
                     [&mut ca.state, &mut cb.state],
                     [&mut ya[..len], &mut yb[..len]],
                     false,
