@@ -313,6 +313,7 @@ impl<'s> RunRender<'s> {
     /// end the run's end, and the rest are cut into stretches that fall on one piece, so
     /// the lookup and the checks against the run's ends run once per stretch.
     #[inline(always)]
+    #[allow(clippy::needless_range_loop)]
     fn positions_for<const MASK: u8>(
         &self,
         ts: &[f64],
@@ -360,7 +361,7 @@ impl<'s> RunRender<'s> {
                     }
                 }
                 i += 1;
-                if i == n || !(ts[i] < bound) {
+                if i == n || ts[i] >= bound {
                     break;
                 }
             }
