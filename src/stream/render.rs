@@ -163,6 +163,8 @@ pub struct RunRender<'s> {
     comp: [Option<AxisComp>; 3],
     /// Scratch: per query and axis a column of positions for one batch.
     cols: Vec<f64>,
+    /// Scratch: the backward pass of a whole chunk of the two compensated axes.
+    kept: [Vec<f64>; 2],
     /// Local index of the first written row (lead-in), once known.
     pub first: Option<i64>,
     pub done: bool,
@@ -228,6 +230,7 @@ impl<'s> RunRender<'s> {
                 })
             }),
             cols: Vec::new(),
+            kept: [Vec::new(), Vec::new()],
             first: None,
             done: false,
         }
@@ -257,30 +260,14 @@ impl<'s> RunRender<'s> {
         self.n_end = ((self.end_s + self.shaping.settle_s()) / self.period_s).ceil() as usize + 1;
     }
 
-    /// Run::coordinate on the window of blocks for the axes in `mask` (the same
-    /// arithmetic per axis); the other axes of `out` are left as they are. `cursor` is an
-    /// [`QueryCursor`] into `pieces`.
+    /// The piece `Run::coordinate`'s search lands on for `t` (0 < t < the run's end),
+    /// through `cursor`: the last piece starting at or before `t` (the search's result
+    /// does not depend on where it starts). Returns the piece and the time up to which
+    /// later (larger) times stay on it.
     #[inline(always)]
-    #[allow(clippy::needless_range_loop)]
-    fn point(&self, t: f64, cursor: &mut QueryCursor, mask: u8, out: &mut [f64; 3]) {
-        let set = |out: &mut [f64; 3], p: &[f64; 3]| {
-            for a in 0..3 {
-                if mask & (1 << a) != 0 {
-                    out[a] = p[a];
-                }
-            }
-        };
-        if t <= 0.0 {
-            return set(out, &self.start_mm);
-        }
-        if t >= self.end_s {
-            return set(out, &self.end_mm);
-        }
-        let pieces = &self.pieces[..];
-        let p = if t >= cursor.lo && t < cursor.hi {
-            // Still in the cursor's piece: the search below would stay there.
-            &pieces[cursor.piece]
-        } else {
+    fn locate(&self, t: f64, cursor: &mut QueryCursor) -> (usize, f64) {
+        if !(t >= cursor.lo && t < cursor.hi) {
+            let pieces = &self.pieces[..];
             let last = pieces.len() - 1;
             let mut b = cursor.piece.min(last);
             while b < last && t >= pieces[b + 1].start_s {
@@ -302,21 +289,92 @@ impl<'s> RunRender<'s> {
             } else {
                 pieces[b].end_s
             };
-            &pieces[b]
-        };
-        let tau = t - p.start_s;
-        if tau >= p.duration_s {
-            return set(out, &p.end_mm);
         }
-        let s = p.distance_at(tau);
-        if s >= p.length_mm {
-            return set(out, &p.end_mm);
+        (cursor.piece, cursor.hi)
+    }
+
+    /// Run::coordinate at the times `ts` (nondecreasing) for the axes in `mask`, written
+    /// to `cols[a][..ts.len()]`; the other axes' columns are left as they are.
+    fn positions(&self, ts: &[f64], cursor: &mut QueryCursor, mask: u8, cols: [&mut [f64]; 3]) {
+        match mask {
+            1 => self.positions_for::<1>(ts, cursor, cols),
+            2 => self.positions_for::<2>(ts, cursor, cols),
+            3 => self.positions_for::<3>(ts, cursor, cols),
+            4 => self.positions_for::<4>(ts, cursor, cols),
+            5 => self.positions_for::<5>(ts, cursor, cols),
+            6 => self.positions_for::<6>(ts, cursor, cols),
+            7 => self.positions_for::<7>(ts, cursor, cols),
+            _ => {}
         }
-        let f = s / p.length_mm;
-        for a in 0..3 {
-            if mask & (1 << a) != 0 {
-                out[a] = p.start_mm[a] + p.span_mm[a] * f;
+    }
+
+    /// [`RunRender::positions`] for the axes in `MASK`. The same arithmetic per sample as
+    /// one lookup at a time: times at or before 0 give the run's start, at or after its
+    /// end the run's end, and the rest are cut into stretches that fall on one piece, so
+    /// the lookup and the checks against the run's ends run once per stretch.
+    #[inline(always)]
+    #[allow(clippy::needless_range_loop)]
+    fn positions_for<const MASK: u8>(
+        &self,
+        ts: &[f64],
+        cursor: &mut QueryCursor,
+        cols: [&mut [f64]; 3],
+    ) {
+        let n = ts.len();
+        // Every column exactly n long: no bounds check per store.
+        let mut cols = cols.map(|c| &mut c[..n]);
+        let fill = |cols: &mut [&mut [f64]; 3], from: usize, to: usize, p: &[f64; 3]| {
+            for a in 0..3 {
+                if MASK & (1 << a) != 0 {
+                    cols[a][from..to].fill(p[a]);
+                }
             }
+        };
+        let lead = ts.partition_point(|&t| t <= 0.0);
+        fill(&mut cols, 0, lead, &self.start_mm);
+        let mut i = lead;
+        while i < n {
+            let t = ts[i];
+            if t >= self.end_s {
+                fill(&mut cols, i, n, &self.end_mm);
+                break;
+            }
+            let (b, hi) = self.locate(t, cursor);
+            // Later times below both stay on piece b and before the run's end.
+            let bound = hi.min(self.end_s);
+            let p = &self.pieces[b];
+            loop {
+                let tau = ts[i] - p.start_s;
+                let s = p.distance_at(tau);
+                if tau >= p.duration_s || s >= p.length_mm {
+                    for a in 0..3 {
+                        if MASK & (1 << a) != 0 {
+                            cols[a][i] = p.end_mm[a];
+                        }
+                    }
+                } else {
+                    let f = s / p.length_mm;
+                    for a in 0..3 {
+                        if MASK & (1 << a) != 0 {
+                            cols[a][i] = p.start_mm[a] + p.span_mm[a] * f;
+                        }
+                    }
+                }
+                i += 1;
+                if i == n || ts[i] >= bound {
+                    break;
+                }
+            }
+        }
+    }
+
+    /// The two compensated axes, when there are exactly two (the common case: X and Y
+    /// of a 2-axis machine); their filter passes then run together.
+    fn pair(&self) -> Option<[usize; 2]> {
+        let mut axes = (0..3).filter(|&a| self.comp[a].is_some());
+        match (axes.next(), axes.next(), axes.next()) {
+            (Some(a0), Some(a1), None) => Some([a0, a1]),
+            _ => None,
         }
     }
 
@@ -352,10 +410,13 @@ impl<'s> RunRender<'s> {
         // one sample at a time), then the forward filter over the batch.
         let period = self.period_s;
         let mut cols = std::mem::take(&mut self.cols);
-        cols.resize(nq * 3 * BATCH, 0.0);
+        // Per query and axis a column, then the pair's filter inputs and outputs.
+        cols.resize((nq * 3 + 4) * BATCH, 0.0);
+        let pair = self.pair();
         let mut dist = [0.0f64; BATCH];
         let mut rows = [[0.0f64; 3]; BATCH];
         let mut times = [0.0f64; BATCH];
+        let mut tqs = [0.0f64; BATCH];
         loop {
             let n0 = self.n_next;
             let mut n1 = n0;
@@ -382,17 +443,17 @@ impl<'s> RunRender<'s> {
                 if mask == 0 {
                     continue;
                 }
-                let mut p = [0.0f64; 3];
                 let (cx, rest) = cols[q * 3 * BATCH..][..3 * BATCH].split_at_mut(BATCH);
                 let (cy, cz) = rest.split_at_mut(BATCH);
-                for i in 0..len {
-                    let t = times[i];
-                    // Every axis (the unread ones are not used): no branch per axis.
-                    self.point(t - ti - shift, &mut cur, 7, &mut p);
-                    cx[i] = p[0];
-                    cy[i] = p[1];
-                    cz[i] = p[2];
+                for (tq, &t) in tqs[..len].iter_mut().zip(&times[..len]) {
+                    *tq = t - ti - shift;
                 }
+                self.positions(
+                    &tqs[..len],
+                    &mut cur,
+                    mask,
+                    [&mut cx[..len], &mut cy[..len], &mut cz[..len]],
+                );
                 self.queries[q].2 = cur;
             }
             for a in 0..3 {
@@ -415,7 +476,30 @@ impl<'s> RunRender<'s> {
             if self.ended && n1 == self.n_end + 1 {
                 rows[len - 1] = self.end_mm;
             }
-            if let Some(f) = self.filter {
+            if let (Some(f), Some([a0, a1])) = (self.filter, pair) {
+                // Both distortions in one pass of the cascade.
+                // Inputs and outputs in the scratch past the columns (not zeroed per batch).
+                let (cols, scratch) = cols.split_at_mut(nq * 3 * BATCH);
+                let (d, y) = scratch.split_at_mut(2 * BATCH);
+                let (da, db) = d.split_at_mut(BATCH);
+                let (ya, yb) = y.split_at_mut(BATCH);
+                for (d, a) in [&mut da[..len], &mut db[..len]].into_iter().zip([a0, a1]) {
+                    let col = &cols[(tau_query * 3 + a) * BATCH..][..len];
+                    for ((d, &p), row) in d.iter_mut().zip(col).zip(&rows[..len]) {
+                        *d = p - row[a];
+                    }
+                }
+                let (lo, hi) = self.comp.split_at_mut(a1);
+                let (ca, cb) = (lo[a0].as_mut().unwrap(), hi[0].as_mut().unwrap());
+                f.run_pair(
+                    [&da[..len], &db[..len]],
+                    [&mut ca.state, &mut cb.state],
+                    [&mut ya[..len], &mut yb[..len]],
+                    false,
+                );
+                ca.fwd.extend(&ya[..len]);
+                cb.fwd.extend(&yb[..len]);
+            } else if let Some(f) = self.filter {
                 for a in 0..3 {
                     let Some(c) = self.comp[a].as_mut() else {
                         continue;
@@ -535,6 +619,45 @@ impl<'s> RunRender<'s> {
                 c.fwd.make_contiguous();
             }
             self.shaped.make_contiguous();
+            if let (false, false, Some([a0, a1])) = (last_chunk, lead_in, self.pair()) {
+                // A whole chunk of both axes in one backward pass, added to the rows as
+                // they are copied out.
+                let k = keep_to - self.from;
+                let stop = k + self.overlap;
+                let (fa, fb) = (
+                    self.comp[a0].as_ref().unwrap().fwd.as_slices().0,
+                    self.comp[a1].as_ref().unwrap().fwd.as_slices().0,
+                );
+                let [ka, kb] = &mut self.kept;
+                ka.resize(stop, 0.0);
+                kb.resize(stop, 0.0);
+                let mut sa = vec![[0.0f64; 2]; f.sections.len()];
+                let mut sb = sa.clone();
+                f.run_pair(
+                    [&fa[k..stop], &fb[k..stop]],
+                    [&mut sa, &mut sb],
+                    [&mut ka[k..stop], &mut kb[k..stop]],
+                    true,
+                );
+                f.run_pair(
+                    [&fa[..k], &fb[..k]],
+                    [&mut sa, &mut sb],
+                    [&mut ka[..k], &mut kb[..k]],
+                    true,
+                );
+                let start = out.len();
+                out.extend_from_slice(&self.shaped.as_slices().0[..k]);
+                for ((row, &va), &vb) in out[start..].iter_mut().zip(&ka[..k]).zip(&kb[..k]) {
+                    row[a0] += va;
+                    row[a1] += vb;
+                }
+                self.shaped.drain(..k);
+                for c in self.comp.iter_mut().flatten() {
+                    c.fwd.drain(..k);
+                }
+                self.from = keep_to;
+                continue;
+            }
             let mut ys: [Option<(Vec<f64>, Vec<f64>)>; 3] = [None, None, None];
             let mut lo = 0i64;
             let mut hi = if last_chunk { self.n_end as i64 } else { 0 };
