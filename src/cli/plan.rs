@@ -11,6 +11,7 @@ use cornerplan::batch::{self, Job, Row, SummaryFormat};
 use cornerplan::machine::Machine;
 use cornerplan::parse::ParseOptions;
 use cornerplan::pipeline::{self, Output};
+use cornerplan::plan::PlanWarning;
 use cornerplan::stream::{Assume, Broken};
 use cornerplan::write::{write_trajectory, Format, Layout};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -110,34 +111,55 @@ fn run_streaming(args: &PlanArgs, s: &Settings) -> Result<Option<Exit>> {
     let input = &args.inputs[0];
     let file = input.display().to_string();
     let output = args.output.clone().unwrap_or_else(|| PathBuf::from("-"));
-    // Standard output cannot be taken back: read the whole program first, so that a
-    // G-code error is reported before any row and the z column is known. A file is
-    // written under a temporary name, so a look at the program's start is enough: if Z
-    // or a G64 P shows up later, the run stops and starts again knowing.
+    match stream_file(input, &file, &output, s)? {
+        Streamed::InMemory => Ok(None),
+        Streamed::Done(summary) => {
+            print_warnings(&file, &summary.warnings, s.quiet, &mut |m| eprint!("{m}"));
+            Ok(Some(Exit::Ok))
+        }
+        Streamed::Failed(cornerplan::stream::Error::Write(e))
+            if e.kind() == io::ErrorKind::BrokenPipe =>
+        {
+            Ok(Some(Exit::Ok))
+        }
+        Streamed::Failed(e @ cornerplan::stream::Error::Write(_)) => Err(e.into()),
+        Streamed::Failed(e) => {
+            eprintln!("{e}");
+            Ok(Some(Exit::InputFailed))
+        }
+    }
+}
+
+/// How a streamed file ended.
+enum Streamed {
+    Done(cornerplan::stream::Summary),
+    /// The program asks for a corner tolerance in mm: plan it in memory.
+    InMemory,
+    Failed(cornerplan::stream::Error),
+}
+
+/// Streams one program to `output` (`-`: standard output) in the settings' format.
+///
+/// Standard output cannot be taken back: the whole program is read first, so that a
+/// G-code error is reported before any row and the z column is known. A file is written
+/// under a temporary name, so a look at the program's start is enough: if Z or a G64 P
+/// shows up later, the run stops and starts again knowing.
+fn stream_file(input: &Path, file: &str, output: &Path, s: &Settings) -> Result<Streamed> {
     let to_stdout = output.as_os_str() == "-";
     let look = if to_stdout { usize::MAX } else { FIRST_LOOK };
-    let mut with_z = match super::stream_out::prescan(input, &file, &s.machine, &s.opts, look) {
-        Ok(p) if p.mm_tolerance => return Ok(None),
+    let mut with_z = match super::stream_out::prescan(input, file, &s.machine, &s.opts, look) {
+        Ok(p) if p.mm_tolerance => return Ok(Streamed::InMemory),
         Ok(p) => p.moves_z,
-        Err(e) => {
-            eprintln!("{e}");
-            return Ok(Some(Exit::InputFailed));
-        }
+        Err(e) => return Ok(Streamed::Failed(e.into())),
     };
-    let result = loop {
-        let layout = Layout::new(
-            args.format.format(),
-            with_z,
-            s.precision,
-            s.machine.sample_period_s,
-        );
+    loop {
+        let layout = Layout::new(s.format, with_z, s.precision, s.machine.sample_period_s);
         let assume = Assume {
             z_still: !with_z,
             no_mm_tolerance: true,
         };
-        let out =
-            super::stream_out::run(input, &file, &output, &s.machine, &s.opts, layout, assume)?;
-        match out {
+        match super::stream_out::run(input, file, output, &s.machine, &s.opts, layout, assume)? {
+            Ok(summary) => return Ok(Streamed::Done(summary)),
             Err(cornerplan::stream::Error::Assumption {
                 what: Broken::MovesZ,
                 ..
@@ -145,26 +167,8 @@ fn run_streaming(args: &PlanArgs, s: &Settings) -> Result<Option<Exit>> {
             Err(cornerplan::stream::Error::Assumption {
                 what: Broken::MmTolerance,
                 ..
-            }) => return Ok(None),
-            other => break other,
-        }
-    };
-    match result {
-        Ok(summary) => {
-            if !s.quiet {
-                for w in &summary.warnings {
-                    eprintln!("{file}:{}: warning: {}", w.line, w.message);
-                }
-            }
-            Ok(Some(Exit::Ok))
-        }
-        Err(cornerplan::stream::Error::Write(e)) if e.kind() == io::ErrorKind::BrokenPipe => {
-            Ok(Some(Exit::Ok))
-        }
-        Err(e @ cornerplan::stream::Error::Write(_)) => Err(e.into()),
-        Err(e) => {
-            eprintln!("{e}");
-            Ok(Some(Exit::InputFailed))
+            }) => return Ok(Streamed::InMemory),
+            Err(e) => return Ok(Streamed::Failed(e)),
         }
     }
 }
@@ -272,7 +276,7 @@ fn run_single(args: &PlanArgs, s: &Settings) -> Result<(Row, Exit)> {
             return Ok((Row::failed(file, &e, 0), Exit::InputFailed));
         }
     };
-    print_warnings(&file, &planned, s.quiet, &mut |m| eprint!("{m}"));
+    print_warnings(&file, &planned.warnings, s.quiet, &mut |m| eprint!("{m}"));
     let row = summary_row(&file, &planned, &s.machine);
     let write = |w: &mut dyn Write| write_samples(w, &planned, s.format, s.precision);
     if output.as_os_str() == "-" {
@@ -304,12 +308,12 @@ fn plan_file(input: &Path, file: &str, s: &Settings) -> Result<Output, String> {
     pipeline::run(&src, file, &s.machine, &s.opts).map_err(|e| e.to_string())
 }
 
-fn print_warnings(file: &str, out: &Output, quiet: bool, emit: &mut dyn FnMut(&str)) {
-    if quiet || out.warnings.is_empty() {
+fn print_warnings(file: &str, warnings: &[PlanWarning], quiet: bool, emit: &mut dyn FnMut(&str)) {
+    if quiet || warnings.is_empty() {
         return;
     }
     let mut text = String::new();
-    for w in &out.warnings {
+    for w in warnings {
         text.push_str(&format!("{file}:{}: warning: {}\n", w.line, w.message));
     }
     emit(&text);
@@ -444,15 +448,39 @@ fn run_job(
     if let Some(problem) = &job.problem {
         return fail(problem.clone(), 0);
     }
+    let csv_path = out_dir.join(batch::output_rel(&job.rel, "csv"));
+    if report_dir.is_none() {
+        // Nothing needs the whole plan: stream, in memory that does not grow with the file.
+        if let Err(e) = create_parent(&csv_path) {
+            return fail(format!("{file}: {e:#}"), 0);
+        }
+        match stream_file(&job.input, &file, &csv_path, s) {
+            Err(e) => return fail(format!("{file}: {e:#}"), 0),
+            Ok(Streamed::Failed(e)) => return fail(e.to_string(), 0),
+            Ok(Streamed::Done(summary)) => {
+                print_warnings(&file, &summary.warnings, s.quiet, &mut |m| {
+                    bar.suspend(|| eprint!("{m}"))
+                });
+                return Row::ok(
+                    file,
+                    summary.blocks,
+                    summary.samples as usize,
+                    summary.cycle_time_programmed_s,
+                    summary.max_delta_mm2,
+                    summary.warnings.len(),
+                );
+            }
+            Ok(Streamed::InMemory) => {}
+        }
+    }
     let planned = match plan_file(&job.input, &file, s) {
         Ok(o) => o,
         Err(e) => return fail(e, 0),
     };
-    print_warnings(&file, &planned, s.quiet, &mut |m| {
+    print_warnings(&file, &planned.warnings, s.quiet, &mut |m| {
         bar.suspend(|| eprint!("{m}"))
     });
     let n_warn = planned.warnings.len();
-    let csv_path = out_dir.join(batch::output_rel(&job.rel, "csv"));
     let written = create_parent(&csv_path).and_then(|_| {
         write_atomically(&csv_path, |w| {
             write_samples(w, &planned, s.format, s.precision)

@@ -93,6 +93,11 @@ pub struct Summary {
     /// Largest number of blocks held by the look-ahead window.
     pub max_window_blocks: usize,
     pub warnings: Vec<PlanWarning>,
+    /// Programmed motion, t = 0 to the end of the last block, s (as the report's
+    /// `cycle_time_programmed_s`).
+    pub cycle_time_programmed_s: f64,
+    /// Largest junction δ̂, mm² (as the report's `max_delta_mm2`).
+    pub max_delta_mm2: f64,
 }
 
 /// Rows are handed to the sink in batches of about this many.
@@ -153,15 +158,18 @@ impl<S: RowSink> Assembler<'_, S> {
         self.flush(false)
     }
 
-    /// Starts a later run: `dwell_s` held at its start.
-    fn next_run(&mut self, start_mm: [f64; 3], dwell_s: f64) {
+    /// Starts a later run: `dwell_s` held at its start. Returns the global index its
+    /// first row takes (h samples after the previous run's last row, or that same row).
+    fn next_run(&mut self, start_mm: [f64; 3], dwell_s: f64) -> i64 {
         let h = hold_samples(dwell_s, self.period_s);
+        let base = self.out_first + self.out.len() as i64 - 1 + h;
         if h == 0 {
             self.skip = 1;
         } else {
             self.out
                 .extend(std::iter::repeat_n(start_mm, h as usize - 1));
         }
+        base
     }
 }
 
@@ -194,6 +202,7 @@ struct PlanTotals {
     regulation_ops: usize,
     max_window_blocks: usize,
     warnings: Vec<PlanWarning>,
+    max_delta_mm2: f64,
 }
 
 /// Streams one program from `src` to `sink`.
@@ -244,8 +253,12 @@ pub fn run_assuming<R: BufRead + Send, S: RowSink>(
             period_s: period,
             last_row: [0.0; 3],
         };
+        let mut programmed = 0.0;
         let rendered = (|| -> io::Result<()> {
             let mut run: Option<RunRender> = None;
+            // Global index the current run's first row takes (None: the first run, whose
+            // local sample 0 is global sample 0).
+            let mut run_base: Option<i64> = None;
             let mut pushed = 0usize;
             let mut buf = Vec::new();
             for msg in rx.iter() {
@@ -257,7 +270,7 @@ pub fn run_assuming<R: BufRead + Send, S: RowSink>(
                                     r.end();
                                     asm.take(&mut r, &mut buf)?;
                                     debug_assert!(r.done);
-                                    asm.next_run(f.block.start_mm, f.dwell_s);
+                                    run_base = Some(asm.next_run(f.block.start_mm, f.dwell_s));
                                 } else {
                                     asm.lead_hold = hold_samples(f.dwell_s, period);
                                 }
@@ -284,6 +297,10 @@ pub fn run_assuming<R: BufRead + Send, S: RowSink>(
                         let mut r = run.take().expect("a program with motion has a run");
                         r.end();
                         asm.take(&mut r, &mut buf)?;
+                        // As the in-memory trajectory: the last run's offset on the
+                        // global grid, then its motion.
+                        let offset = run_base.map_or(0, |b| b - r.first.expect("rows taken"));
+                        programmed = offset as f64 * period + r.motion_s();
                         let last = asm.last_row;
                         asm.out.extend(std::iter::repeat_n(last, hold as usize));
                         asm.flush(true)?;
@@ -305,6 +322,8 @@ pub fn run_assuming<R: BufRead + Send, S: RowSink>(
             regulation_ops: totals.regulation_ops,
             max_window_blocks: totals.max_window_blocks,
             warnings: totals.warnings,
+            cycle_time_programmed_s: programmed,
+            max_delta_mm2: totals.max_delta_mm2,
         })
     })
 }
@@ -346,6 +365,7 @@ fn plan_chunks(
         regulation_ops: 0,
         max_window_blocks: 0,
         warnings: Vec::new(),
+        max_delta_mm2: 0.0,
     };
     let mut commands: Vec<Command> = Vec::new();
     let mut emitted = 0usize; // blocks sent to the renderer
@@ -396,6 +416,7 @@ fn plan_chunks(
             if reg.delta[local] > tol {
                 warnings.push(exceeds(start.line, reg.delta[local], tol));
             }
+            totals.max_delta_mm2 = totals.max_delta_mm2.max(reg.delta[local]);
             let phases = block.phases(v_in, v_out);
             let new_run = emitted == 0 || start.run_break;
             ready.push(Final {
@@ -414,6 +435,7 @@ fn plan_chunks(
             if reg.delta[local] > tol {
                 warnings.push(exceeds(end.line, reg.delta[local], tol));
             }
+            totals.max_delta_mm2 = totals.max_delta_mm2.max(reg.delta[local]);
             gone |= tx
                 .send(Planned::End {
                     dwell_s: end.dwell_s,

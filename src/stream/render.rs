@@ -171,6 +171,12 @@ pub struct RunRender<'s> {
 }
 
 impl<'s> RunRender<'s> {
+    /// The run's motion time so far (to the end of its last block, pauses included), s:
+    /// the same sum as the in-memory run's `end_s`.
+    pub fn motion_s(&self) -> f64 {
+        self.end_s
+    }
+
     pub fn new(
         shaping: &'s AxisShaping,
         filter: Option<&'s Butterworth>,

@@ -338,3 +338,53 @@ fn arc_tolerance_and_extra_axes_flags() {
     let csv = std::fs::read_to_string(d.join("r.csv")).unwrap();
     assert!(csv.trim_end().ends_with(",20.000000,0.000000"));
 }
+
+/// Without `--report` each file of a batch streams; with it, each is planned in memory.
+/// Both give the same outputs and the same summary (its cycle time and max δ̂ to the last
+/// bit), on programs with several runs of motion (a dwell, an M0, a plunge), one whose Z
+/// first moves after the streaming's first look, and one with a `G64 P` (in memory
+/// either way).
+#[test]
+fn streamed_batch_matches_the_in_memory_batch() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = dir.path().join("in");
+    small_tree(&input);
+    let walk = random_path(21, 600, 40.0);
+    let runs = walk
+        .replacen("G1 X", "G4 P0.25\nG1 X", 40)
+        .replacen("G4 P0.25", "M0", 3)
+        .replace("M2\n", "G1 Z-1\nG1 X0 Y0\nG4 P0.5\nM2\n");
+    write(&input.join("runs.nc"), &runs);
+    let long = random_path(22, 25_000, 4.0);
+    write(
+        &input.join("late_z.nc"),
+        &long.replace("M2\n", "G1 Z-1\nG1 X0 Y0\nM2\n"),
+    );
+    write(
+        &input.join("g64.nc"),
+        &random_path(23, 300, 30.0).replacen("G1 X", "G64 P0.05\nG1 X", 1),
+    );
+    let summary = |out: &str, report: bool| {
+        let mut args = vec!["in", "-o", out, "--summary"];
+        let name = format!("{out}.json");
+        args.push(&name);
+        let rdir = format!("{out}_reports");
+        if report {
+            args.extend(["--report", &rdir]);
+        }
+        let o = cornerplan(dir.path(), &args);
+        assert!(o.status.success(), "{}", describe(&args, &o));
+        std::fs::read_to_string(dir.path().join(&name)).unwrap()
+    };
+    let (streamed, in_memory) = (summary("a", false), summary("b", true));
+    assert_eq!(streamed, in_memory);
+    let v: serde_json::Value = serde_json::from_str(&streamed).unwrap();
+    assert_eq!(v["rows"].as_array().unwrap().len(), 8);
+    let files = tree(&dir.path().join("a"));
+    assert_eq!(files.iter().filter(|f| f.ends_with(".csv")).count(), 8);
+    for rel in files.iter().filter(|f| !f.ends_with('/')) {
+        let a = std::fs::read(dir.path().join("a").join(rel)).unwrap();
+        let b = std::fs::read(dir.path().join("b").join(rel)).unwrap();
+        assert!(a == b, "{rel}: streamed and in-memory outputs differ");
+    }
+}
