@@ -90,18 +90,25 @@ pub fn run(
         if layout.format == Format::Npy {
             bail!("--format npy needs a file to write to (-o FILE.npy), not standard output");
         }
-        let stdout = io::stdout();
-        let mut lock = io::BufWriter::with_capacity(1 << 20, stdout.lock());
-        lock.write_all(&layout.header(0))?;
-        let src = open()?;
-        // The lock is not Send: standard output is encoded on this thread.
-        let mut sink = StdoutSink { out: lock, layout };
-        let result = stream::run_assuming(src, file, machine, opts, assume, &mut sink);
-        match sink.out.flush() {
-            Err(e) if e.kind() != io::ErrorKind::BrokenPipe => {
-                return Err(e).context("cannot write to standard output")
+        // Encoded on every core as for a file; a reader that stops early (`| head`) is
+        // not an error.
+        let mut w = io::BufWriter::with_capacity(WRITE_BUFFER, io::stdout());
+        match w.write_all(&layout.header(0)) {
+            Err(e) if e.kind() == io::ErrorKind::BrokenPipe => {
+                return Ok(Err(stream::Error::Write(e)))
             }
-            _ => {}
+            other => other.context("cannot write to standard output")?,
+        }
+        let src = open()?;
+        let (result, _, written) = with_parallel_writer(w, layout, threads, |sink| {
+            stream::run_assuming(src, file, machine, opts, assume, sink)
+        });
+        match written {
+            Err(e) if e.kind() == io::ErrorKind::BrokenPipe => {
+                return Ok(Err(stream::Error::Write(e)))
+            }
+            Err(e) => return Err(e).context("cannot write to standard output"),
+            Ok(_) => {}
         }
         return Ok(result);
     }
@@ -155,17 +162,4 @@ pub fn run(
         let _ = std::fs::remove_file(&tmp);
     }
     result
-}
-
-struct StdoutSink<W: Write> {
-    out: W,
-    layout: Layout,
-}
-
-impl<W: Write> stream::RowSink for StdoutSink<W> {
-    fn rows(&mut self, first_index: i64, rows: &[[f64; 3]]) -> io::Result<()> {
-        let mut buf = Vec::with_capacity(rows.len() * 32);
-        self.layout.encode(&mut buf, first_index, rows);
-        self.out.write_all(&buf)
-    }
 }
