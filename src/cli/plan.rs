@@ -107,7 +107,9 @@ const FIRST_LOOK: usize = 20_000;
 /// One file, no report and no summary: nothing needs the whole plan, so it streams in
 /// constant memory (the same rows as in memory; tests/suite/stream.rs).
 /// Returns None when the program needs the in-memory pipeline (a corner tolerance in mm).
-fn run_streaming(args: &PlanArgs, s: &Settings) -> Result<Option<Exit>> {
+/// One file without a report: streamed (see [`stream_file`]). Returns None when the program
+/// needs the in-memory pipeline (a corner tolerance in mm), else its summary row and exit.
+fn run_streaming(args: &PlanArgs, s: &Settings) -> Result<Option<(Row, Exit)>> {
     let input = &args.inputs[0];
     let file = input.display().to_string();
     let output = args.output.clone().unwrap_or_else(|| PathBuf::from("-"));
@@ -115,19 +117,37 @@ fn run_streaming(args: &PlanArgs, s: &Settings) -> Result<Option<Exit>> {
         Streamed::InMemory => Ok(None),
         Streamed::Done(summary) => {
             print_warnings(&file, &summary.warnings, s.quiet, &mut |m| eprint!("{m}"));
-            Ok(Some(Exit::Ok))
+            Ok(Some((streamed_row(file, &summary), Exit::Ok)))
         }
+        // Standard output closed early (`| head`): not an error (no summary is written
+        // for standard output runs, see `run`).
         Streamed::Failed(cornerplan::stream::Error::Write(e))
             if e.kind() == io::ErrorKind::BrokenPipe =>
         {
-            Ok(Some(Exit::Ok))
+            Ok(Some((
+                Row::failed(file, "standard output closed", 0),
+                Exit::Ok,
+            )))
         }
         Streamed::Failed(e @ cornerplan::stream::Error::Write(_)) => Err(e.into()),
         Streamed::Failed(e) => {
-            eprintln!("{e}");
-            Ok(Some(Exit::InputFailed))
+            let message = e.to_string();
+            eprintln!("{message}");
+            Ok(Some((Row::failed(file, &message, 0), Exit::InputFailed)))
         }
     }
+}
+
+/// The summary row of a streamed file.
+fn streamed_row(file: String, summary: &cornerplan::stream::Summary) -> Row {
+    Row::ok(
+        file,
+        summary.blocks,
+        summary.samples as usize,
+        summary.cycle_time_programmed_s,
+        summary.max_delta_mm2,
+        summary.warnings.len(),
+    )
 }
 
 /// How a streamed file ended.
@@ -233,12 +253,17 @@ pub fn run(args: PlanArgs) -> Result<Exit> {
     if !batch_mode && to_stdout && matches!(args.format, FormatArg::Npy) {
         return usage("--format npy needs a file to write to (-o FILE.npy), not standard output");
     }
-    if !batch_mode && args.report.is_none() && args.summary.is_none() {
-        if let Some(exit) = run_streaming(&args, &settings)? {
-            return Ok(exit);
-        }
-    }
-    let (rows, exit) = if batch_mode {
+    // One file streams unless a report is asked for (or a summary of a run to standard
+    // output, which needs the whole plan even if the reader stops early).
+    let streamed = if !batch_mode && args.report.is_none() && !(to_stdout && args.summary.is_some())
+    {
+        run_streaming(&args, &settings)?
+    } else {
+        None
+    };
+    let (rows, exit) = if let Some((row, exit)) = streamed {
+        (vec![row], exit)
+    } else if batch_mode {
         match run_batch(&args, &settings)? {
             Ok(rows) => {
                 print!("{}", batch::table(&rows));
@@ -461,14 +486,7 @@ fn run_job(
                 print_warnings(&file, &summary.warnings, s.quiet, &mut |m| {
                     bar.suspend(|| eprint!("{m}"))
                 });
-                return Row::ok(
-                    file,
-                    summary.blocks,
-                    summary.samples as usize,
-                    summary.cycle_time_programmed_s,
-                    summary.max_delta_mm2,
-                    summary.warnings.len(),
-                );
+                return streamed_row(file, &summary);
             }
             Ok(Streamed::InMemory) => {}
         }

@@ -305,8 +305,8 @@ fn shapers_table_and_every_shaper_name() {
 }
 
 /// A single-file run streams unless something needs the whole plan; a corner tolerance in
-/// mm (the flag or a G64 P in the program) runs in memory: either way the CSV is the same
-/// with and without `--report` (which always runs in memory). A file output starts
+/// mm (the flag or a G64 P in the program) runs in memory: either way the CSV and the
+/// summary are the same with and without `--report` (which always runs in memory). A file output starts
 /// streaming after a look at the program's first 20 000 commands: a Z move or a G64 P
 /// after them makes it start again (with a z column, or in memory).
 #[test]
@@ -343,9 +343,9 @@ fn streamed_and_in_memory_runs_write_the_same_rows() {
     ];
     for case in cases {
         let mut a = case.clone();
-        a.extend(["-o", "a.csv"]);
+        a.extend(["-o", "a.csv", "--summary", "a.json"]);
         let mut b = case.clone();
-        b.extend(["-o", "b.csv", "--report", "r.json"]);
+        b.extend(["-o", "b.csv", "--report", "r.json", "--summary", "b.json"]);
         for args in [&a, &b] {
             let out = cornerplan(dir.path(), args);
             assert!(out.status.success(), "{}", describe(args, &out));
@@ -355,6 +355,8 @@ fn streamed_and_in_memory_runs_write_the_same_rows() {
             std::fs::read(dir.path().join("b.csv")).unwrap(),
         );
         assert!(x == y, "{case:?}: streamed and in-memory outputs differ");
+        let summary = |name: &str| std::fs::read_to_string(dir.path().join(name)).unwrap();
+        assert_eq!(summary("a.json"), summary("b.json"), "{case:?}: summaries differ");
         let header = x.split(|&b| b == b'\n').next().unwrap();
         let want: &[u8] = if case[0] == "late_z.nc" {
             b"t,x,y,z"
