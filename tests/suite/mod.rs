@@ -7,5 +7,6 @@ pub mod invariants;
 pub mod regression;
 pub mod simulate;
 pub mod stream;
+pub mod stream_errors;
 pub mod tolerance_mm;
 pub mod vibration;
