@@ -115,8 +115,7 @@ fn child(mode: &str, input: &Path, out: &Path) {
             let format = Format::Npy;
             let layout = Layout::new(format, true, 6, m.sample_period_s);
             // As the CLI: pieces larger than the buffer go straight to the file.
-            let mut w = BufWriter::with_capacity(1 << 14, File::create(out).unwrap());
-            w.write_all(&layout.header(0)).unwrap();
+            let w = BufWriter::with_capacity(1 << 14, File::create(out).unwrap());
             let (res, rows, w) = with_parallel_writer(w, layout, threads(), |sink| {
                 stream::run(src(), "bench.nc", &m, &opts, sink)
             });
@@ -164,8 +163,7 @@ fn child(mode: &str, input: &Path, out: &Path) {
             r.read_exact(&mut header).unwrap();
             let layout = Layout::new(Format::Csv, true, 6, m.sample_period_s);
             // As the CLI: pieces larger than the buffer go straight to the file.
-            let mut w = BufWriter::with_capacity(1 << 14, File::create(out).unwrap());
-            w.write_all(&layout.header(0)).unwrap();
+            let w = BufWriter::with_capacity(1 << 14, File::create(out).unwrap());
             let t0 = Instant::now();
             let (_, rows, w) = with_parallel_writer(w, layout, threads(), |sink| {
                 let mut raw = vec![0u8; 32 * 65536];

@@ -388,9 +388,10 @@ impl Layout {
 
 /// The CSV time column from sample n ≥ 0 on, counted in integers: t·10^d = n·P with P =
 /// T·10^d a whole number, kept as whole seconds (whose digits are kept until they change)
-/// and the fraction. The same text as `put_fixed(n·T, d)`: the product n·T·10^d is within
-/// n·P·4·10^-16 of n·P, which rounds to n·P while n·P < 10^15 (a guard of [`Clock::new`];
-/// checked against the float path in the tests).
+/// and the fraction. The same text as `put_fixed(n·T, d)`: when T·10^d is P up to the
+/// rounding of T itself, the product n·T·10^d is within n·P·6·10^-16 of n·P, which rounds
+/// to n·P while n·P < 5·10^14 (the guards of [`Clock::new`]; checked against the float path
+/// in the tests, with periods just off a decimal, where the clock must not run).
 struct Clock {
     step: u64,
     /// 10^d.
@@ -413,12 +414,15 @@ impl Clock {
         let unit = POW10[decimals];
         let p = period_s * unit as f64;
         let step = p.round();
-        if step < 1.0 || step >= unit as f64 || (p - step).abs() > 1e-9 * step {
+        // T·10^d a whole number up to the rounding of T and of the product (2.5·10^-16
+        // relative), so that n·T·10^d = n·P·(1 + ε) with |ε| < 6·10^-16.
+        if step < 1.0 || step >= unit as f64 || (p - step).abs() > 2.5e-16 * step {
             return None;
         }
         let step = step as u64;
         let end = u64::try_from(end.max(0)).ok()?;
-        if end.checked_mul(step)? >= 1_000_000_000_000_000 {
+        // n·P·|ε| < 0.5: the float path rounds to n·P.
+        if end.checked_mul(step)? >= 500_000_000_000_000 {
             return None;
         }
         let at = first as u64 * step;
@@ -555,8 +559,10 @@ impl crate::stream::RowSink for ChannelSink {
 }
 
 /// Runs `produce` with a [`ChannelSink`] whose rows are encoded on `threads` threads and
-/// written to `out` in order. Returns what `produce` returned, the row count, and the
-/// writer's result (the first write error, if any).
+/// written to `out` in order, after the layout's header (`Layout::header(0)`), which is
+/// written with the first rows: a run that fails before any row writes nothing. Returns
+/// what `produce` returned, the row count, and the writer's result (the first write
+/// error, if any).
 pub fn with_parallel_writer<W: Write + Send, T>(
     mut out: W,
     layout: Layout,
@@ -606,13 +612,18 @@ pub fn with_parallel_writer<W: Write + Send, T>(
             for (seq, bytes, rows) in done_rx {
                 waiting.insert(seq, (bytes, rows));
                 while let Some((bytes, rows)) = waiting.remove(&next) {
-                    next += 1;
                     if error.is_none() {
-                        if let Err(e) = out.write_all(&bytes) {
+                        let header = if next == 0 {
+                            layout.header(0)
+                        } else {
+                            Vec::new()
+                        };
+                        if let Err(e) = out.write_all(&header).and_then(|_| out.write_all(&bytes)) {
                             writer_failed.store(true, Ordering::Relaxed);
                             error = Some(e);
                         }
                     }
+                    next += 1;
                     spare_bytes.lock().expect("byte buffers").push(bytes);
                     let _ = spare_tx.send(rows);
                 }

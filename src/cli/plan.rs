@@ -178,7 +178,8 @@ fn stream_file(input: &Path, file: &str, output: &Path, s: &Settings) -> Result<
             z_still: !with_z,
             no_mm_tolerance: true,
         };
-        match super::stream_out::run(input, file, output, &s.machine, &s.opts, layout, assume)? {
+        let out = super::stream_out::run(input, file, output, s, layout, assume)?;
+        match out {
             Ok(summary) => return Ok(Streamed::Done(summary)),
             Err(cornerplan::stream::Error::Assumption {
                 what: Broken::MovesZ,
@@ -200,12 +201,16 @@ pub enum SummaryFormatArg {
 }
 
 /// What every file of a run is planned with.
-struct Settings {
-    format: Format,
-    machine: Machine,
-    opts: ParseOptions,
-    precision: usize,
-    quiet: bool,
+pub struct Settings {
+    pub format: Format,
+    pub machine: Machine,
+    pub opts: ParseOptions,
+    pub precision: usize,
+    pub quiet: bool,
+    /// Encoder threads of each streamed file: every core for one file; in a batch the
+    /// cores shared among the jobs running at once (so that threads and the pieces in
+    /// flight do not grow with the square of the core count).
+    pub encoders: usize,
 }
 
 fn usage(message: impl std::fmt::Display) -> Result<Exit> {
@@ -241,14 +246,20 @@ pub fn run(args: PlanArgs) -> Result<Exit> {
             }
         },
     };
+    let batch_mode = args.inputs.len() > 1 || args.inputs.iter().any(|p| p.is_dir());
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let settings = Settings {
         format: args.format.format(),
         machine,
         opts: args.planning.parse_options(),
         precision: args.precision as usize,
         quiet: args.quiet,
+        encoders: if batch_mode {
+            (cores / job_count(&args)).max(1)
+        } else {
+            cores
+        },
     };
-    let batch_mode = args.inputs.len() > 1 || args.inputs.iter().any(|p| p.is_dir());
     let to_stdout = args.output.as_ref().is_none_or(|o| o.as_os_str() == "-");
     if !batch_mode && to_stdout && matches!(args.format, FormatArg::Npy) {
         return usage("--format npy needs a file to write to (-o FILE.npy), not standard output");
@@ -400,10 +411,7 @@ fn run_batch(args: &PlanArgs, s: &Settings) -> Result<Result<Vec<Row>, Exit>> {
             return Ok(Err(Exit::InputFailed));
         }
     }
-    let threads = args.jobs.map_or_else(
-        || std::thread::available_parallelism().map_or(1, |n| n.get()),
-        usize::from,
-    );
+    let threads = job_count(args);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -444,6 +452,16 @@ fn run_batch(args: &PlanArgs, s: &Settings) -> Result<Result<Vec<Row>, Exit>> {
         rows[i] = Some(row);
     }
     Ok(Ok(rows.into_iter().flatten().collect()))
+}
+
+/// Files planned at once in batch mode: `--jobs`, or one per core.
+fn job_count(args: &PlanArgs) -> usize {
+    args.jobs
+        .map_or_else(
+            || std::thread::available_parallelism().map_or(1, |n| n.get()),
+            usize::from,
+        )
+        .max(1)
 }
 
 /// Creates `dir` if needed and checks that a file can be made in it.

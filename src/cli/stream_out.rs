@@ -11,7 +11,7 @@ use cornerplan::stream::{self, Assume, Summary};
 use cornerplan::write::{npy_header, with_parallel_writer, Format, Layout};
 use std::fs::File;
 use std::io::{self, BufReader, Seek, SeekFrom, Write};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// What a first pass over the program tells before any row is written.
 pub struct Prescan {
@@ -74,12 +74,12 @@ pub fn run(
     input: &Path,
     file: &str,
     output: &Path,
-    machine: &Machine,
-    opts: &ParseOptions,
+    settings: &super::plan::Settings,
     layout: Layout,
     assume: Assume,
 ) -> Result<Result<Summary, stream::Error>> {
-    let threads = std::thread::available_parallelism().map_or(2, |n| n.get());
+    let (machine, opts) = (&settings.machine, &settings.opts);
+    let threads = settings.encoders;
     let open = || -> Result<BufReader<File>> {
         Ok(BufReader::with_capacity(
             1 << 20,
@@ -92,74 +92,59 @@ pub fn run(
         }
         // Encoded on every core as for a file; a reader that stops early (`| head`) is
         // not an error.
-        let mut w = io::BufWriter::with_capacity(WRITE_BUFFER, io::stdout());
-        match w.write_all(&layout.header(0)) {
-            Err(e) if e.kind() == io::ErrorKind::BrokenPipe => {
-                return Ok(Err(stream::Error::Write(e)))
-            }
-            other => other.context("cannot write to standard output")?,
-        }
-        let src = open()?;
-        let (result, _, written) = with_parallel_writer(w, layout, threads, |sink| {
-            stream::run_assuming(src, file, machine, opts, assume, sink)
-        });
-        match written {
-            Err(e) if e.kind() == io::ErrorKind::BrokenPipe => {
-                return Ok(Err(stream::Error::Write(e)))
-            }
-            Err(e) => return Err(e).context("cannot write to standard output"),
-            Ok(_) => {}
-        }
-        return Ok(result);
-    }
-    if output.is_dir() {
-        bail!(
-            "output {} is a directory; give a file name (for example {}/out.csv)",
-            output.display(),
-            output.display()
-        );
-    }
-    let dir = match output.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let name = output
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".into());
-    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    let result = (|| -> Result<Result<Summary, stream::Error>> {
-        let f = File::create(&tmp).with_context(|| {
-            format!(
-                "cannot create {} (is the folder there and writable?)",
-                tmp.display()
-            )
-        })?;
-        // Small: the encoders hand over pieces of hundreds of kB, which a buffer smaller
-        // than them passes straight to the file instead of copying.
-        let mut w = io::BufWriter::with_capacity(WRITE_BUFFER, f);
-        w.write_all(&layout.header(0))?;
+        let w = io::BufWriter::with_capacity(WRITE_BUFFER, io::stdout());
         let src = open()?;
         let (result, rows, written) = with_parallel_writer(w, layout, threads, |sink| {
             stream::run_assuming(src, file, machine, opts, assume, sink)
         });
-        let w = written.with_context(|| format!("cannot write {}", tmp.display()))?;
+        let header = |mut w: io::BufWriter<io::Stdout>| {
+            w.write_all(&layout.header(0))?;
+            w.flush()
+        };
+        match written.and_then(|w| match &result {
+            Ok(_) if rows == 0 => header(w),
+            _ => Ok(()),
+        }) {
+            Err(e) if e.kind() == io::ErrorKind::BrokenPipe => {
+                return Ok(Err(stream::Error::Write(e)))
+            }
+            Err(e) => return Err(e).context("cannot write to standard output"),
+            Ok(()) => {}
+        }
+        return Ok(result);
+    }
+    let (f, staged) = super::Staged::open(output)?;
+    let result = (|| -> Result<Result<Summary, stream::Error>> {
+        // Small: the encoders hand over pieces of hundreds of kB, which a buffer smaller
+        // than them passes straight to the file instead of copying.
+        let w = io::BufWriter::with_capacity(WRITE_BUFFER, f);
+        let src = open()?;
+        let (result, rows, written) = with_parallel_writer(w, layout, threads, |sink| {
+            stream::run_assuming(src, file, machine, opts, assume, sink)
+        });
+        let mut w = written.with_context(|| format!("cannot write {}", output.display()))?;
         let Ok(summary) = result else {
             return Ok(result);
         };
+        if rows == 0 {
+            w.write_all(&layout.header(0))?;
+        }
         let mut f = w.into_inner().map_err(|e| e.into_error())?;
         if layout.format == Format::Npy {
-            f.seek(SeekFrom::Start(0))?;
+            f.seek(SeekFrom::Start(0))
+                .with_context(|| format!("cannot write the .npy header of {}", output.display()))?;
             f.write_all(&npy_header(rows, if layout.with_z { 4 } else { 3 }))?;
         }
-        // Not fsync'd, as in `write_atomically`.
-        drop(f);
-        std::fs::rename(&tmp, output)
-            .with_context(|| format!("cannot move {} to {}", tmp.display(), output.display()))?;
         Ok(Ok(summary))
     })();
-    if !matches!(result, Ok(Ok(_))) {
-        let _ = std::fs::remove_file(&tmp);
+    match result {
+        Ok(Ok(summary)) => {
+            staged.commit()?;
+            Ok(Ok(summary))
+        }
+        other => {
+            staged.abandon();
+            other
+        }
     }
-    result
 }

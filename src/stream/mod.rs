@@ -148,8 +148,7 @@ impl<S: RowSink> Assembler<'_, S> {
             self.started = true;
             let first = run.first.expect("first rows set it");
             self.out_first = first - self.lead_hold;
-            self.out
-                .extend(std::iter::repeat_n(run.start_mm, self.lead_hold as usize));
+            self.hold(run.start_mm, self.lead_hold as usize)?;
         }
         let skip = self.skip.min(buf.len());
         self.skip -= skip;
@@ -160,16 +159,27 @@ impl<S: RowSink> Assembler<'_, S> {
 
     /// Starts a later run: `dwell_s` held at its start. Returns the global index its
     /// first row takes (h samples after the previous run's last row, or that same row).
-    fn next_run(&mut self, start_mm: [f64; 3], dwell_s: f64) -> i64 {
+    fn next_run(&mut self, start_mm: [f64; 3], dwell_s: f64) -> io::Result<i64> {
         let h = hold_samples(dwell_s, self.period_s);
         let base = self.out_first + self.out.len() as i64 - 1 + h;
         if h == 0 {
             self.skip = 1;
         } else {
-            self.out
-                .extend(std::iter::repeat_n(start_mm, h as usize - 1));
+            self.hold(start_mm, h as usize - 1)?;
         }
-        base
+        Ok(base)
+    }
+
+    /// `count` rows of `row` (a dwell), handed on in batches like any rows, so that a
+    /// long dwell takes no more memory than a short one.
+    fn hold(&mut self, row: [f64; 3], mut count: usize) -> io::Result<()> {
+        while count > 0 {
+            let k = count.min(BATCH_ROWS.saturating_sub(self.out.len()).max(1));
+            self.out.extend(std::iter::repeat_n(row, k));
+            count -= k;
+            self.flush(false)?;
+        }
+        Ok(())
     }
 }
 
@@ -270,7 +280,7 @@ pub fn run_assuming<R: BufRead + Send, S: RowSink>(
                                     r.end();
                                     asm.take(&mut r, &mut buf)?;
                                     debug_assert!(r.done);
-                                    run_base = Some(asm.next_run(f.block.start_mm, f.dwell_s));
+                                    run_base = Some(asm.next_run(f.block.start_mm, f.dwell_s)?);
                                 } else {
                                     asm.lead_hold = hold_samples(f.dwell_s, period);
                                 }
@@ -302,7 +312,7 @@ pub fn run_assuming<R: BufRead + Send, S: RowSink>(
                         let offset = run_base.map_or(0, |b| b - r.first.expect("rows taken"));
                         programmed = offset as f64 * period + r.motion_s();
                         let last = asm.last_row;
-                        asm.out.extend(std::iter::repeat_n(last, hold as usize));
+                        asm.hold(last, hold as usize)?;
                         asm.flush(true)?;
                     }
                 }

@@ -356,7 +356,11 @@ fn streamed_and_in_memory_runs_write_the_same_rows() {
         );
         assert!(x == y, "{case:?}: streamed and in-memory outputs differ");
         let summary = |name: &str| std::fs::read_to_string(dir.path().join(name)).unwrap();
-        assert_eq!(summary("a.json"), summary("b.json"), "{case:?}: summaries differ");
+        assert_eq!(
+            summary("a.json"),
+            summary("b.json"),
+            "{case:?}: summaries differ"
+        );
         let header = x.split(|&b| b == b'\n').next().unwrap();
         let want: &[u8] = if case[0] == "late_z.nc" {
             b"t,x,y,z"

@@ -253,10 +253,11 @@ fn output_to_a_fifo_writes_into_it() {
         eprintln!("no mkfifo: skipped");
         return;
     }
-    let mut cat = Command::new("cat")
+    // The reader copies the FIFO into a file (a pipe back to this test would fill up and
+    // stall it before the end).
+    let mut cat = Command::new("sh")
         .current_dir(dir.path())
-        .arg("out.fifo")
-        .stdout(Stdio::piped())
+        .args(["-c", "cat out.fifo > copy.csv"])
         .spawn()
         .unwrap();
     let reference = ["in.nc", "-o", "ref.csv"];
@@ -268,13 +269,11 @@ fn output_to_a_fifo_writes_into_it() {
         .map(|m| m.file_type().is_fifo())
         .unwrap_or(false);
     // cat only ends once something opened the FIFO for writing and closed it.
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(1);
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(5);
     while cat.try_wait().unwrap().is_none() && std::time::Instant::now() < deadline {
         std::thread::sleep(std::time::Duration::from_millis(20));
     }
     let _ = cat.kill();
-    let mut piped = Vec::new();
-    cat.stdout.take().unwrap().read_to_end(&mut piped).unwrap();
     let _ = cat.wait();
     assert_eq!(out.status.code(), Some(0), "{}", describe(&args, &out));
     assert!(
@@ -282,7 +281,13 @@ fn output_to_a_fifo_writes_into_it() {
         "the FIFO out.fifo was replaced by a regular file"
     );
     let want = std::fs::read(dir.path().join("ref.csv")).unwrap();
-    assert!(piped == want, "the FIFO's reader did not get the CSV");
+    let piped = std::fs::read(dir.path().join("copy.csv")).unwrap_or_default();
+    assert!(
+        piped == want,
+        "the FIFO's reader got {} of {} bytes",
+        piped.len(),
+        want.len()
+    );
 }
 
 /// `-o` naming a link to /dev/full (what `-o /dev/full` asks, without touching /dev):
@@ -384,5 +389,40 @@ fn csv_times_are_n_times_the_period() {
             let want = format!("{:.*}", layout.time_decimals, n as f64 * period);
             assert_eq!(t, want, "T = {period}, n = {n}");
         }
+    }
+}
+
+/// `-o` naming a link to a regular file: the file it names gets the CSV (through a
+/// temporary file beside it), and the link stays a link, streamed or in memory.
+#[cfg(unix)]
+#[test]
+fn output_through_a_link_to_a_file_keeps_the_link() {
+    let dir = tempfile::tempdir().unwrap();
+    write(&dir.path().join("in.nc"), &random_path(43, 40, 30.0));
+    std::fs::create_dir(dir.path().join("real")).unwrap();
+    std::fs::write(dir.path().join("real/data.csv"), "old\n").unwrap();
+    std::os::unix::fs::symlink("real/data.csv", dir.path().join("out.csv")).unwrap();
+    let reference = ["in.nc", "-o", "ref.csv"];
+    let o = cornerplan(dir.path(), &reference);
+    assert!(o.status.success(), "{}", describe(&reference, &o));
+    let want = std::fs::read(dir.path().join("ref.csv")).unwrap();
+    for args in [
+        vec!["in.nc", "-o", "out.csv"],
+        vec!["in.nc", "-o", "out.csv", "--report", "r.json"],
+    ] {
+        let out = cornerplan(dir.path(), &args);
+        assert!(out.status.success(), "{}", describe(&args, &out));
+        let link = std::fs::symlink_metadata(dir.path().join("out.csv")).unwrap();
+        assert!(
+            link.file_type().is_symlink(),
+            "{args:?}: the link was replaced"
+        );
+        let got = std::fs::read(dir.path().join("real/data.csv")).unwrap();
+        assert!(got == want, "{args:?}: the linked file did not get the CSV");
+        let left: Vec<_> = std::fs::read_dir(dir.path().join("real"))
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(left.len(), 1, "{args:?}: {left:?}");
     }
 }
