@@ -30,6 +30,18 @@ pub(crate) struct LexError {
     pub message: String,
 }
 
+/// Just past the `)` closing the comment that opens at `line[i]`.
+fn comment_end(line: &[u8], i: usize) -> Result<usize, LexError> {
+    match line[i + 1..].iter().position(|&b| b == b')') {
+        Some(k) => Ok(i + k + 2),
+        None => Err(err(
+            i,
+            i + 1,
+            "unclosed comment: '(' has no ')' on this line; close it or use ';' for a comment to the end of the line",
+        )),
+    }
+}
+
 fn err(start: usize, end: usize, message: impl Into<String>) -> LexError {
     LexError {
         start,
@@ -210,16 +222,7 @@ pub(crate) fn lex_line(
             continue;
         }
         match c {
-            b'(' => match line[i + 1..].iter().position(|&b| b == b')') {
-                Some(k) => i += k + 2,
-                None => {
-                    return Err(err(
-                        i,
-                        i + 1,
-                        "unclosed comment: '(' has no ')' on this line; close it or use ';' for a comment to the end of the line",
-                    ))
-                }
-            },
+            b'(' => i = comment_end(line, i)?,
             b';' => break,
             b'*' => {
                 check_checksum(line, i)?;
@@ -502,16 +505,7 @@ fn check_o_word(line: &[u8], w: &Word, words: &[Word]) -> Result<(), LexError> {
         match line[i] {
             b if is_blank(b) => i += 1,
             b';' => break,
-            b'(' => match line[i + 1..].iter().position(|&b| b == b')') {
-                Some(k) => i += k + 2,
-                None => {
-                    return Err(err(
-                        i,
-                        i + 1,
-                        "unclosed comment: '(' has no ')' on this line; close it or use ';' for a comment to the end of the line",
-                    ))
-                }
-            },
+            b'(' => i = comment_end(line, i)?,
             _ => {
                 return Err(err(
                     w.start,

@@ -406,16 +406,8 @@ fn plan_chunks(
         if blocks.is_empty() && !done {
             continue;
         }
-        reg.extend(blocks, junctions, done);
-        let open = reg.settle();
-        if reg.overrun {
-            return Err(Error::WindowOverrun {
-                file: file.to_string(),
-                line: reg.blocks.first().map_or(0, |b| b.line),
-            });
-        }
+        let count = regulate(&mut reg, blocks, junctions, done, file)?;
         totals.max_window_blocks = totals.max_window_blocks.max(reg.blocks.len());
-        let count = reg.final_count(open);
         // Blocks whose both junctions are final.
         let mut ready = Vec::with_capacity(count.saturating_sub(emitted));
         while emitted + 1 < count {
@@ -510,15 +502,7 @@ fn plan_only_chunks(
         if blocks.is_empty() && !done {
             continue;
         }
-        reg.extend(blocks, junctions, done);
-        let open = reg.settle();
-        if reg.overrun {
-            return Err(Error::WindowOverrun {
-                file: file.to_string(),
-                line: reg.blocks.first().map_or(0, |b| b.line),
-            });
-        }
-        let count = reg.final_count(open);
+        let count = regulate(&mut reg, blocks, junctions, done, file)?;
         while handed < count {
             speed(handed, reg.speed(handed));
             handed += 1;
@@ -557,6 +541,26 @@ fn next_chunk(
     let (b, mut j) = builder.take();
     j.push(builder.take_last_junction());
     Ok((b, j, true, mm))
+}
+
+/// Takes a chunk's blocks into the look-ahead window and settles it: how many of the
+/// window's junctions (counted from the program's start) are final.
+fn regulate(
+    reg: &mut Regulator,
+    blocks: Vec<Block>,
+    junctions: Vec<Junction>,
+    done: bool,
+    file: &str,
+) -> Result<usize, Error> {
+    reg.extend(blocks, junctions, done);
+    let open = reg.settle();
+    if reg.overrun {
+        return Err(Error::WindowOverrun {
+            file: file.to_string(),
+            line: reg.blocks.first().map_or(0, |b| b.line),
+        });
+    }
+    Ok(reg.final_count(open))
 }
 
 /// A chunk of commands read ahead: the commands, whether more may follow, and the
