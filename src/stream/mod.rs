@@ -8,7 +8,10 @@
 //!   before it; a junction is handed out once it lies a few S + Vf·t_last behind the
 //!   lowest junction the regulation may still lower.
 //! - Each run is rendered on a sliding window of its blocks with compensation in chunks
-//!   ([`render`]); rows go to a [`RowSink`] in batches as they become final.
+//!   ([`render`]); rows go to a [`RowSink`] in batches as they become final (a dwell too,
+//!   however long).
+//! - Reading, planning and rendering run on three threads joined by bounded channels
+//!   ([`run`]); each does the same arithmetic in the same order as on one thread.
 //!
 //! The in-memory pipeline stays the oracle: tests/suite/stream.rs checks that both give the
 //! same rows (1e-9 mm, same count) on random paths.
