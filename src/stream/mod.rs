@@ -254,7 +254,12 @@ pub fn run_assuming<R: BufRead + Send, S: RowSink>(
     });
     let (tx, rx) = std::sync::mpsc::sync_channel::<Planned>(4);
     std::thread::scope(|scope| {
-        let planner = scope.spawn(|| plan_blocks(src, file, machine, opts, assume, &shaping, tx));
+        let planner = scope.spawn(|| {
+            let reader = Reader::new(src, file, opts).map_err(ReadError::from)?;
+            with_reader_thread(reader, |chunks| {
+                plan_chunks(chunks, file, machine, opts, assume, &shaping, tx)
+            })
+        });
         let mut asm = Assembler {
             sink,
             out: Vec::with_capacity(BATCH_ROWS + CHUNK_SLACK),
@@ -341,25 +346,9 @@ pub fn run_assuming<R: BufRead + Send, S: RowSink>(
     })
 }
 
-/// The planning half of [`run`]: reads, cuts and regulates, and sends each block once
-/// both its junction speeds are final. Stops early (with no error of its own) when the
-/// renderer has gone.
-fn plan_blocks<R: BufRead + Send>(
-    src: R,
-    file: &str,
-    machine: &Machine,
-    opts: &ParseOptions,
-    assume: Assume,
-    shaping: &AxisShaping,
-    tx: std::sync::mpsc::SyncSender<Planned>,
-) -> Result<PlanTotals, Error> {
-    let reader = Reader::new(src, file, opts).map_err(ReadError::from)?;
-    with_reader_thread(reader, |chunks| {
-        plan_chunks(chunks, file, machine, opts, assume, shaping, tx)
-    })
-}
-
-/// [`plan_blocks`] on the chunks of a reader thread.
+/// The planning half of [`run`], on the chunks of a reader thread: cuts and regulates,
+/// and sends each block once both its junction speeds are final. Stops early (with no
+/// error of its own) when the renderer has gone.
 fn plan_chunks(
     reader: &mut Chunks,
     file: &str,
