@@ -882,6 +882,16 @@ impl Report {
 mod tests {
     use super::*;
 
+    /// The next state of a xorshift generator, and from it a value uniform in ±½ times a
+    /// power of ten between 10^lowest and 10^(lowest + decades − 1).
+    fn random_value(x: &mut u64, decades: u64, lowest: i32) -> f64 {
+        *x ^= *x << 13;
+        *x ^= *x >> 7;
+        *x ^= *x << 17;
+        let mag = 10f64.powi((*x % decades) as i32 + lowest);
+        ((*x >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * mag
+    }
+
     fn fixed(v: f64, d: usize) -> String {
         let mut b = Vec::new();
         push_fixed(&mut b, v, d);
@@ -936,11 +946,7 @@ mod tests {
     fn fixed_matches_std_on_many_values() {
         let mut x = 0x1234_5678_9abc_def1u64;
         for _ in 0..20_000 {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            let mag = 10f64.powi((x % 14) as i32 - 8);
-            let v = ((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * mag;
+            let v = random_value(&mut x, 14, -8);
             for d in [0, 3, 6, 9] {
                 let scaled = v * 10f64.powi(d as i32);
                 if (scaled.abs().fract() - 0.5).abs() < 1e-6 {
@@ -966,16 +972,13 @@ mod tests {
         };
         let mut x = 0x2545_f491_4f6c_dd1du64;
         for k in 0..200_000 {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
+            let v = random_value(&mut x, 22, -10);
             let n = (x >> 20) as f64 * if k % 2 == 0 { 1.0 } else { -1.0 };
             let half = (n + 0.5) / 1e6;
             for v in [half, half.next_up(), half.next_down(), n / 1e6] {
                 check(v);
             }
-            let mag = 10f64.powi((x % 22) as i32 - 10);
-            check(((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * mag);
+            check(v);
         }
         for v in [
             0.0,
@@ -1024,11 +1027,7 @@ mod tests {
         }
         let mut x = 0x9e37_79b9_7f4a_7c15u64;
         for _ in 0..100_000 {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            let mag = 10f64.powi((x % 20) as i32 - 9);
-            let v = ((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * mag;
+            let v = random_value(&mut x, 20, -9);
             check::<0>(v);
             check::<1>(v);
             check::<2>(v);
@@ -1114,11 +1113,7 @@ mod tests {
         for i in 0..1000 {
             let mut row = [0.0; 3];
             for v in &mut row {
-                x ^= x << 13;
-                x ^= x >> 7;
-                x ^= x << 17;
-                let mag = 10f64.powi((x % 12) as i32 - 6);
-                *v = ((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * mag;
+                *v = random_value(&mut x, 12, -6);
             }
             if i == 100 {
                 row[1] = 3e17;

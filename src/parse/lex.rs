@@ -30,6 +30,18 @@ pub(crate) struct LexError {
     pub message: String,
 }
 
+/// The end of the run of digits at `line[i..]`, each appended to `mantissa` (wrapping:
+/// the caller counts the digits to know whether it is exact).
+fn digit_run(line: &[u8], mut i: usize, mantissa: &mut u64) -> usize {
+    while i < line.len() && line[i].is_ascii_digit() {
+        *mantissa = mantissa
+            .wrapping_mul(10)
+            .wrapping_add(u64::from(line[i] - b'0'));
+        i += 1;
+    }
+    i
+}
+
 /// Just past the `)` closing the comment that opens at `line[i]`.
 fn comment_end(line: &[u8], i: usize) -> Result<usize, LexError> {
     match line[i + 1..].iter().position(|&b| b == b')') {
@@ -145,23 +157,13 @@ pub(crate) fn lex_simple(line: &[u8], words: &mut Vec<Word>) -> bool {
         }
         let mut mantissa: u64 = 0;
         let run = i;
-        while i < n && line[i].is_ascii_digit() {
-            mantissa = mantissa
-                .wrapping_mul(10)
-                .wrapping_add(u64::from(line[i] - b'0'));
-            i += 1;
-        }
+        i = digit_run(line, i, &mut mantissa);
         let mut count = i - run;
         let mut frac = 0;
         if i < n && line[i] == b'.' {
             i += 1;
             let run = i;
-            while i < n && line[i].is_ascii_digit() {
-                mantissa = mantissa
-                    .wrapping_mul(10)
-                    .wrapping_add(u64::from(line[i] - b'0'));
-                i += 1;
-            }
+            i = digit_run(line, i, &mut mantissa);
             frac = i - run;
             count += frac;
         }
@@ -342,12 +344,7 @@ fn lex_word(line: &[u8], start: usize, scratch: &mut Vec<u8>) -> Result<Word, Le
     let mut frac = 0usize;
     while i < n {
         let run = i;
-        while i < n && line[i].is_ascii_digit() {
-            mantissa = mantissa
-                .wrapping_mul(10)
-                .wrapping_add(u64::from(line[i] - b'0'));
-            i += 1;
-        }
+        i = digit_run(line, i, &mut mantissa);
         if i > run {
             digits = true;
             count += i - run;
