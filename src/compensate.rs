@@ -2,9 +2,8 @@
 //! Butterworth low-pass applied forward then backward (zero phase) on the zero-padded
 //! distortion (DESIGN.md, "Distortion compensation").
 
-use crate::plan::Block;
-use crate::profile::{Cursor, Run};
-use crate::shape::{AxisShaping, ShapedRun};
+use crate::machine::Machine;
+use crate::shape::AxisShaping;
 use std::f64::consts::PI;
 
 /// Outputs below this (mm) count as settled when the filter runs on into the padding;
@@ -32,6 +31,19 @@ fn cdiv(a: C, b: C) -> C {
 }
 
 impl Butterworth {
+    /// The compensation filter the machine asks for with this shaping, if any.
+    pub fn for_machine(machine: &Machine, shaping: &AxisShaping) -> Option<Butterworth> {
+        if !machine.compensation.enabled || !shaping.is_shaped() {
+            return None;
+        }
+        let fc = machine.compensation_cutoff_hz()?;
+        Some(Butterworth::lowpass(
+            machine.compensation.order,
+            fc,
+            1.0 / machine.sample_period_s,
+        ))
+    }
+
     /// Low-pass of `order` at `cutoff_hz` for sample rate `fs_hz`: analog prototype poles,
     /// prewarped cutoff ω = 2·fs·tan(π·fc/fs), bilinear transform, the gain in the first
     /// section and the poles nearest the unit circle last (as scipy.signal.butter(...,
@@ -288,64 +300,6 @@ fn pair_n<const N: usize, const REV: bool>(
 
 /// Below this (mm) the filtered distortion is cut: lead-in and tail end there (DESIGN.md).
 pub const CUT_MM: f64 = 1e-9;
-
-/// The compensated command of one run: rows for local sample indices
-/// `first ..= first + rows.len() − 1`; the first and last rows are the run's exact rest
-/// points.
-#[derive(Debug, Clone, PartialEq)]
-pub struct CompensatedRun {
-    pub first: i64,
-    pub rows: Vec<[f64; 3]>,
-}
-
-/// p_out = p̃ + LP(d), d(t) = p(t − τ) − p̃(t), on every shaped axis of one run.
-pub fn compensate_run(
-    run: &Run,
-    blocks: &[Block],
-    shaping: &AxisShaping,
-    filter: &Butterworth,
-    shaped: &ShapedRun,
-    period_s: f64,
-) -> CompensatedRun {
-    let n_end = shaped.n_end();
-    let mut lo = 0i64;
-    let mut hi = n_end as i64;
-    let mut filtered: [Option<(usize, Vec<f64>)>; 3] = [None, None, None];
-    for a in (0..3).filter(|&a| shaping.compensated[a]) {
-        let mut cursor = Cursor::default();
-        let d: Vec<f64> = (0..=n_end)
-            .map(|n| {
-                run.coordinate(blocks, a, n as f64 * period_s - shaping.tau_s, &mut cursor)
-                    - shaped.rows[n][a]
-            })
-            .collect();
-        let (lead, y) = filter.zero_phase(&d);
-        if let Some(first) = y.iter().position(|v| v.abs() >= CUT_MM) {
-            let last = y.iter().rposition(|v| v.abs() >= CUT_MM).unwrap();
-            lo = lo.min(first as i64 - lead as i64);
-            hi = hi.max(last as i64 - lead as i64);
-        }
-        filtered[a] = Some((lead, y));
-    }
-    let first = lo - 1;
-    let last = hi + 1;
-    let mut rows = Vec::with_capacity((last - first + 1) as usize);
-    for n in first..=last {
-        let mut row = shaped.at(run, n);
-        for (a, f) in filtered.iter().enumerate() {
-            if let Some((lead, y)) = f {
-                let k = n + *lead as i64;
-                if k >= 0 && (k as usize) < y.len() {
-                    row[a] += y[k as usize];
-                }
-            }
-        }
-        rows.push(row);
-    }
-    rows[0] = run.start_mm;
-    *rows.last_mut().unwrap() = run.end_mm;
-    CompensatedRun { first, rows }
-}
 
 #[cfg(test)]
 #[allow(clippy::excessive_precision)]

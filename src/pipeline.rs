@@ -149,22 +149,9 @@ pub fn plan_commands(
     (plan, shaping)
 }
 
-/// The compensation filter the machine asks for with this shaping, if any.
-pub fn compensation_filter(machine: &Machine, shaping: &AxisShaping) -> Option<Butterworth> {
-    if !machine.compensation.enabled || !shaping.is_shaped() {
-        return None;
-    }
-    let fc = machine.compensation_cutoff_hz()?;
-    Some(Butterworth::lowpass(
-        machine.compensation.order,
-        fc,
-        1.0 / machine.sample_period_s,
-    ))
-}
-
 /// Samples a plan with a shaping (and compensation as the machine says).
 pub fn render_plan(plan: &Plan, machine: &Machine, shaping: &AxisShaping) -> Trajectory {
-    let filter = compensation_filter(machine, shaping);
+    let filter = Butterworth::for_machine(machine, shaping);
     render(plan, shaping, filter.as_ref(), machine.sample_period_s)
 }
 
@@ -229,7 +216,7 @@ pub fn report(out: &Output, file: &str, machine: &Machine) -> Report {
         file,
         machine,
         &shaper_name(machine),
-        compensation_filter(machine, &out.shaping).is_some(),
+        Butterworth::for_machine(machine, &out.shaping).is_some(),
         out.shaping.tau_s,
         &out.plan,
         &out.trajectory,

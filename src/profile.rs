@@ -23,6 +23,11 @@ pub struct Phases {
     pub t_acc: f64,
     pub t_cruise: f64,
     pub t_dec: f64,
+    /// 0.5·accel, and the distances at the end of the acceleration and of the cruise:
+    /// the constants of [`Phases::distance_at`], evaluated once.
+    half_a: f64,
+    s_acc: f64,
+    s_cruise_end: f64,
 }
 
 impl Phases {
@@ -36,15 +41,21 @@ impl Phases {
         let d_dec = (v_peak * v_peak - v_out * v_out) / (2.0 * accel);
         let cruise = (length_mm - d_acc - d_dec).max(0.0);
         let t_cruise = if v_peak > 0.0 { cruise / v_peak } else { 0.0 };
+        let t_acc = (v_peak - v_in) / accel;
+        let half_a = 0.5 * accel;
+        let s_acc = t_acc * (v_in + half_a * t_acc);
         Phases {
             length_mm,
             v_in,
             v_peak,
             v_out,
             accel,
-            t_acc: (v_peak - v_in) / accel,
+            t_acc,
             t_cruise,
             t_dec: (v_peak - v_out) / accel,
+            half_a,
+            s_acc,
+            s_cruise_end: s_acc + v_peak * t_cruise,
         }
     }
 
@@ -53,24 +64,31 @@ impl Phases {
         self.t_acc + self.t_cruise + self.t_dec
     }
 
-    /// Distance along the block at time τ after its start, clamped to [0, L].
+    /// Distance along the block at time τ after its start, clamped to [0, L]: the one
+    /// evaluator of p(t) (section 4.3's trapezoid, piecewise quadratic in τ).
+    #[inline(always)]
     pub fn distance_at(&self, tau: f64) -> f64 {
-        let a = self.accel;
         let s = if tau <= 0.0 {
             0.0
         } else if tau < self.t_acc {
-            tau * (self.v_in + 0.5 * a * tau)
+            tau * (self.v_in + self.half_a * tau)
         } else {
-            let s_acc = self.t_acc * (self.v_in + 0.5 * a * self.t_acc);
             let tc = tau - self.t_acc;
             if tc < self.t_cruise {
-                s_acc + self.v_peak * tc
+                self.s_acc + self.v_peak * tc
             } else {
                 let td = (tc - self.t_cruise).min(self.t_dec);
-                s_acc + self.v_peak * self.t_cruise + td * (self.v_peak - 0.5 * a * td)
+                self.s_cruise_end + td * (self.v_peak - self.half_a * td)
             }
         };
-        s.clamp(0.0, self.length_mm)
+        // f64::clamp without its min ≤ max check (the same result: L ≥ 0, s never NaN).
+        if s < 0.0 {
+            0.0
+        } else if s > self.length_mm {
+            self.length_mm
+        } else {
+            s
+        }
     }
 
     /// Path speed at time τ after the block's start.

@@ -6,8 +6,6 @@
 //! so it is exact for impulse times off the sample grid and cannot drift.
 
 use crate::machine::{AxisDynamics, Machine, ShaperKind, ShaperMode, ShaperSpec};
-use crate::plan::Block;
-use crate::profile::{Cursor, Run};
 use crate::shapers;
 use std::f64::consts::PI;
 
@@ -247,62 +245,6 @@ impl AxisShaping {
             .map(|a| self.shapers[a].duration())
             .fold(0.0, f64::max)
     }
-}
-
-/// The shaped command of one run, sampled at local times t = n·T for n = 0..=n_end.
-/// Before n = 0 every axis is at the run's start point; from `n_end` on at its end point.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ShapedRun {
-    pub rows: Vec<[f64; 3]>,
-}
-
-impl ShapedRun {
-    /// Local index of the last sample (every axis at rest at the end point).
-    pub fn n_end(&self) -> usize {
-        self.rows.len() - 1
-    }
-
-    /// The shaped command at any local sample index, the rest points outside.
-    pub fn at(&self, run: &Run, n: i64) -> [f64; 3] {
-        if n < 0 {
-            run.start_mm
-        } else {
-            *self.rows.get(n as usize).unwrap_or(&run.end_mm)
-        }
-    }
-}
-
-/// Samples p̃ₐ(nT) = Σᵢ Aᵢ·pₐ(nT − tᵢ − Δₐ) exactly from the analytic profile, with a
-/// cursor per impulse so the whole run costs O(samples · impulses).
-pub fn sample_run(run: &Run, blocks: &[Block], shaping: &AxisShaping, period_s: f64) -> ShapedRun {
-    // One sample past the ceiling, so rounding of n·T cannot leave an axis short of the end.
-    let n_end = ((run.end_s + shaping.settle_s()) / period_s).ceil() as usize + 1;
-    let mut cursors: [Vec<Cursor>; 3] =
-        std::array::from_fn(|a| vec![Cursor::default(); shaping.shapers[a].len()]);
-    let mut rows = Vec::with_capacity(n_end + 1);
-    for n in 0..=n_end {
-        let t = n as f64 * period_s;
-        let row = std::array::from_fn(|a| {
-            let sh = &shaping.shapers[a];
-            let shift = shaping.delays_s[a];
-            // Summed as offsets from the start so that an axis at rest is exactly at rest.
-            let origin = run.start_mm[a];
-            let mut acc = 0.0;
-            for ((amp, ti), cur) in sh
-                .amplitudes
-                .iter()
-                .zip(&sh.times_s)
-                .zip(cursors[a].iter_mut())
-            {
-                acc += amp * (run.coordinate(blocks, a, t - ti - shift, cur) - origin);
-            }
-            origin + acc
-        });
-        rows.push(row);
-    }
-    rows[0] = run.start_mm;
-    rows[n_end] = run.end_mm;
-    ShapedRun { rows }
 }
 
 #[cfg(test)]

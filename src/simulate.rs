@@ -46,8 +46,9 @@
 //! ([`Run::coordinate`]), for p_out the shaped and the compensated command; RMS and max
 //! over the samples from the earliest first row to the latest last row of the three.
 
+use crate::compensate::Butterworth;
 use crate::machine::Machine;
-use crate::pipeline::{compensation_filter, render_plan};
+use crate::pipeline::render_plan;
 use crate::plan::Plan;
 use crate::profile::{runs, Cursor, Run};
 use crate::shape::AxisShaping;
@@ -451,7 +452,7 @@ pub fn variants(plan: &Plan, machine: &Machine, shaping: &AxisShaping) -> [Traje
     let shaped = render(plan, shaping, None, period);
     let mut on = machine.clone();
     on.compensation.enabled = true;
-    let filter = compensation_filter(&on, shaping);
+    let filter = Butterworth::for_machine(&on, shaping);
     let compensated = render(plan, shaping, filter.as_ref(), period);
     [unshaped, shaped, compensated]
 }

@@ -1,5 +1,6 @@
-//! The streaming pipeline: the same numbers as [`crate::pipeline::run`] followed by
-//! [`crate::trajectory::render`], in memory that does not grow with the program.
+//! The pipeline: G-code in, rows and events out to a [`RowSink`], in memory that does not
+//! grow with the program. A plan held in memory goes through the same renderer
+//! ([`crate::trajectory::render`]).
 //!
 //! - G-code is read a chunk of lines at a time ([`crate::parse::Reader`]) and cut into
 //!   blocks ([`crate::plan::PathBuilder`]).
@@ -8,29 +9,35 @@
 //!   before it; a junction is handed out once it lies a few S + Vf·t_last behind the
 //!   lowest junction the regulation may still lower.
 //! - Each run is rendered on a sliding window of its blocks with compensation in chunks
-//!   ([`render`]); rows go to a [`RowSink`] in batches as they become final (a dwell too,
-//!   however long).
+//!   ([`render`]) and laid on the global grid ([`assemble`]); rows go to the sink in
+//!   bounded batches as they become final (a dwell too, however long).
 //! - Reading, planning and rendering run on three threads joined by bounded channels
 //!   ([`run`]); each does the same arithmetic in the same order as on one thread.
 //!
-//! The in-memory pipeline stays the oracle: tests/suite/stream.rs checks that both give the
-//! same rows (1e-9 mm, same count) on random paths.
+//! tests/suite/oracle.rs holds a slow whole-run reference evaluator; tests/suite/stream.rs
+//! checks both uses of the renderer against it (1e-9 mm, same count) on random paths.
 
+pub mod assemble;
 pub mod render;
 
+use crate::compensate::Butterworth;
 use crate::machine::Machine;
 use crate::parse::{Command, ParseOptions, ReadError, Reader};
-use crate::pipeline::compensation_filter;
 use crate::plan::regulate::Regulator;
 use crate::plan::{Block, Junction, PathBuilder, PlanWarning, Planner};
-use crate::profile::Phases;
 use crate::shape::AxisShaping;
-use render::RunRender;
+pub use assemble::{Event, Final, Renderer, RunInfo, Stop, StopInfo, BATCH_ROWS};
 use std::io::{self, BufRead};
 
-/// Where rows go: batches in order, `first_index` the global sample index of `rows[0]`.
+/// Where rows go: batches in order, `first_index` the global sample index of `rows[0]`;
+/// and the events of the runs and stops they contain.
 pub trait RowSink {
     fn rows(&mut self, first_index: i64, rows: &[[f64; 3]]) -> io::Result<()>;
+
+    /// A run laid on the grid or a stop in it ([`Event`]); most sinks need none.
+    fn event(&mut self, _event: &Event) -> io::Result<()> {
+        Ok(())
+    }
 }
 
 /// Collects rows in memory (tests).
@@ -103,102 +110,6 @@ pub struct Summary {
     pub max_delta_mm2: f64,
 }
 
-/// Rows are handed to the sink in batches of about this many.
-pub const BATCH_ROWS: usize = 1 << 16;
-
-/// Lays runs end to end on the global grid, as `trajectory::render` does.
-struct Assembler<'s, S: RowSink> {
-    sink: &'s mut S,
-    out: Vec<[f64; 3]>,
-    /// Global index of `out[0]`.
-    out_first: i64,
-    started: bool,
-    lead_hold: i64,
-    /// Rows of the current run still to skip (the shared rest row between runs).
-    skip: usize,
-    samples: u64,
-    period_s: f64,
-    last_row: [f64; 3],
-}
-
-fn hold_samples(seconds: f64, period_s: f64) -> i64 {
-    if seconds <= 0.0 {
-        0
-    } else {
-        (seconds / period_s - 1e-9).ceil().max(1.0) as i64
-    }
-}
-
-impl<S: RowSink> Assembler<'_, S> {
-    fn flush(&mut self, force: bool) -> io::Result<()> {
-        if self.out.len() >= BATCH_ROWS || (force && !self.out.is_empty()) {
-            self.sink.rows(self.out_first, &self.out)?;
-            self.out_first += self.out.len() as i64;
-            self.samples += self.out.len() as u64;
-            self.out.clear();
-        }
-        Ok(())
-    }
-
-    /// Takes the rows a run has ready.
-    fn take(&mut self, run: &mut RunRender, buf: &mut Vec<[f64; 3]>) -> io::Result<()> {
-        buf.clear();
-        run.drain(buf);
-        if buf.is_empty() {
-            return Ok(());
-        }
-        if !self.started {
-            self.started = true;
-            let first = run.first.expect("first rows set it");
-            self.out_first = first - self.lead_hold;
-            self.hold(run.start_mm, self.lead_hold as usize)?;
-        }
-        let skip = self.skip.min(buf.len());
-        self.skip -= skip;
-        self.out.extend_from_slice(&buf[skip..]);
-        self.last_row = *buf.last().unwrap();
-        self.flush(false)
-    }
-
-    /// Starts a later run: `dwell_s` held at its start. Returns the global index its
-    /// first row takes (h samples after the previous run's last row, or that same row).
-    fn next_run(&mut self, start_mm: [f64; 3], dwell_s: f64) -> io::Result<i64> {
-        let h = hold_samples(dwell_s, self.period_s);
-        let base = self.out_first + self.out.len() as i64 - 1 + h;
-        if h == 0 {
-            self.skip = 1;
-        } else {
-            self.hold(start_mm, h as usize - 1)?;
-        }
-        Ok(base)
-    }
-
-    /// `count` rows of `row` (a dwell), handed on in batches like any rows, so that a
-    /// long dwell takes no more memory than a short one.
-    fn hold(&mut self, row: [f64; 3], mut count: usize) -> io::Result<()> {
-        while count > 0 {
-            let k = count.min(BATCH_ROWS.saturating_sub(self.out.len()).max(1));
-            self.out.extend(std::iter::repeat_n(row, k));
-            count -= k;
-            self.flush(false)?;
-        }
-        Ok(())
-    }
-}
-
-/// A block whose junction speeds are final, handed from the planning thread to the
-/// renderer.
-struct Final {
-    block: Block,
-    phases: Phases,
-    /// The block starts a run (the first block, or one after a run break).
-    new_run: bool,
-    /// Pause at the start junction inside a run, s.
-    pause_s: f64,
-    /// Dwell at the start junction, s.
-    dwell_s: f64,
-}
-
 /// What the planning thread sends: the blocks a chunk made final, then the end.
 enum Planned {
     Blocks(Vec<Final>),
@@ -245,13 +156,10 @@ pub fn run_assuming<R: BufRead + Send, S: RowSink>(
     sink: &mut S,
 ) -> Result<Summary, Error> {
     let shaping = AxisShaping::for_machine(machine);
-    let filter = compensation_filter(machine, &shaping);
+    let filter = Butterworth::for_machine(machine, &shaping);
     let period = machine.sample_period_s;
-    // |d| ≤ Vf·max(τ, settle) (each impulse is at most that far from the mean delay).
     let vfast = machine.max_feed_mm_s.max(machine.rapid_speed());
-    let overlap = filter.as_ref().map_or(0, |f| {
-        f.overlap(vfast * shaping.settle_s().max(shaping.tau_s), 1e-12)
-    });
+    let overlap = assemble::overlap(filter.as_ref(), &shaping, vfast);
     let (tx, rx) = std::sync::mpsc::sync_channel::<Planned>(4);
     std::thread::scope(|scope| {
         let planner = scope.spawn(|| {
@@ -260,87 +168,36 @@ pub fn run_assuming<R: BufRead + Send, S: RowSink>(
                 plan_chunks(chunks, file, machine, opts, assume, &shaping, tx)
             })
         });
-        let mut asm = Assembler {
-            sink,
-            out: Vec::with_capacity(BATCH_ROWS + CHUNK_SLACK),
-            out_first: 0,
-            started: false,
-            lead_hold: 0,
-            skip: 0,
-            samples: 0,
-            period_s: period,
-            last_row: [0.0; 3],
-        };
-        let mut programmed = 0.0;
-        let rendered = (|| -> io::Result<()> {
-            let mut run: Option<RunRender> = None;
-            // Global index the current run's first row takes (None: the first run, whose
-            // local sample 0 is global sample 0).
-            let mut run_base: Option<i64> = None;
-            let mut pushed = 0usize;
-            let mut buf = Vec::new();
+        let rendered = (|| -> io::Result<Option<assemble::Rendered>> {
+            let mut renderer = Renderer::new(sink, &shaping, filter.as_ref(), period, overlap);
             for msg in rx.iter() {
                 match msg {
                     Planned::Blocks(blocks) => {
                         for f in blocks {
-                            if f.new_run {
-                                if let Some(mut r) = run.take() {
-                                    r.end();
-                                    asm.take(&mut r, &mut buf)?;
-                                    debug_assert!(r.done);
-                                    run_base = Some(asm.next_run(f.block.start_mm, f.dwell_s)?);
-                                } else {
-                                    asm.lead_hold = hold_samples(f.dwell_s, period);
-                                }
-                                run = Some(RunRender::new(
-                                    &shaping,
-                                    filter.as_ref(),
-                                    period,
-                                    overlap,
-                                ));
-                            }
-                            let r = run.as_mut().expect("a run is open");
-                            r.push(f.block, f.phases, f.pause_s);
-                            pushed += 1;
-                            if pushed % 256 == 0 {
-                                asm.take(r, &mut buf)?;
-                            }
+                            renderer.push(f)?;
                         }
-                        if let Some(r) = run.as_mut() {
-                            asm.take(r, &mut buf)?;
-                        }
+                        renderer.ready()?;
                     }
-                    Planned::End { dwell_s } => {
-                        let hold = hold_samples(dwell_s, period);
-                        let mut r = run.take().expect("a program with motion has a run");
-                        r.end();
-                        asm.take(&mut r, &mut buf)?;
-                        // As the in-memory trajectory: the last run's offset on the
-                        // global grid, then its motion.
-                        let offset = run_base.map_or(0, |b| b - r.first.expect("rows taken"));
-                        programmed = offset as f64 * period + r.motion_s();
-                        let last = asm.last_row;
-                        asm.hold(last, hold as usize)?;
-                        asm.flush(true)?;
-                    }
+                    Planned::End { dwell_s } => return renderer.finish(dwell_s).map(Some),
                 }
             }
-            Ok(())
+            Ok(None)
         })();
         // A failed write closes the channel, which stops the planning thread.
         drop(rx);
         let totals = planner.join().expect("planning thread");
-        rendered?;
+        let rendered = rendered?;
         let totals = totals?;
+        let rendered = rendered.expect("the planning thread ends with the program's end");
         Ok(Summary {
             blocks: totals.blocks,
-            samples: asm.samples,
-            first_index: asm.out_first - asm.samples as i64,
+            samples: rendered.samples,
+            first_index: rendered.first_index,
             moves_z: totals.moves_z,
             regulation_ops: totals.regulation_ops,
             max_window_blocks: totals.max_window_blocks,
             warnings: totals.warnings,
-            cycle_time_programmed_s: programmed,
+            cycle_time_programmed_s: rendered.programmed_s,
             max_delta_mm2: totals.max_delta_mm2,
         })
     })
@@ -413,12 +270,14 @@ fn plan_chunks(
             totals.max_delta_mm2 = totals.max_delta_mm2.max(reg.delta[local]);
             let phases = block.phases(v_in, v_out);
             let new_run = emitted == 0 || start.run_break;
+            let end = &reg.junctions[local + 1];
             ready.push(Final {
                 block,
                 phases,
                 new_run,
                 pause_s: if new_run { 0.0 } else { start.pause_s },
                 dwell_s: start.dwell_s,
+                stop: stop_at(emitted + 1, end),
             });
             emitted += 1;
         }
@@ -505,8 +364,6 @@ fn plan_only_chunks(
     }
     Ok((builder.len(), reg.ops))
 }
-
-const CHUNK_SLACK: usize = render::CHUNK * 2;
 
 /// Reads the next chunk of commands into the block cutter and takes what it cut: the
 /// blocks, their junctions (with the final one once the program has ended), whether it
@@ -625,6 +482,17 @@ pub fn asks_mm_tolerance(c: &Command) -> bool {
             ..
         } if *p > 0.0
     )
+}
+
+/// The stop at junction `index`, if it is one.
+pub fn stop_at(index: usize, j: &Junction) -> Option<Stop> {
+    j.stop.map(|reason| Stop {
+        junction: index,
+        line: j.line,
+        reason,
+        pause_s: j.pause_s,
+        dwell_s: j.dwell_s,
+    })
 }
 
 fn exceeds(line: usize, delta: f64, tol: f64) -> PlanWarning {

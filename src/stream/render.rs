@@ -1,14 +1,14 @@
-//! Profile, shaping, delay alignment and compensation of one run, on a sliding window of
-//! its blocks, giving the rows of [`crate::trajectory::render`] in order as they become
-//! final.
+//! Profile, shaping (p̃ₐ(nT) = Σᵢ Aᵢ·pₐ(nT − tᵢ − Δₐ)), delay alignment and compensation
+//! (p_out = p̃ + LP(p(t − τ) − p̃(t)), section 4.2) of one run, on a sliding window of its
+//! blocks, giving its rows in order as they become final.
 //!
 //! Shaping is per sample (DESIGN.md: exact from the analytic profile), so it only needs the
 //! blocks that cover the last `settle_s` of time. The zero-phase compensation filter runs
 //! forward causally with carried state; the backward pass of a chunk of samples `[a, b)`
 //! starts from zero state at `b + M` (M = [`Butterworth::overlap`]), which moves the kept
 //! samples by less than the tolerance the overlap was derived for. The last chunk of a run
-//! runs backward from the same end as the in-memory filter, so tails and the run's length
-//! are computed on the same numbers; the first chunk's lead-in lies at least a chunk plus
+//! runs backward from the run's true end (the forward pass run on into zero padding until
+//! settled), so tails and the run's length are those of the whole-run zero-phase filter; the first chunk's lead-in lies at least a chunk plus
 //! M samples from its restart point.
 
 use crate::compensate::{Butterworth, CUT_MM, SETTLED_MM};
@@ -20,14 +20,16 @@ use std::collections::VecDeque;
 /// Samples of compensation kept per chunk before the backward pass runs on them.
 pub const CHUNK: usize = 65_536;
 
-/// At most this many distinct sampling offsets (3 shaped axes of up to 9 impulses, and τ).
-const MAX_QUERIES: usize = 32;
+/// At most this many rows (plus the compensation's overlap) are held computed but not
+/// yet written, so that a block of any length is rendered in bounded memory: four chunks,
+/// well above what a run holds at its end in ordinary programs (a chunk and its overlap,
+/// the shaper's settle and the last blocks), whose last chunk so stays one piece.
+const HELD: usize = 4 * CHUNK;
 
 /// Samples shaped at a time.
 const BATCH: usize = 256;
 
-/// A block on the run's clock with the constants of [`Phases::distance_at`] hoisted (the
-/// same expressions, evaluated once, so the same bits).
+/// A block on the run's clock.
 struct Piece {
     start_s: f64,
     end_s: f64,
@@ -38,23 +40,11 @@ struct Piece {
     end_mm: [f64; 3],
     /// `end_mm − start_mm` per axis.
     span_mm: [f64; 3],
-    v_in: f64,
-    v_peak: f64,
-    /// 0.5·accel.
-    half_a: f64,
-    t_acc: f64,
-    t_cruise: f64,
-    t_dec: f64,
-    /// Distance at the end of the acceleration: t_acc·(v_in + 0.5·a·t_acc).
-    s_acc: f64,
-    /// s_acc + v_peak·t_cruise.
-    s_cruise_end: f64,
+    phases: Phases,
 }
 
 impl Piece {
     fn new(block: &Block, phases: &Phases, start_s: f64, end_s: f64) -> Self {
-        let half_a = 0.5 * phases.accel;
-        let s_acc = phases.t_acc * (phases.v_in + half_a * phases.t_acc);
         Piece {
             start_s,
             end_s,
@@ -63,40 +53,7 @@ impl Piece {
             start_mm: block.start_mm,
             end_mm: block.end_mm,
             span_mm: std::array::from_fn(|a| block.end_mm[a] - block.start_mm[a]),
-            v_in: phases.v_in,
-            v_peak: phases.v_peak,
-            half_a,
-            t_acc: phases.t_acc,
-            t_cruise: phases.t_cruise,
-            t_dec: phases.t_dec,
-            s_acc,
-            s_cruise_end: s_acc + phases.v_peak * phases.t_cruise,
-        }
-    }
-
-    /// [`Phases::distance_at`] (bit for bit: the same operations in the same order).
-    #[inline(always)]
-    fn distance_at(&self, tau: f64) -> f64 {
-        let s = if tau <= 0.0 {
-            0.0
-        } else if tau < self.t_acc {
-            tau * (self.v_in + self.half_a * tau)
-        } else {
-            let tc = tau - self.t_acc;
-            if tc < self.t_cruise {
-                self.s_acc + self.v_peak * tc
-            } else {
-                let td = (tc - self.t_cruise).min(self.t_dec);
-                self.s_cruise_end + td * (self.v_peak - self.half_a * td)
-            }
-        };
-        // f64::clamp without its min ≤ max check (the same result: L ≥ 0, s never NaN).
-        if s < 0.0 {
-            0.0
-        } else if s > self.length_mm {
-            self.length_mm
-        } else {
-            s
+            phases: *phases,
         }
     }
 }
@@ -145,6 +102,8 @@ pub struct RunRender<'s> {
     queries: Vec<(f64, f64, QueryCursor)>,
     /// Per axis: (amplitude, query) of each impulse.
     terms: [Vec<(f64, usize)>; 3],
+    /// Per query, the axes that read it (bit a for axis a).
+    masks: Vec<u8>,
     /// The query of p(t − τ).
     tau_query: usize,
     count: usize,
@@ -177,6 +136,11 @@ impl<'s> RunRender<'s> {
         self.end_s
     }
 
+    /// The run's clock after the blocks pushed so far (the end of the last one), s.
+    pub fn clock_s(&self) -> f64 {
+        self.t
+    }
+
     pub fn new(
         shaping: &'s AxisShaping,
         filter: Option<&'s Butterworth>,
@@ -205,7 +169,15 @@ impl<'s> RunRender<'s> {
         });
         // t − 0 − τ is t − τ exactly.
         let tau_query = query(0.0, shaping.tau_s);
-        assert!(queries.len() <= MAX_QUERIES, "too many shaper impulses");
+        let mut masks = vec![0u8; queries.len()];
+        for (a, axis_terms) in terms.iter().enumerate() {
+            for &(_, q) in axis_terms {
+                masks[q] |= 1 << a;
+            }
+            if filter.is_some() && shaping.compensated[a] {
+                masks[tau_query] |= 1 << a;
+            }
+        }
         RunRender {
             shaping,
             filter,
@@ -222,6 +194,7 @@ impl<'s> RunRender<'s> {
             n_end: usize::MAX,
             queries,
             terms,
+            masks,
             tau_query,
             n_next: 0,
             // A chunk and its overlap, so that the buffers do not grow while a run is
@@ -262,7 +235,8 @@ impl<'s> RunRender<'s> {
     pub fn end(&mut self) {
         self.ended = true;
         self.end_s = self.t;
-        // One sample past the ceiling, as sample_run does.
+        // One sample past the ceiling, so rounding of n·T cannot leave an axis short of
+        // the end.
         self.n_end = ((self.end_s + self.shaping.settle_s()) / self.period_s).ceil() as usize + 1;
     }
 
@@ -351,7 +325,7 @@ impl<'s> RunRender<'s> {
             let p = &self.pieces[b];
             loop {
                 let tau = ts[i] - p.start_s;
-                let s = p.distance_at(tau);
+                let s = p.phases.distance_at(tau);
                 if tau >= p.duration_s || s >= p.length_mm {
                     for a in 0..3 {
                         if MASK & (1 << a) != 0 {
@@ -384,33 +358,20 @@ impl<'s> RunRender<'s> {
         }
     }
 
-    /// Computes every shaped sample (and forward-filtered distortion) the known blocks
-    /// allow.
+    /// Computes the shaped samples (and forward-filtered distortion) the known blocks
+    /// allow, up to [`HELD`] not yet written; returns whether it stopped there (more can
+    /// be computed once rows are written).
     #[allow(clippy::needless_range_loop)]
-    fn advance(&mut self) {
+    fn advance(&mut self) -> bool {
         if self.count == 0 {
-            return;
+            return false;
         }
+        let mut capped = false;
         let known_end = self.pieces.last().map_or(0.0, |p| p.end_s);
-        // Per query, the axes that read it; the impulse terms laid flat, per axis a range.
         let nq = self.queries.len();
         let tau_query = self.tau_query;
-        let mut masks = [0u8; MAX_QUERIES];
-        let mut terms = [(0.0f64, 0usize); 3 * MAX_QUERIES];
-        let mut ranges = [(0usize, 0usize); 3];
-        let mut k = 0;
-        for a in 0..3 {
-            ranges[a].0 = k;
-            for &(amp, q) in &self.terms[a] {
-                masks[q] |= 1 << a;
-                terms[k] = (amp, q);
-                k += 1;
-            }
-            ranges[a].1 = k;
-            if self.filter.is_some() && self.comp[a].is_some() {
-                masks[tau_query] |= 1 << a;
-            }
-        }
+        let masks = std::mem::take(&mut self.masks);
+        let terms = std::mem::take(&mut self.terms);
         // Samples in batches: per query a column of positions for the axes that read
         // it, then per axis the impulse terms in the shaper's order (the same sums as
         // one sample at a time), then the forward filter over the batch.
@@ -425,6 +386,10 @@ impl<'s> RunRender<'s> {
         let mut tqs = [0.0f64; BATCH];
         loop {
             let n0 = self.n_next;
+            if n0 - self.from >= HELD + self.overlap {
+                capped = true;
+                break;
+            }
             let mut n1 = n0;
             while n1 - n0 < BATCH {
                 if self.ended {
@@ -466,7 +431,7 @@ impl<'s> RunRender<'s> {
                 let origin = self.start_mm[a];
                 let acc = &mut dist[..len];
                 acc.fill(0.0);
-                for &(amp, q) in &terms[ranges[a].0..ranges[a].1] {
+                for &(amp, q) in &terms[a] {
                     let col = &cols[(q * 3 + a) * BATCH..][..len];
                     for (s, &p) in acc.iter_mut().zip(col) {
                         *s += amp * (p - origin);
@@ -520,6 +485,8 @@ impl<'s> RunRender<'s> {
             self.n_next = n1;
         }
         self.cols = cols;
+        self.masks = masks;
+        self.terms = terms;
         // The run's end: the forward pass runs on into zero padding until settled.
         if self.ended && self.n_next > self.n_end {
             if let Some(f) = self.filter {
@@ -556,6 +523,7 @@ impl<'s> RunRender<'s> {
                 q.2.lo = f64::INFINITY;
             }
         }
+        capped
     }
 
     /// Backward pass over forward outputs `from .. stop` (indices in input terms) from
@@ -599,9 +567,16 @@ impl<'s> RunRender<'s> {
     }
 
     /// Rows that are final now, appended to `out`: the first call that returns rows sets
-    /// [`RunRender::first`]. After [`RunRender::end`] this returns the rest of the run.
-    pub fn drain(&mut self, out: &mut Vec<[f64; 3]>) {
-        self.advance();
+    /// [`RunRender::first`]. Returns whether more rows may be ready at once (call again);
+    /// once it returns false after [`RunRender::end`], the run is done.
+    pub fn drain(&mut self, out: &mut Vec<[f64; 3]>) -> bool {
+        let capped = self.advance();
+        self.write(out);
+        capped
+    }
+
+    /// Writes the rows that are final among those computed.
+    fn write(&mut self, out: &mut Vec<[f64; 3]>) {
         let Some(f) = self.filter else {
             // Uncompensated: the shaped rows are the command.
             self.first.get_or_insert(0);

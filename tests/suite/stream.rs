@@ -1,13 +1,47 @@
-//! The streaming pipeline against the in-memory one (the oracle): same sample count, same
-//! first index, every coordinate within 1e-9 mm, on random paths of many sizes and modes.
+//! The renderer, fed by the streaming pipeline and by a plan in memory, against the
+//! reference evaluator (tests/suite/oracle.rs): same sample count, same first index,
+//! every coordinate within 1e-9 mm, on random paths of many sizes and modes.
 
 use super::common::{paper_with, plan_text, random_path, Rng};
+use super::oracle;
+use cornerplan::compensate::Butterworth;
 use cornerplan::machine::{Machine, ShaperKind, ShaperMode};
 use cornerplan::parse::ParseOptions;
 use cornerplan::stream::{self, Collect};
 
-fn compare(text: &str, machine: &Machine) {
+/// Every row of `got` within 1e-9 mm of `want`, the same count and first index.
+fn assert_rows(what: &str, got: (i64, &[[f64; 3]]), want: (i64, &[[f64; 3]])) {
+    assert_eq!(
+        got.1.len(),
+        want.1.len(),
+        "{what}: sample count (first {} vs oracle {})",
+        got.0,
+        want.0
+    );
+    assert_eq!(got.0, want.0, "{what}: first index");
+    for (i, (a, b)) in got.1.iter().zip(want.1).enumerate() {
+        for k in 0..3 {
+            assert!(
+                (a[k] - b[k]).abs() <= 1e-9,
+                "{what}: row {i} axis {k}: {} vs oracle {}",
+                a[k],
+                b[k]
+            );
+        }
+    }
+}
+
+pub fn compare(text: &str, machine: &Machine) {
     let mem = plan_text(text, machine);
+    let filter = Butterworth::for_machine(machine, &mem.shaping);
+    let (first, rows) = oracle::render(
+        &mem.plan,
+        &mem.shaping,
+        filter.as_ref(),
+        machine.sample_period_s,
+    );
+    let traj = &mem.trajectory;
+    assert_rows("in memory", (traj.first_index, &traj.rows), (first, &rows));
     let mut sink = Collect::default();
     let summary = stream::run(
         text.as_bytes(),
@@ -17,30 +51,13 @@ fn compare(text: &str, machine: &Machine) {
         &mut sink,
     )
     .expect("streams");
-    let traj = &mem.trajectory;
     assert_eq!(summary.blocks, mem.plan.path.blocks.len());
-    assert_eq!(
-        sink.rows.len(),
-        traj.rows.len(),
-        "sample count (stream first {:?}, memory first {})",
-        sink.first_index,
-        traj.first_index
+    assert_eq!(summary.first_index, first);
+    assert_rows(
+        "streamed",
+        (sink.first_index.unwrap(), &sink.rows),
+        (first, &rows),
     );
-    assert_eq!(sink.first_index, Some(traj.first_index));
-    assert_eq!(summary.first_index, traj.first_index);
-    let mut worst = 0.0f64;
-    for (i, (a, b)) in sink.rows.iter().zip(&traj.rows).enumerate() {
-        for k in 0..3 {
-            let e = (a[k] - b[k]).abs();
-            worst = worst.max(e);
-            assert!(
-                e <= 1e-9,
-                "row {i} axis {k}: stream {} vs memory {}",
-                a[k],
-                b[k]
-            );
-        }
-    }
     let mem_warn: Vec<_> = mem.warnings.iter().map(|w| w.line).collect();
     let str_warn: Vec<_> = summary.warnings.iter().map(|w| w.line).collect();
     assert_eq!(str_warn, mem_warn, "warning lines");
@@ -156,7 +173,7 @@ fn stream_equals_memory_on_a_long_dense_program() {
 fn overlap_follows_the_filter_decay() {
     let m = Machine::paper();
     let shaping = cornerplan::shape::AxisShaping::for_machine(&m);
-    let f = cornerplan::pipeline::compensation_filter(&m, &shaping).unwrap();
+    let f = cornerplan::compensate::Butterworth::for_machine(&m, &shaping).unwrap();
     let d_max = m.max_feed_mm_s * shaping.settle_s();
     let overlap = f.overlap(d_max, 1e-12);
     // r^M·(polynomial) must fall by about ln(4.2·gain/1e-12)/(−ln r) ≈ 2500 samples.

@@ -1,0 +1,347 @@
+//! Assembly on the global grid: the blocks whose speeds are final go in, one run at a
+//! time, and come out as rows laid end to end with the rests between runs, plus an event
+//! per run and per stop. This is the one renderer: the streaming pipeline feeds it from
+//! the look-ahead window as blocks become final, and a plan held in memory feeds it
+//! every block at once ([`crate::trajectory::render`]).
+//!
+//! Global sample n is at t = n·T; t = 0 is the start of the programmed motion, so the
+//! first run's lead-in has negative indices. Between two runs the command holds the rest
+//! point for the dwell (G4: its full time once the motion before has settled; M0/M1: no
+//! time, but the command is exactly at rest there).
+
+use super::render::RunRender;
+use super::RowSink;
+use crate::compensate::Butterworth;
+use crate::plan::{Block, StopReason};
+use crate::profile::Phases;
+use crate::shape::AxisShaping;
+use serde::Serialize;
+use std::io;
+
+/// Rows are handed to the sink in batches of about this many.
+pub const BATCH_ROWS: usize = 1 << 16;
+
+/// One run as laid on the global grid.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunInfo {
+    /// Global index of the run's local t = 0 (start of its programmed motion).
+    pub offset: i64,
+    /// Global index of the run's first and last rows (exact rest points).
+    pub first: i64,
+    pub last: i64,
+    /// Lead-in before the programmed motion and tail after it, s.
+    pub lead_in_s: f64,
+    pub tail_s: f64,
+    /// Programmed motion time of the run, s.
+    pub motion_s: f64,
+}
+
+/// A stop or pause of the plan, located on the grid.
+#[derive(Debug, Clone, Serialize)]
+pub struct StopInfo {
+    pub junction: usize,
+    pub line: usize,
+    pub reason: StopReason,
+    /// Global sample index at which the programmed motion arrives.
+    pub sample: i64,
+    /// At a rest between runs (G4, M0/M1, program end): the global sample index from which
+    /// the written command is at rest there (after the shaper's settle and the
+    /// compensation's tail) — where a controller may really pause.
+    pub rest_sample: Option<i64>,
+    /// Safety pause held there, s.
+    pub pause_s: f64,
+    /// Dwell time (G4), s.
+    pub dwell_s: f64,
+}
+
+/// What the renderer tells a sink besides rows, once all rows of the run it concerns are
+/// made (some may still wait in the current batch).
+#[derive(Debug, Clone)]
+pub enum Event {
+    /// A run has been laid on the grid (all its rows handed on).
+    Run(RunInfo),
+    /// A stop at the end of a block of the run just laid.
+    Stop(StopInfo),
+}
+
+/// A stop at a block's end junction, as the planner knows it (not yet on the grid).
+#[derive(Debug, Clone, Copy)]
+pub struct Stop {
+    /// Global junction index.
+    pub junction: usize,
+    pub line: usize,
+    pub reason: StopReason,
+    pub pause_s: f64,
+    pub dwell_s: f64,
+}
+
+/// A block whose junction speeds are final: the renderer's input.
+#[derive(Debug, Clone)]
+pub struct Final {
+    pub block: Block,
+    pub phases: Phases,
+    /// The block starts a run (the first block, or one after a run break).
+    pub new_run: bool,
+    /// Pause at the start junction inside a run, s (0 when the block starts a run).
+    pub pause_s: f64,
+    /// Dwell at the start junction, s.
+    pub dwell_s: f64,
+    /// The stop at the block's end junction, if there is one.
+    pub stop: Option<Stop>,
+}
+
+/// What the renderer laid down.
+#[derive(Debug, Clone, Copy)]
+pub struct Rendered {
+    /// Rows handed to the sink.
+    pub samples: u64,
+    /// Global index of the first row.
+    pub first_index: i64,
+    /// Programmed motion, t = 0 to the end of the last block, s.
+    pub programmed_s: f64,
+}
+
+/// Samples held at a rest of `seconds`: none for no time, else at least one.
+pub fn hold_samples(seconds: f64, period_s: f64) -> i64 {
+    if seconds <= 0.0 {
+        0
+    } else {
+        (seconds / period_s - 1e-9).ceil().max(1.0) as i64
+    }
+}
+
+/// Samples the chunked backward pass of the compensation runs past a chunk, for a path
+/// speed of at most `v_max_mm_s`: |d| ≤ V·max(τ, settle) (each impulse lies at most that
+/// far from the mean delay), and the restart moves no kept sample by more than 1e-12 mm.
+pub fn overlap(filter: Option<&Butterworth>, shaping: &AxisShaping, v_max_mm_s: f64) -> usize {
+    filter.map_or(0, |f| {
+        f.overlap(v_max_mm_s * shaping.settle_s().max(shaping.tau_s), 1e-12)
+    })
+}
+
+/// Lays runs end to end on the global grid and hands rows on in batches.
+struct Assembler<'s, S: RowSink> {
+    sink: &'s mut S,
+    out: Vec<[f64; 3]>,
+    /// Global index of `out[0]`.
+    out_first: i64,
+    started: bool,
+    lead_hold: i64,
+    /// Rows of the current run still to skip (the shared rest row between runs).
+    skip: usize,
+    samples: u64,
+    period_s: f64,
+    last_row: [f64; 3],
+}
+
+impl<S: RowSink> Assembler<'_, S> {
+    fn flush(&mut self, force: bool) -> io::Result<()> {
+        if self.out.len() >= BATCH_ROWS || (force && !self.out.is_empty()) {
+            self.sink.rows(self.out_first, &self.out)?;
+            self.out_first += self.out.len() as i64;
+            self.samples += self.out.len() as u64;
+            self.out.clear();
+        }
+        Ok(())
+    }
+
+    /// Takes the rows a run has ready, a bounded batch at a time; returns how many of the
+    /// run's own rows were taken (the shared rest row included).
+    fn take(&mut self, run: &mut RunRender, buf: &mut Vec<[f64; 3]>) -> io::Result<usize> {
+        let mut taken = 0;
+        loop {
+            buf.clear();
+            let more = run.drain(buf);
+            if !buf.is_empty() {
+                taken += buf.len();
+                if !self.started {
+                    self.started = true;
+                    let first = run.first.expect("first rows set it");
+                    self.out_first = first - self.lead_hold;
+                    self.hold(run.start_mm, self.lead_hold as usize)?;
+                }
+                let skip = self.skip.min(buf.len());
+                self.skip -= skip;
+                self.out.extend_from_slice(&buf[skip..]);
+                self.last_row = *buf.last().unwrap();
+                self.flush(false)?;
+            }
+            if !more {
+                return Ok(taken);
+            }
+        }
+    }
+
+    /// Starts a later run: `dwell_s` held at its start. Returns the global index its
+    /// first row takes (h samples after the previous run's last row, or that same row).
+    fn next_run(&mut self, start_mm: [f64; 3], dwell_s: f64) -> io::Result<i64> {
+        let h = hold_samples(dwell_s, self.period_s);
+        let base = self.out_first + self.out.len() as i64 - 1 + h;
+        if h == 0 {
+            self.skip = 1;
+        } else {
+            self.hold(start_mm, h as usize - 1)?;
+        }
+        Ok(base)
+    }
+
+    /// `count` rows of `row` (a dwell), handed on in batches like any rows, so that a
+    /// long dwell takes no more memory than a short one.
+    fn hold(&mut self, row: [f64; 3], mut count: usize) -> io::Result<()> {
+        while count > 0 {
+            let k = count.min(BATCH_ROWS.saturating_sub(self.out.len()).max(1));
+            self.out.extend(std::iter::repeat_n(row, k));
+            count -= k;
+            self.flush(false)?;
+        }
+        Ok(())
+    }
+}
+
+/// The run being rendered, with what its events need.
+struct Open<'s> {
+    render: RunRender<'s>,
+    /// Global index its first row takes (None: the first run, whose local sample 0 is
+    /// global sample 0).
+    base: Option<i64>,
+    /// Rows taken from it so far.
+    rows: usize,
+    /// Blocks pushed.
+    blocks: usize,
+    /// Its stops: the stop, local time of the block's end, the block's number in the run.
+    stops: Vec<(Stop, f64, usize)>,
+}
+
+/// Shapes, compensates and assembles the blocks handed to it, in order, into rows and
+/// events for a sink.
+pub struct Renderer<'s, S: RowSink> {
+    asm: Assembler<'s, S>,
+    shaping: &'s AxisShaping,
+    filter: Option<&'s Butterworth>,
+    overlap: usize,
+    open: Option<Open<'s>>,
+    pushed: usize,
+    buf: Vec<[f64; 3]>,
+}
+
+impl<'s, S: RowSink> Renderer<'s, S> {
+    /// A renderer writing to `sink`; `overlap` as [`overlap`] gives it.
+    pub fn new(
+        sink: &'s mut S,
+        shaping: &'s AxisShaping,
+        filter: Option<&'s Butterworth>,
+        period_s: f64,
+        overlap: usize,
+    ) -> Self {
+        Renderer {
+            asm: Assembler {
+                sink,
+                out: Vec::with_capacity(BATCH_ROWS),
+                out_first: 0,
+                started: false,
+                lead_hold: 0,
+                skip: 0,
+                samples: 0,
+                period_s,
+                last_row: [0.0; 3],
+            },
+            shaping,
+            filter,
+            overlap,
+            open: None,
+            pushed: 0,
+            buf: Vec::new(),
+        }
+    }
+
+    /// Takes the next block; rows become ready as the blocks after it arrive.
+    pub fn push(&mut self, f: Final) -> io::Result<()> {
+        let period = self.asm.period_s;
+        if f.new_run {
+            let base = match self.open.take() {
+                Some(open) => {
+                    self.close(open)?;
+                    Some(self.asm.next_run(f.block.start_mm, f.dwell_s)?)
+                }
+                None => {
+                    self.asm.lead_hold = hold_samples(f.dwell_s, period);
+                    None
+                }
+            };
+            self.open = Some(Open {
+                render: RunRender::new(self.shaping, self.filter, period, self.overlap),
+                base,
+                rows: 0,
+                blocks: 0,
+                stops: Vec::new(),
+            });
+        }
+        let open = self.open.as_mut().expect("a run is open");
+        open.render.push(f.block, f.phases, f.pause_s);
+        open.blocks += 1;
+        if let Some(stop) = f.stop {
+            open.stops.push((stop, open.render.clock_s(), open.blocks));
+        }
+        self.pushed += 1;
+        if self.pushed % 256 == 0 {
+            self.ready()?;
+        }
+        Ok(())
+    }
+
+    /// Hands on the rows that are final now.
+    pub fn ready(&mut self) -> io::Result<()> {
+        if let Some(open) = self.open.as_mut() {
+            open.rows += self.asm.take(&mut open.render, &mut self.buf)?;
+        }
+        Ok(())
+    }
+
+    /// Ends the open run: its last rows, then its events.
+    fn close(&mut self, mut open: Open<'s>) -> io::Result<f64> {
+        open.render.end();
+        open.rows += self.asm.take(&mut open.render, &mut self.buf)?;
+        debug_assert!(open.render.done);
+        let period = self.asm.period_s;
+        let first = open.render.first.expect("rows taken");
+        let offset = open.base.map_or(0, |b| b - first);
+        let last_local = first + open.rows as i64 - 1;
+        let motion_s = open.render.motion_s();
+        self.asm.sink.event(&Event::Run(RunInfo {
+            offset,
+            first: offset + first,
+            last: offset + last_local,
+            lead_in_s: -(first as f64) * period,
+            tail_s: last_local as f64 * period - motion_s,
+            motion_s,
+        }))?;
+        for (stop, t, number) in open.stops {
+            self.asm.sink.event(&Event::Stop(StopInfo {
+                junction: stop.junction,
+                line: stop.line,
+                reason: stop.reason,
+                sample: offset + (t / period).round() as i64,
+                rest_sample: (number == open.blocks).then_some(offset + last_local),
+                pause_s: stop.pause_s,
+                dwell_s: stop.dwell_s,
+            }))?;
+        }
+        Ok(offset as f64 * period + motion_s)
+    }
+
+    /// No more blocks: the last run's rest, then the dwell at the program's last
+    /// junction held on its end point.
+    pub fn finish(mut self, dwell_s: f64) -> io::Result<Rendered> {
+        let open = self.open.take().expect("a program with motion has a run");
+        let programmed_s = self.close(open)?;
+        let last = self.asm.last_row;
+        let hold = hold_samples(dwell_s, self.asm.period_s);
+        self.asm.hold(last, hold as usize)?;
+        self.asm.flush(true)?;
+        Ok(Rendered {
+            samples: self.asm.samples,
+            first_index: self.asm.out_first - self.asm.samples as i64,
+            programmed_s,
+        })
+    }
+}

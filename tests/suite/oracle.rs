@@ -1,0 +1,139 @@
+//! The reference evaluator the renderer is tested against: slow and obviously correct.
+//! Every run of a plan is sampled whole from the analytic profile (p̃ₐ(nT) = Σᵢ Aᵢ·pₐ(nT −
+//! tᵢ − Δₐ), one lookup per impulse and sample), its distortion filtered zero-phase over
+//! the whole run at once (no chunks, no overlap), and the runs laid end to end on the
+//! global grid with the rests between them. src/ has one renderer
+//! (cornerplan::stream::assemble); this is the independent second one, kept only here.
+
+use cornerplan::compensate::{Butterworth, CUT_MM};
+use cornerplan::plan::{Block, Plan};
+use cornerplan::profile::{runs, Cursor, Run};
+use cornerplan::shape::AxisShaping;
+
+/// The shaped command of one run at local samples 0..=n_end.
+fn sample_run(run: &Run, blocks: &[Block], shaping: &AxisShaping, period_s: f64) -> Vec<[f64; 3]> {
+    // One sample past the ceiling, so rounding of n·T cannot leave an axis short of the end.
+    let n_end = ((run.end_s + shaping.settle_s()) / period_s).ceil() as usize + 1;
+    // A cursor per impulse: the lookups of each move forward only.
+    let mut cursors: [Vec<Cursor>; 3] =
+        std::array::from_fn(|a| vec![Cursor::default(); shaping.shapers[a].len()]);
+    let mut rows: Vec<[f64; 3]> = (0..=n_end)
+        .map(|n| {
+            let t = n as f64 * period_s;
+            std::array::from_fn(|a| {
+                let sh = &shaping.shapers[a];
+                // As offsets from the start, so that an axis at rest is exactly at rest.
+                let origin = run.start_mm[a];
+                let mut acc = 0.0;
+                for ((amp, ti), cur) in sh.amplitudes.iter().zip(&sh.times_s).zip(&mut cursors[a]) {
+                    let p = run.coordinate(blocks, a, t - ti - shaping.delays_s[a], cur);
+                    acc += amp * (p - origin);
+                }
+                origin + acc
+            })
+        })
+        .collect();
+    rows[0] = run.start_mm;
+    rows[n_end] = run.end_mm;
+    rows
+}
+
+/// p_out = p̃ + LP(d), d(t) = p(t − τ) − p̃(t), zero phase over the whole run: (first
+/// local index, rows); the first and last rows are the run's exact rest points.
+fn compensate_run(
+    run: &Run,
+    blocks: &[Block],
+    shaping: &AxisShaping,
+    filter: &Butterworth,
+    shaped: &[[f64; 3]],
+    period_s: f64,
+) -> (i64, Vec<[f64; 3]>) {
+    let n_end = shaped.len() - 1;
+    let (mut lo, mut hi) = (0i64, n_end as i64);
+    let mut filtered: [Option<(usize, Vec<f64>)>; 3] = [None, None, None];
+    for a in (0..3).filter(|&a| shaping.compensated[a]) {
+        let mut cur = Cursor::default();
+        let d: Vec<f64> = (0..=n_end)
+            .map(|n| {
+                let t = n as f64 * period_s - shaping.tau_s;
+                run.coordinate(blocks, a, t, &mut cur) - shaped[n][a]
+            })
+            .collect();
+        let (lead, y) = filter.zero_phase(&d);
+        if let Some(first) = y.iter().position(|v| v.abs() >= CUT_MM) {
+            let last = y.iter().rposition(|v| v.abs() >= CUT_MM).unwrap();
+            lo = lo.min(first as i64 - lead as i64);
+            hi = hi.max(last as i64 - lead as i64);
+        }
+        filtered[a] = Some((lead, y));
+    }
+    let first = lo - 1;
+    let mut rows: Vec<[f64; 3]> = (first..=hi + 1)
+        .map(|n| {
+            let mut row = match n {
+                n if n < 0 => run.start_mm,
+                n => *shaped.get(n as usize).unwrap_or(&run.end_mm),
+            };
+            for (a, f) in filtered.iter().enumerate() {
+                if let Some((lead, y)) = f {
+                    let k = n + *lead as i64;
+                    if k >= 0 && (k as usize) < y.len() {
+                        row[a] += y[k as usize];
+                    }
+                }
+            }
+            row
+        })
+        .collect();
+    rows[0] = run.start_mm;
+    *rows.last_mut().unwrap() = run.end_mm;
+    (first, rows)
+}
+
+/// Samples held at a rest of `seconds`.
+fn hold_samples(seconds: f64, period_s: f64) -> i64 {
+    if seconds <= 0.0 {
+        0
+    } else {
+        (seconds / period_s - 1e-9).ceil().max(1.0) as i64
+    }
+}
+
+/// The written command of a plan: (global index of the first row, rows).
+pub fn render(
+    plan: &Plan,
+    shaping: &AxisShaping,
+    filter: Option<&Butterworth>,
+    period_s: f64,
+) -> (i64, Vec<[f64; 3]>) {
+    let junctions = &plan.path.junctions;
+    let blocks = &plan.path.blocks;
+    let all = runs(plan);
+    let mut rows: Vec<[f64; 3]> = Vec::new();
+    let mut first_index = 0;
+    for (k, run) in all.iter().enumerate() {
+        let shaped = sample_run(run, blocks, shaping, period_s);
+        let (first, local) = match filter {
+            Some(f) if shaping.is_shaped() => {
+                compensate_run(run, blocks, shaping, f, &shaped, period_s)
+            }
+            _ => (0, shaped),
+        };
+        let h = hold_samples(junctions[run.first_block].dwell_s, period_s);
+        if k == 0 {
+            first_index = first - h;
+            rows.extend(std::iter::repeat_n(run.start_mm, h as usize));
+            rows.extend_from_slice(&local);
+        } else if h == 0 {
+            // The run's first row is the rest point the previous run ended on.
+            rows.extend_from_slice(&local[1..]);
+        } else {
+            rows.extend(std::iter::repeat_n(run.start_mm, h as usize - 1));
+            rows.extend_from_slice(&local);
+        }
+    }
+    let h = hold_samples(junctions[blocks.len()].dwell_s, period_s);
+    let end = *rows.last().unwrap();
+    rows.extend(std::iter::repeat_n(end, h as usize));
+    (first_index, rows)
+}
