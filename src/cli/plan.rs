@@ -5,7 +5,7 @@
 //! it with the extension `.csv`, files run in parallel, and a summary table ends the run.
 
 use super::{write_atomically, Exit, PlanningArgs};
-use anyhow::{Context, Result};
+use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use cornerplan::batch::{self, Job, Row, SummaryFormat};
 use cornerplan::machine::Machine;
@@ -158,15 +158,22 @@ enum Streamed {
     Failed(cornerplan::stream::Error),
 }
 
+/// Whether rows written to `output` can be taken back: a regular file (or a new one) is
+/// written under a temporary name and renamed at the end; standard output, a pipe, a FIFO
+/// or a device receive every row as it is written.
+pub fn rewindable(output: &Path) -> bool {
+    output.as_os_str() != "-" && std::fs::metadata(output).map_or(true, |m| m.is_file())
+}
+
 /// Streams one program to `output` (`-`: standard output) in the settings' format.
 ///
-/// Standard output cannot be taken back: the whole program is read first, so that a
-/// G-code error is reported before any row and the z column is known. A file is written
-/// under a temporary name, so a look at the program's start is enough: if Z or a G64 P
-/// shows up later, the run stops and starts again knowing.
+/// A target that cannot be rewound ([`rewindable`]) is never restarted: the whole program
+/// is read first, so that a G-code error is reported before any row and the z column is
+/// known. A file is written under a temporary name, so a look at the program's start is
+/// enough: if Z or a G64 P shows up later, the run stops and starts again knowing.
 fn stream_file(input: &Path, file: &str, output: &Path, s: &Settings) -> Result<Streamed> {
-    let to_stdout = output.as_os_str() == "-";
-    let look = if to_stdout { usize::MAX } else { FIRST_LOOK };
+    let rewind = rewindable(output);
+    let look = if rewind { FIRST_LOOK } else { usize::MAX };
     let mut with_z = match super::stream_out::prescan(input, file, &s.machine, &s.opts, look) {
         Ok(p) if p.mm_tolerance => return Ok(Streamed::InMemory),
         Ok(p) => p.moves_z,
@@ -181,6 +188,14 @@ fn stream_file(input: &Path, file: &str, output: &Path, s: &Settings) -> Result<
         let out = super::stream_out::run(input, file, output, s, layout, assume)?;
         match out {
             Ok(summary) => return Ok(Streamed::Done(summary)),
+            Err(cornerplan::stream::Error::Assumption { what, .. }) if !rewind => {
+                // The whole program was read first, so this cannot happen; never write a
+                // second output after the first.
+                bail!(
+                    "{file}: {what} only after the program's start, and {} cannot be rewound to write it again",
+                    output.display()
+                )
+            }
             Err(cornerplan::stream::Error::Assumption {
                 what: Broken::MovesZ,
                 ..
@@ -263,6 +278,15 @@ pub fn run(args: PlanArgs) -> Result<Exit> {
     let to_stdout = args.output.as_ref().is_none_or(|o| o.as_os_str() == "-");
     if !batch_mode && to_stdout && matches!(args.format, FormatArg::Npy) {
         return usage("--format npy needs a file to write to (-o FILE.npy), not standard output");
+    }
+    if let (false, FormatArg::Npy, Some(out)) = (batch_mode, args.format, &args.output) {
+        if !to_stdout && !rewindable(out) {
+            return usage(format!(
+                "--format npy needs a regular file to write to (its header gives the row count, \
+                 written once the rows are); {} is a pipe, FIFO or device: use --format csv or halstreamer there",
+                out.display()
+            ));
+        }
     }
     // One file streams unless a report is asked for (or a summary of a run to standard
     // output, which needs the whole plan even if the reader stops early).

@@ -10,5 +10,6 @@ pub mod regression;
 pub mod simulate;
 pub mod stream;
 pub mod stream_errors;
+pub mod targets;
 pub mod tolerance_mm;
 pub mod vibration;
