@@ -77,8 +77,10 @@ pub fn output_rel(rel: &Path, ext: &str) -> PathBuf {
 /// The files that `inputs` name, in a fixed order: inputs as given; inside a folder,
 /// depth first with entries sorted by name. A given file is taken whatever its
 /// extension; inside folders only G-code extensions count. Names starting with `.` and
-/// symbolic links to folders are skipped (no hidden files, no link loops). A given path
-/// that does not exist is kept as a file, so that it fails on its own.
+/// symbolic links to folders are skipped (no hidden files, no link loops). A G-code name
+/// that is not a regular file (a FIFO, a device), a dangling link or a link loop becomes a
+/// job with a problem: reported, never opened. A given path that does not exist is kept
+/// as a file, so that it fails on its own.
 pub fn discover(inputs: &[PathBuf]) -> Vec<Job> {
     let mut jobs = Vec::new();
     for input in inputs {
@@ -111,29 +113,104 @@ fn walk(root: &Path, rel: &Path, jobs: &mut Vec<Job>) {
             return;
         }
     };
-    let mut entries: Vec<(std::ffi::OsString, bool)> = entries
+    let mut entries: Vec<(std::ffi::OsString, Entry)> = entries
         .into_iter()
         .filter(|e| !e.file_name().to_string_lossy().starts_with('.'))
-        .filter_map(|e| {
-            let ft = e.file_type().ok()?;
-            let is_dir = ft.is_dir();
-            let is_file = ft.is_file() || (ft.is_symlink() && e.path().is_file());
-            (is_dir || is_file).then(|| (e.file_name(), is_dir))
-        })
+        .filter_map(|e| Some((e.file_name(), classify(&e)?)))
         .collect();
-    entries.sort();
-    for (name, is_dir) in entries {
+    entries.sort_by(|a, b| a.0.cmp(&b.0));
+    for (name, entry) in entries {
         let child = rel.join(&name);
-        if is_dir {
-            walk(root, &child, jobs);
-        } else if is_gcode(&child) {
-            jobs.push(Job {
+        match entry {
+            Entry::Dir => walk(root, &child, jobs),
+            _ if !is_gcode(&child) => {}
+            Entry::File => jobs.push(Job {
                 input: root.join(&child),
                 rel: child,
                 problem: None,
-            });
+            }),
+            Entry::Bad(why) => {
+                let input = root.join(&child);
+                let problem = Some(format!("{}: {why}", input.display()));
+                jobs.push(Job {
+                    input,
+                    rel: child,
+                    problem,
+                })
+            }
         }
     }
+}
+
+/// What a folder entry is to the walk.
+enum Entry {
+    Dir,
+    File,
+    /// Not planned, reported: why.
+    Bad(String),
+}
+
+/// A folder entry: a folder to walk, a regular file (or a link to one), or something
+/// that is reported rather than opened: a FIFO (opening it would wait for a writer), a
+/// socket or a device, a dangling link or a link loop. Links to folders are skipped
+/// (None), so that a link cannot make the walk go round.
+fn classify(e: &std::fs::DirEntry) -> Option<Entry> {
+    let ft = e.file_type().ok()?;
+    if ft.is_dir() {
+        return Some(Entry::Dir);
+    }
+    if ft.is_file() {
+        return Some(Entry::File);
+    }
+    if !ft.is_symlink() {
+        return Some(Entry::Bad(special(&ft)));
+    }
+    match std::fs::metadata(e.path()) {
+        Ok(m) if m.is_dir() => None,
+        Ok(m) if m.is_file() => Some(Entry::File),
+        Ok(m) => Some(Entry::Bad(format!("a link to {}", special(&m.file_type())))),
+        Err(err) => {
+            let target = std::fs::read_link(e.path())
+                .map(|t| t.display().to_string())
+                .unwrap_or_default();
+            Some(Entry::Bad(if is_loop(&err) {
+                format!("a symbolic link loop (through {target}): skipped; fix or remove the link")
+            } else if err.kind() == io::ErrorKind::NotFound {
+                format!("a dangling symbolic link (its target {target} does not exist): skipped; fix or remove the link")
+            } else {
+                format!("cannot follow the symbolic link to {target}: {err}")
+            }))
+        }
+    }
+}
+
+fn is_loop(err: &io::Error) -> bool {
+    // ELOOP is 40 on Linux, 62 on the BSDs and macOS.
+    let eloop = if cfg!(target_os = "linux") { 40 } else { 62 };
+    err.raw_os_error() == Some(eloop)
+}
+
+/// What a file that is not regular is, with what the walk does about it.
+fn special(ft: &std::fs::FileType) -> String {
+    #[cfg(unix)]
+    let kind = {
+        use std::os::unix::fs::FileTypeExt;
+        if ft.is_fifo() {
+            "a FIFO (named pipe)"
+        } else if ft.is_socket() {
+            "a socket"
+        } else if ft.is_block_device() || ft.is_char_device() {
+            "a device"
+        } else {
+            "not a regular file"
+        }
+    };
+    #[cfg(not(unix))]
+    let kind = {
+        let _ = ft;
+        "not a regular file"
+    };
+    format!("{kind}, not a regular file: skipped (give it on the command line to read it)")
 }
 
 /// Checks that no two jobs write the same output (`ext` is the output extension) and

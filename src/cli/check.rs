@@ -40,7 +40,7 @@ pub fn run(args: CheckArgs) -> Result<Exit> {
             let file = dir.join(format!("{name}.json"));
             std::fs::write(&file, serde_json::to_string_pretty(&got)? + "\n")
                 .with_context(|| format!("cannot write {}", file.display()))?;
-            println!("blessed {name:<22} {line}");
+            crate::outln!("blessed {name:<22} {line}")?;
             continue;
         }
         let text = match &args.golden {
@@ -49,7 +49,7 @@ pub fn run(args: CheckArgs) -> Result<Exit> {
                 match std::fs::read_to_string(&file) {
                     Ok(t) => t,
                     Err(e) => {
-                        println!("FAIL    {name:<22} no golden {}: {e}", file.display());
+                        crate::outln!("FAIL    {name:<22} no golden {}: {e}", file.display())?;
                         failed += 1;
                         continue;
                     }
@@ -64,27 +64,27 @@ pub fn run(args: CheckArgs) -> Result<Exit> {
         let golden: Summary = match serde_json::from_str(&text) {
             Ok(g) => g,
             Err(e) => {
-                println!("FAIL    {name:<22} golden does not parse: {e}");
+                crate::outln!("FAIL    {name:<22} golden does not parse: {e}")?;
                 failed += 1;
                 continue;
             }
         };
         let diff = compare(&golden, &got);
         if diff.is_empty() {
-            println!("ok      {name:<22} {line}");
+            crate::outln!("ok      {name:<22} {line}")?;
         } else {
             failed += 1;
-            println!("FAIL    {name:<22} {line}");
+            crate::outln!("FAIL    {name:<22} {line}")?;
             for d in diff {
-                println!("          {d}");
+                crate::outln!("          {d}")?;
             }
         }
     }
     if failed > 0 {
-        println!(
+        crate::outln!(
             "{failed} of {} cases differ from the goldens",
             cases().len()
-        );
+        )?;
         Ok(Exit::InputFailed)
     } else {
         Ok(Exit::Ok)

@@ -92,6 +92,7 @@ pub fn run(args: IdentifyArgs) -> Result<Exit> {
             return Ok(Exit::InputFailed);
         }
     };
+    super::output::check_stdout().context("cannot write to standard output")?;
     let stdout = io::stdout();
     let mut lock = io::BufWriter::new(stdout.lock());
     let written = if args.json {

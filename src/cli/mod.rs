@@ -1,19 +1,21 @@
 //! The command line: the shared planning flags and the helpers every subcommand uses.
 //! Each subcommand lives in its own file; main.rs only parses and dispatches.
 
+pub mod args;
 pub mod check;
 pub mod identify;
+pub mod output;
 pub mod plan;
 pub mod shapers;
 pub mod simulate;
 pub mod stream_out;
+pub mod warnings;
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
 use cornerplan::machine::{Machine, ShaperKind, ShaperMode};
 use cornerplan::parse::ParseOptions;
-use std::io::{self, Write};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 /// The planning knobs shared by every command that plans.
 #[derive(Debug, Args)]
@@ -186,97 +188,8 @@ impl PlanningArgs {
 /// Exit codes: 0 all good, 1 an input failed, 2 usage or configuration error.
 pub use cornerplan::batch::Exit;
 
-/// A file output being written: a temporary file beside the target, renamed over it by
-/// [`Staged::commit`] (through a symbolic link: the file it names is replaced, the link
-/// stays), or the target itself when it is not a regular file and so cannot be replaced
-/// (a FIFO, a device such as /dev/null), written in place.
-pub struct Staged {
-    target: PathBuf,
-    tmp: Option<PathBuf>,
-}
-
-impl Staged {
-    /// Opens where `target` is written.
-    pub fn open(target: &Path) -> Result<(std::fs::File, Staged)> {
-        if target.is_dir() {
-            bail!(
-                "output {} is a directory; give a file name (for example {}/out.csv)",
-                target.display(),
-                target.display()
-            );
-        }
-        if std::fs::metadata(target).is_ok_and(|m| !m.is_file()) {
-            let file = std::fs::File::create(target)
-                .with_context(|| format!("cannot open {} for writing", target.display()))?;
-            let staged = Staged {
-                target: target.to_path_buf(),
-                tmp: None,
-            };
-            return Ok((file, staged));
-        }
-        let real = std::fs::canonicalize(target).unwrap_or_else(|_| target.to_path_buf());
-        let dir = match real.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-            _ => PathBuf::from("."),
-        };
-        let name = real
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "out".into());
-        let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-        let file = std::fs::File::create(&tmp).with_context(|| {
-            format!(
-                "cannot create {} (is the folder there and writable?)",
-                tmp.display()
-            )
-        })?;
-        Ok((
-            file,
-            Staged {
-                target: real,
-                tmp: Some(tmp),
-            },
-        ))
-    }
-
-    /// Puts the finished file in place. Not fsync'd (as cp does not): waiting for the
-    /// disk would double the time of a large output.
-    pub fn commit(self) -> Result<()> {
-        if let Some(tmp) = &self.tmp {
-            std::fs::rename(tmp, &self.target).with_context(|| {
-                format!("cannot move {} to {}", tmp.display(), self.target.display())
-            })?;
-        }
-        Ok(())
-    }
-
-    /// Removes the temporary file of a failed run (a special file keeps what reached it).
-    pub fn abandon(self) {
-        if let Some(tmp) = &self.tmp {
-            let _ = std::fs::remove_file(tmp);
-        }
-    }
-}
-
-/// Writes `target` through [`Staged`], so that a failed run never leaves a partial file.
-pub fn write_atomically(
-    target: &Path,
-    fill: impl FnOnce(&mut dyn Write) -> io::Result<()>,
-) -> Result<()> {
-    let (file, staged) = Staged::open(target)?;
-    let mut w = io::BufWriter::with_capacity(1 << 20, file);
-    let written = fill(&mut w)
-        .and_then(|_| w.flush())
-        .with_context(|| format!("cannot write {}", target.display()));
-    drop(w);
-    match written {
-        Ok(()) => staged.commit(),
-        Err(e) => {
-            staged.abandon();
-            Err(e)
-        }
-    }
-}
+pub use args::{mistyped_subcommand, preflight, with_defaults, UsageError};
+pub use output::{write_atomically, Staged};
 
 #[cfg(test)]
 mod tests {

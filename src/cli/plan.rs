@@ -272,13 +272,14 @@ pub fn run(args: PlanArgs) -> Result<Exit> {
     } else {
         None
     };
+    let mut table = Ok(());
     let (rows, exit) = if let Some((row, exit)) = streamed {
         (vec![row], exit)
     } else if batch_mode {
         match run_batch(&args, &settings)? {
             Ok(rows) => {
-                print!("{}", batch::table(&rows));
-                io::stdout().flush().ok();
+                // Written after the summary: a closed table reader does not lose it.
+                table = super::output::print_table(&rows, args.quiet, args.summary.as_deref());
                 let exit = batch::exit_of(&rows);
                 (rows, exit)
             }
@@ -297,6 +298,7 @@ pub fn run(args: PlanArgs) -> Result<Exit> {
             SummaryFormat::Csv => batch::write_csv(w, &rows),
         })?;
     }
+    table.context("cannot print the summary table to standard output")?;
     Ok(exit)
 }
 
@@ -340,7 +342,12 @@ fn run_single(args: &PlanArgs, s: &Settings) -> Result<(Row, Exit)> {
 
 /// Reads and plans one file; the error is the message to show (possibly several lines).
 fn plan_file(input: &Path, file: &str, s: &Settings) -> Result<Output, String> {
-    let src = std::fs::read(input).map_err(|e| format!("{file}: cannot read: {e}"))?;
+    let src = super::output::open_input(input)
+        .and_then(|mut f| {
+            let mut v = Vec::new();
+            io::Read::read_to_end(&mut f, &mut v).map(|_| v)
+        })
+        .map_err(|e| format!("{file}: cannot read: {e}"))?;
     pipeline::run(&src, file, &s.machine, &s.opts).map_err(|e| e.to_string())
 }
 
@@ -348,11 +355,7 @@ fn print_warnings(file: &str, warnings: &[PlanWarning], quiet: bool, emit: &mut 
     if quiet || warnings.is_empty() {
         return;
     }
-    let mut text = String::new();
-    for w in warnings {
-        text.push_str(&format!("{file}:{}: warning: {}\n", w.line, w.message));
-    }
-    emit(&text);
+    emit(&super::warnings::render(file, warnings));
 }
 
 fn summary_row(file: &str, out: &Output, machine: &Machine) -> Row {
@@ -398,7 +401,17 @@ fn run_batch(args: &PlanArgs, s: &Settings) -> Result<Result<Vec<Row>, Exit>> {
         }
     }
     let jobs = batch::discover(&args.inputs);
-    if let Err(e) = batch::check_jobs(&jobs, &args.inputs, "csv") {
+    if let Err(e) = batch::check_jobs(&jobs, &args.inputs, "csv")
+        .map_err(|e| e.to_string())
+        .and_then(|_| {
+            super::output::check_batch(
+                &jobs,
+                out_dir,
+                args.report.as_deref(),
+                args.summary.as_deref(),
+            )
+        })
+    {
         usage(e)?;
         return Ok(Err(Exit::Usage));
     }
@@ -439,7 +452,10 @@ fn run_batch(args: &PlanArgs, s: &Settings) -> Result<Result<Vec<Row>, Exit>> {
             .with_max_len(1)
             .map(|&i| {
                 let job = &jobs[i];
-                let row = run_job(job, out_dir, args.report.as_deref(), s, &bar);
+                let row = super::output::catch_panic(|| {
+                    run_job(job, out_dir, args.report.as_deref(), s, &bar)
+                })
+                .unwrap_or_else(|e| Row::failed(job.display(), &e, 0));
                 bar.inc(1);
                 bar.set_message(job.display());
                 (i, row)

@@ -96,22 +96,25 @@ pub fn run(args: ShapersArgs) -> Result<Exit> {
         }
     }
     if args.json {
-        println!(
+        crate::outln!(
             "{}",
             serde_json::to_string_pretty(&serde_json::json!({
                 "sample_period_s": machine.sample_period_s,
                 "ei_vibration_tolerance": machine.ei_vibration_tolerance,
                 "axes": tables,
             }))?
-        );
+        )?;
         return Ok(Exit::Ok);
     }
     for t in &tables {
-        println!(
+        crate::outln!(
             "axis {} (f0 {} Hz, ζ {}), T = {} s",
-            t.axis, t.f0_hz, t.zeta, machine.sample_period_s
-        );
-        println!(
+            t.axis,
+            t.f0_hz,
+            t.zeta,
+            machine.sample_period_s
+        )?;
+        crate::outln!(
             "{:<13} {:>4} {:>9} {:>9} {:>7} {:>7} {:>7} {:>7} {:>7} {:>17} {:>12}",
             "shaper",
             "imp",
@@ -124,12 +127,12 @@ pub fn run(args: ShapersArgs) -> Result<Exit> {
             "V+20%",
             "V≤5% band Hz",
             "sampled dB"
-        );
+        )?;
         for s in &t.shapers {
             let band = s
                 .band_5pct_hz
                 .map_or("-".to_string(), |(lo, hi)| format!("{lo:.2}–{hi:.2}"));
-            println!(
+            crate::outln!(
                 "{:<13} {:>4} {:>9.3} {:>9.3} {:>7} {:>7} {:>7} {:>7} {:>7} {:>17} {:>12.1}",
                 s.shaper,
                 s.amplitudes.len(),
@@ -142,14 +145,14 @@ pub fn run(args: ShapersArgs) -> Result<Exit> {
                 pct(s.vibration[4]),
                 band,
                 20.0 * s.sampled_residual.max(1e-300).log10()
-            );
+            )?;
         }
-        println!("  V in % of the unshaped residual (continuous time); sampled dB: worst residual of the");
-        println!(
+        crate::outln!("  V in % of the unshaped residual (continuous time); sampled dB: worst residual of the")?;
+        crate::outln!(
             "  sampled plant (linear between samples) against the unshaped move, over the move's"
-        );
-        println!("  position within a sample.");
-        println!();
+        )?;
+        crate::outln!("  position within a sample.")?;
+        crate::outln!()?;
         for s in &t.shapers {
             let imp: Vec<String> = s
                 .amplitudes
@@ -157,9 +160,9 @@ pub fn run(args: ShapersArgs) -> Result<Exit> {
                 .zip(&s.times_s)
                 .map(|(a, t)| format!("{a:.6}@{:.3}ms", 1e3 * t))
                 .collect();
-            println!("  {:<13} {}", s.shaper, imp.join("  "));
+            crate::outln!("  {:<13} {}", s.shaper, imp.join("  "))?;
         }
-        println!();
+        crate::outln!()?;
     }
     Ok(Exit::Ok)
 }

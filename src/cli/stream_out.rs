@@ -32,7 +32,7 @@ pub fn prescan(
     opts: &ParseOptions,
     max_commands: usize,
 ) -> Result<Prescan, ReadError> {
-    let src = File::open(input).map_err(|source| ReadError::Io {
+    let src = super::output::open_input(input).map_err(|source| ReadError::Io {
         file: file.to_string(),
         source,
     })?;
@@ -83,7 +83,7 @@ pub fn run(
     let open = || -> Result<BufReader<File>> {
         Ok(BufReader::with_capacity(
             1 << 20,
-            File::open(input).with_context(|| format!("cannot read {file}"))?,
+            super::output::open_input(input).with_context(|| format!("cannot read {file}"))?,
         ))
     };
     if output.as_os_str() == "-" {

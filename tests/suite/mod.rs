@@ -4,6 +4,7 @@ pub mod common;
 pub mod corpus;
 pub mod hostile;
 pub mod invariants;
+pub mod output_safety;
 pub mod regression;
 pub mod simulate;
 pub mod stream;
