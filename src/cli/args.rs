@@ -128,6 +128,7 @@ pub fn mistyped_subcommand(argv: &[OsString], names: &[String]) -> Option<String
 /// most once and alone, standard output taken by one output at most and open, no output
 /// that is an input or another output (also through links).
 pub fn preflight(args: &PlanArgs) -> Result<()> {
+    super::warnings::note_tolerance_flag(args.planning.tolerance);
     let stdin_inputs = args.inputs.iter().filter(|p| is_std(p)).count();
     if stdin_inputs > 0 && args.inputs.len() > 1 {
         return usage(

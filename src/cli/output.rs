@@ -113,35 +113,30 @@ pub fn panics_are_caught() {
     PANICS_CAUGHT.store(true, Ordering::SeqCst);
 }
 
-/// Gives a closed standard stream (0, 1, 2) /dev/null, so that the next file opened
-/// does not become it (a sample file receiving the messages); remembers a closed
-/// standard output, which is then an error to write to.
+/// Notes a standard output that was closed when the process started (`>&-`), which is
+/// then an error to write to. Rust's runtime gives a closed standard stream /dev/null
+/// opened for reading and writing before `main` (so that no file opened later becomes
+/// it); a shell's `>/dev/null` opens it for writing only. Standard output being
+/// /dev/null opened read-write is therefore taken as closed.
 fn reserve_standard_streams() {
     #[cfg(unix)]
-    for fd in 0..=2 {
-        // SAFETY: fcntl(F_GETFD) only queries the descriptor.
-        let closed = unsafe { libc::fcntl(fd, libc::F_GETFD) } == -1
-            && io::Error::last_os_error().raw_os_error() == Some(libc::EBADF);
-        if !closed {
-            continue;
-        }
-        if fd == 1 {
-            STDOUT_CLOSED.store(true, Ordering::SeqCst);
-        }
-        let flags = if fd == 0 {
-            libc::O_RDONLY
+    {
+        use std::os::unix::fs::MetadataExt;
+        // SAFETY: fcntl(F_GETFL) only queries the descriptor.
+        let flags = unsafe { libc::fcntl(1, libc::F_GETFL) };
+        let closed = if flags == -1 {
+            true
+        } else if flags & libc::O_ACCMODE == libc::O_RDWR {
+            // SAFETY: fstat fills the zeroed struct for descriptor 1.
+            let mut st: libc::stat = unsafe { std::mem::zeroed() };
+            let ok = unsafe { libc::fstat(1, &mut st) } == 0;
+            ok && std::fs::metadata("/dev/null")
+                .is_ok_and(|m| m.dev() == st.st_dev as u64 && m.ino() == st.st_ino as u64)
         } else {
-            libc::O_WRONLY
+            false
         };
-        // SAFETY: a C string literal; open returns the lowest free descriptor, this one
-        // (the ones below it are open by now).
-        let got = unsafe { libc::open(c"/dev/null".as_ptr(), flags) };
-        if got >= 0 && got != fd {
-            // SAFETY: got is a descriptor this function just opened.
-            unsafe {
-                libc::dup2(got, fd);
-                libc::close(got);
-            }
+        if closed {
+            STDOUT_CLOSED.store(true, Ordering::SeqCst);
         }
     }
 }

@@ -348,7 +348,9 @@ fn plan_file(input: &Path, file: &str, s: &Settings) -> Result<Output, String> {
             io::Read::read_to_end(&mut f, &mut v).map(|_| v)
         })
         .map_err(|e| format!("{file}: cannot read: {e}"))?;
-    pipeline::run(&src, file, &s.machine, &s.opts).map_err(|e| e.to_string())
+    let mut out = pipeline::run(&src, file, &s.machine, &s.opts).map_err(|e| e.to_string())?;
+    super::warnings::add_tolerance_note(&mut out);
+    Ok(out)
 }
 
 fn print_warnings(file: &str, warnings: &[PlanWarning], quiet: bool, emit: &mut dyn FnMut(&str)) {
