@@ -42,9 +42,7 @@ fn machine_defaults() -> Vec<(&'static str, String)> {
                 ShaperMode::Common => "common".into(),
             },
         ),
-        ("machine", "the paper's machine, embedded".into()),
         ("start", "0,0,0".into()),
-        ("jobs", "one per CPU".into()),
         ("output", "- (standard output) for one input".into()),
         ("summary_format", "by the --summary file's extension".into()),
     ]
@@ -72,10 +70,7 @@ pub fn with_defaults(cmd: Command) -> Command {
                 a = a.allow_hyphen_values(true);
             }
             if let Some((_, value)) = defaults.iter().find(|(k, _)| *k == id) {
-                let from_machine = !matches!(
-                    id.as_str(),
-                    "machine" | "start" | "jobs" | "output" | "summary_format"
-                );
+                let from_machine = !matches!(id.as_str(), "start" | "output" | "summary_format");
                 let note = if from_machine {
                     format!("[default: the machine file's; paper machine: {value}]")
                 } else {

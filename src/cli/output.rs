@@ -335,11 +335,12 @@ impl Staged {
             _ => PathBuf::from("."),
         };
         if !dir.is_dir() {
-            bail!(
-                "cannot write {}: the folder {} does not exist; create it first",
-                target.display(),
-                dir.display()
-            );
+            let why = if dir.exists() {
+                "is a file, not a folder"
+            } else {
+                "does not exist; create it first"
+            };
+            bail!("cannot write {}: {} {why}", target.display(), dir.display());
         }
         if let Some(file) = unnamed_file(&dir) {
             let handle = file

@@ -541,3 +541,81 @@ fn a_panic_in_one_batch_file_spares_the_others() {
     assert!(!files.contains(&"out/a.csv".to_string()), "{files:?}");
     assert!(files.iter().all(|f| !f.contains(".tmp")), "{files:?}");
 }
+
+/// Item 7 through the binary: one kind of warning over many junctions is shown three
+/// times, then counted, with the hint; `--tolerance` beside a program's `G64 P` says
+/// which wins, and the report lists that warning too.
+#[test]
+fn warnings_are_counted_and_say_which_tolerance_wins() {
+    let dir = tempfile::tempdir().unwrap();
+    // A zigzag of 40 right-angle corners at full feed: far above a 1e-9 mm² δ̂ tolerance.
+    let mut zigzag = String::from("G21 G90 G94\nG1 F6000\n");
+    for i in 1..=40 {
+        zigzag.push_str(&format!(
+            "G1 X{} Y{}\n",
+            i * 5,
+            if i % 2 == 1 { 5 } else { 0 }
+        ));
+    }
+    zigzag.push_str("M2\n");
+    write(&dir.path().join("zig.nc"), &zigzag);
+    let args = [
+        "zig.nc",
+        "-o",
+        "z.csv",
+        "--tolerance",
+        "1e-9",
+        "--report",
+        "z.json",
+    ];
+    let out = cornerplan(dir.path(), &args);
+    assert!(out.status.success(), "{}", describe(&args, &out));
+    let err = text(&out.stderr);
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("z.json")).unwrap()).unwrap();
+    let listed = report["warnings"].as_array().unwrap().len();
+    let exceed = err
+        .lines()
+        .filter(|l| l.contains("exceeds the tolerance"))
+        .count();
+    if listed > 3 {
+        assert_eq!(exceed, 3 + 1, "three shown, one counting line:\n{err}");
+        assert!(
+            err.contains(&format!("… and {} more like it", listed - 3)),
+            "{listed} warnings in the report:\n{err}"
+        );
+        assert!(
+            err.contains("hint:") && err.contains("--tolerance-mm"),
+            "{err}"
+        );
+    } else {
+        panic!("the zigzag should give more than 3 warnings; the report has {listed}:\n{err}");
+    }
+
+    let g64 = format!("G64 P0.05\n{zigzag}");
+    write(&dir.path().join("g64.nc"), &g64);
+    let args = [
+        "g64.nc",
+        "-o",
+        "g.csv",
+        "--tolerance",
+        "5",
+        "--report",
+        "g.json",
+    ];
+    let out = cornerplan(dir.path(), &args);
+    assert!(out.status.success(), "{}", describe(&args, &out));
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("G64 P0.05 (a corner tolerance of 0.05 mm) wins over --tolerance 5 mm²"),
+        "{err}"
+    );
+    let report = std::fs::read_to_string(dir.path().join("g.json")).unwrap();
+    assert!(
+        report.contains("wins over --tolerance 5"),
+        "the report lists it"
+    );
+    // Without --tolerance there is nothing to say.
+    let out = cornerplan(dir.path(), &["g64.nc", "-o", "g2.csv"]);
+    assert!(!text(&out.stderr).contains("wins over"));
+}
