@@ -679,6 +679,64 @@ mod tests {
         assert!(check_distinct(&input, &[("-o", Path::new("-"))]).is_ok());
     }
 
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        /// Refusals against an oracle that looks at the files themselves: an output is an
+        /// input when reading it gives that input's marker; two absent outputs are one
+        /// file when creating the first makes the second exist.
+        #[test]
+        fn refusals_match_what_the_files_say(
+            kinds in proptest::collection::vec(0u8..4, 4),
+            inputs in proptest::collection::vec(0usize..4, 1..3),
+            outputs in proptest::collection::vec((0usize..4, 0u8..3), 1..4),
+        ) {
+            let dir = tempfile::tempdir().unwrap();
+            let d = dir.path();
+            std::fs::create_dir(d.join("sub")).unwrap();
+            let name = |i: usize| format!("f{i}");
+            // Kind of f_i: 0 a file of its own, 1 a symbolic link to f0, 2 a hard link to
+            // f0, 3 absent (f0 is always a file).
+            for (i, &k) in kinds.iter().enumerate() {
+                let p = d.join(name(i));
+                match if i == 0 { 0 } else { k } {
+                    0 => std::fs::write(&p, format!("marker {i}")).unwrap(),
+                    1 => std::os::unix::fs::symlink(d.join("f0"), &p).unwrap(),
+                    2 => std::fs::hard_link(d.join("f0"), &p).unwrap(),
+                    _ => {}
+                }
+            }
+            let spell = |i: usize, s: u8| match s {
+                0 => d.join(name(i)),
+                1 => d.join("sub/..").join(name(i)),
+                _ => d.join(".").join(name(i)),
+            };
+            let ins: Vec<PathBuf> = inputs.iter().filter(|&&i| d.join(name(i)).exists()).map(|&i| d.join(name(i))).collect();
+            let outs: Vec<PathBuf> = outputs.iter().map(|&(i, s)| spell(i, s)).collect();
+            let read = |p: &Path| std::fs::read_to_string(p).ok();
+            let mut conflict = outs.iter().any(|o| {
+                read(o).is_some_and(|m| ins.iter().any(|i| read(i) == Some(m.clone())))
+            });
+            for (a, o1) in outs.iter().enumerate() {
+                for o2 in &outs[a + 1..] {
+                    conflict |= match (read(o1), read(o2)) {
+                        (Some(m1), Some(m2)) => m1 == m2,
+                        (None, None) => {
+                            std::fs::write(o1, "probe").unwrap();
+                            let same = o2.exists();
+                            std::fs::remove_file(o1).unwrap();
+                            same
+                        }
+                        _ => false,
+                    };
+                }
+            }
+            let in_pairs: Vec<(&str, &Path)> = ins.iter().map(|p| ("input", p.as_path())).collect();
+            let out_pairs: Vec<(&str, &Path)> = outs.iter().map(|p| ("-o", p.as_path())).collect();
+            let got = check_distinct(&in_pairs, &out_pairs);
+            proptest::prop_assert_eq!(got.is_err(), conflict, "{:?} {:?} {:?}: {:?}", kinds, ins, outs, got.err());
+        }
+    }
+
     #[test]
     fn a_staged_file_appears_only_on_commit_and_leaves_nothing_when_dropped() {
         let dir = tempfile::tempdir().unwrap();

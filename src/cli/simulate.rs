@@ -50,9 +50,7 @@ pub fn run(args: SimulateArgs) -> Result<Exit> {
             return Ok(Exit::InputFailed);
         }
     };
-    for w in &out.warnings {
-        eprintln!("{file}:{}: warning: {}", w.line, w.message);
-    }
+    eprint!("{}", super::warnings::render(&file, &out.warnings));
     let sim = simulate::simulate(&out.plan, &machine, &out.shaping, &file);
     if let Some(dir) = &args.plot {
         std::fs::create_dir_all(dir)
@@ -63,6 +61,7 @@ pub fn run(args: SimulateArgs) -> Result<Exit> {
             eprintln!("wrote {}", path.display());
         }
     }
+    super::output::check_stdout().context("cannot write to standard output")?;
     let stdout = io::stdout();
     let mut lock = io::BufWriter::new(stdout.lock());
     let written = if args.json {

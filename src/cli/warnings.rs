@@ -201,6 +201,33 @@ mod tests {
         assert!(lines[5].starts_with("p.nc: hint: ") && lines[5].contains("--tolerance-mm"));
     }
 
+    proptest::proptest! {
+        /// Whatever the mix: no kind is shown more than three times, and the shown lines
+        /// plus the counted ones are every warning.
+        #[test]
+        fn every_warning_is_shown_or_counted(kinds in proptest::collection::vec((0usize..4, 0u32..1000), 0..60)) {
+            let templates = ["corner {} too fast", "feed {} clamped", "arc {} mm", "x {} y"];
+            let ws: Vec<PlanWarning> = kinds
+                .iter()
+                .enumerate()
+                .map(|(i, &(k, v))| w(i + 1, &templates[k].replace("{}", &v.to_string())))
+                .collect();
+            let text = render("f", &ws);
+            let shown = text.lines().filter(|l| !l.contains("more like it")).count();
+            let counted: usize = text
+                .lines()
+                .filter_map(|l| l.split("… and ").nth(1))
+                .map(|r| r.split(" more").next().unwrap().replace(' ', "").parse::<usize>().unwrap())
+                .sum();
+            proptest::prop_assert_eq!(shown + counted, ws.len(), "{}", text);
+            for t in templates {
+                let prefix = t.split("{}").next().unwrap();
+                let n = text.lines().filter(|l| l.contains(&format!("warning: {prefix}"))).count();
+                proptest::prop_assert!(n <= SHOWN_PER_KIND, "{}", text);
+            }
+        }
+    }
+
     #[test]
     fn few_warnings_are_shown_as_they_are() {
         let ws = [w(3, "a 1"), w(4, "a 2"), w(9, "b")];
