@@ -6,6 +6,7 @@ pub mod every_config;
 pub mod hostile;
 pub mod invariants;
 pub mod oracle;
+pub mod output_safety;
 pub mod regression;
 pub mod simulate;
 pub mod stream;
