@@ -5,6 +5,7 @@ pub mod corpus;
 pub mod hostile;
 pub mod invariants;
 pub mod regression;
+pub mod rs274;
 pub mod simulate;
 pub mod stream;
 pub mod stream_errors;
