@@ -8,6 +8,7 @@ pub mod invariants;
 pub mod oracle;
 pub mod output_safety;
 pub mod regression;
+pub mod rs274;
 pub mod simulate;
 pub mod stream;
 pub mod stream_errors;
