@@ -23,6 +23,18 @@ pub struct SimulateArgs {
     #[arg(long, value_name = "DIR")]
     pub plot: Option<PathBuf>,
 
+    /// With --plot: draw only T0 to T1 seconds of the programmed motion (t = 0 at its
+    /// start; `2.5:` or `:10` leave an end open) in the path, corner, feed, δ̂ and
+    /// distortion charts. The spectra stay those of the whole program.
+    #[arg(long, value_name = "T0:T1", requires = "plot", conflicts_with = "junctions",
+          value_parser = plot::Window::parse_time, allow_hyphen_values = true)]
+    pub window: Option<plot::Window>,
+
+    /// With --plot: draw only junctions A to B (the numbers of the JSON report; 0 is the
+    /// start point; `A:` or `:B` leave an end open), with the time around them.
+    #[arg(long, value_name = "A:B", requires = "plot", value_parser = plot::Window::parse_junctions)]
+    pub junctions: Option<plot::Window>,
+
     #[command(flatten)]
     pub planning: PlanningArgs,
 }
@@ -55,9 +67,18 @@ pub fn run(args: SimulateArgs) -> Result<Exit> {
     }
     let sim = simulate::simulate(&out.plan, &machine, &out.shaping, &file);
     if let Some(dir) = &args.plot {
+        let window = args.window.or(args.junctions).unwrap_or_default();
+        let charts = match plot::charts_in(&sim, &out.plan, window) {
+            Ok(c) => c,
+            Err(plot::ChartsError::Window(e)) => {
+                eprintln!("cornerplan: {e}");
+                return Ok(Exit::Usage);
+            }
+            Err(e) => return Err(e.into()),
+        };
         std::fs::create_dir_all(dir)
             .with_context(|| format!("cannot create the plot folder {}", dir.display()))?;
-        for chart in plot::charts(&sim, &out.plan)? {
+        for chart in charts {
             let path = dir.join(&chart.file_name);
             write_atomically(&path, |w| w.write_all(chart.svg.as_bytes()))?;
             eprintln!("wrote {}", path.display());

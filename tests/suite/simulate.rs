@@ -349,3 +349,174 @@ fn identify_command_recovers_f0_and_zeta_from_a_noisy_recording() {
     let bad = cornerplan(dir.path(), &["identify", "bad.csv"]);
     assert_eq!(bad.status.code(), Some(1));
 }
+
+/// The points of the `<polyline>`s of an SVG drawn in `color` (e.g. "#000000").
+fn polyline_points(svg: &str, color: &str) -> Vec<Vec<(i32, i32)>> {
+    svg.split("<polyline")
+        .skip(1)
+        .map(|s| &s[..s.find("/>").unwrap()])
+        .filter(|tag| tag.contains(&format!("stroke=\"{color}\"")))
+        .map(|tag| {
+            let pts = tag.split("points=\"").nth(1).unwrap();
+            pts[..pts.find('"').unwrap()]
+                .split_whitespace()
+                .map(|p| {
+                    let (x, y) = p.split_once(',').unwrap();
+                    (x.parse().unwrap(), y.parse().unwrap())
+                })
+                .collect()
+        })
+        .collect()
+}
+
+fn chart<'a>(charts: &'a [plot::Chart], name: &str) -> &'a str {
+    &charts.iter().find(|c| c.file_name == name).unwrap().svg
+}
+
+/// A long program (1500 random segments at F600: about a quarter of a million samples per
+/// series) draws every chart under 2 MB: series are reduced per pixel column, the path
+/// within half a pixel and a point budget, markers per column.
+#[test]
+fn charts_of_a_long_program_stay_small() {
+    let text = super::common::random_path(11, 1500, 50.0).replace("F6000", "F600");
+    let m = Machine::paper();
+    let out = plan_text(&text, &m);
+    let sim = simulate(&out.plan, &m, &out.shaping, "long.nc");
+    assert!(sim.len() > 200_000, "{} samples", sim.len());
+    for c in plot::charts(&sim, &out.plan).unwrap() {
+        assert!(
+            c.svg.len() < 2_000_000,
+            "{}: {} bytes",
+            c.file_name,
+            c.svg.len()
+        );
+    }
+}
+
+/// A window stretches its stretch of the program over the whole time axis: the feed
+/// curve of t = 1–2 s spans the same pixel columns as the whole program's and its
+/// caption names the window; the junction range 2:4 draws the δ̂ of exactly those three
+/// junctions.
+#[test]
+fn a_window_restricts_the_charts() {
+    let m = Machine::paper();
+    let (sim, out) = simulate_path("star.nc", &m);
+    let whole = plot::charts(&sim, &out.plan).unwrap();
+    let win = plot::charts_in(&sim, &out.plan, plot::Window::Time(Some(1.0), Some(2.0))).unwrap();
+    let extent = |svg: &str| {
+        let pts: Vec<(i32, i32)> = polyline_points(svg, "#000000")
+            .into_iter()
+            .filter(|l| l.len() > 2)
+            .flatten()
+            .collect();
+        (
+            pts.iter().map(|p| p.0).min().unwrap(),
+            pts.iter().map(|p| p.0).max().unwrap(),
+        )
+    };
+    let feed = chart(&win, "feed.svg");
+    assert!(feed.contains("t = 1.000–2.000 s"));
+    assert_eq!(extent(feed), extent(chart(&whole, "feed.svg")));
+    // The whole program draws the programmed feed over 5.1 s, the window over 1 s: the
+    // window's curve has fewer corners but fills the axis all the same.
+    assert_ne!(feed, chart(&whole, "feed.svg"));
+    let js = plot::charts_in(&sim, &out.plan, plot::Window::Junctions(Some(2), Some(4))).unwrap();
+    let dots = chart(&js, "delta.svg").matches("fill=\"#1E5AC8\"").count();
+    assert_eq!(dots, 3 + 1, "three junctions and the legend's sample");
+    assert_eq!(
+        chart(&whole, "delta.svg")
+            .matches("fill=\"#1E5AC8\"")
+            .count(),
+        10 + 1
+    );
+}
+
+/// The corner close-up marks the programmed corner: the ring's centre is a vertex of the
+/// programmed path drawn there, and the legend names it.
+#[test]
+fn the_corner_close_up_marks_the_corner() {
+    let m = Machine::paper();
+    let (sim, out) = simulate_path("star.nc", &m);
+    let charts = plot::charts(&sim, &out.plan).unwrap();
+    let svg = chart(&charts, "corner.svg");
+    assert!(svg.contains("programmed corner"));
+    let ring = svg
+        .split("<circle")
+        .skip(1)
+        .find(|c| c.contains("r=\"7\"") && c.contains("stroke=\"#010101\""))
+        .expect("a ring at the corner");
+    let attr = |name: &str| -> i32 {
+        let v = ring.split(&format!("{name}=\"")).nth(1).unwrap();
+        v[..v.find('"').unwrap()].parse().unwrap()
+    };
+    let (cx, cy) = (attr("cx"), attr("cy"));
+    let path = polyline_points(svg, "#000000");
+    assert!(
+        path.iter()
+            .flatten()
+            .any(|p| (p.0 - cx).abs() <= 1 && (p.1 - cy).abs() <= 1),
+        "ring at ({cx}, {cy}) is not on the programmed path"
+    );
+}
+
+/// `--window` and `--junctions` through the command line: charts written for a valid
+/// window; refused with exit 2, the flag named and nothing written, for a window outside
+/// the simulated time, a junction beyond the last, an empty or reversed range, and either
+/// flag without --plot.
+#[test]
+fn simulate_window_flags_are_checked() {
+    let dir = tempfile::tempdir().unwrap();
+    let star = shipped_path("star.nc");
+    let star = star.to_str().unwrap();
+    let ok = cornerplan(
+        dir.path(),
+        &["simulate", star, "--plot", "w", "--window", "-0.5:2"],
+    );
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    assert_eq!(std::fs::read_dir(dir.path().join("w")).unwrap().count(), 9);
+    let ok = cornerplan(
+        dir.path(),
+        &["simulate", star, "--plot", "j", "--junctions", "3:"],
+    );
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    for (args, needle) in [
+        (
+            vec!["--plot", "bad", "--window", "50:60"],
+            "--window 50:60: the simulation runs from",
+        ),
+        (
+            vec!["--plot", "bad", "--junctions", "2:400"],
+            "--junctions 2:400: the program has junctions 0 to 11",
+        ),
+        (
+            vec!["--plot", "bad", "--window", "3:1"],
+            "must end after it starts",
+        ),
+        (
+            vec!["--plot", "bad", "--junctions", "4:2"],
+            "must not be after the last",
+        ),
+        (vec!["--plot", "bad", "--window", "1-2"], "expected T0:T1"),
+        (vec!["--window", "1:2"], "--plot"),
+        (
+            vec!["--plot", "bad", "--window", "1:2", "--junctions", "1:2"],
+            "cannot be used with",
+        ),
+    ] {
+        let mut all = vec!["simulate", star];
+        all.extend(&args);
+        let out = cornerplan(dir.path(), &all);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err}");
+        assert!(!dir.path().join("bad").exists(), "{args:?} wrote charts");
+    }
+}
