@@ -101,17 +101,27 @@ pub enum IdentifyError {
         #[source]
         source: csv::Error,
     },
-    #[error("{file}:{line}: expected 2 columns (time in s, acceleration), found {found}")]
+    #[error(
+        "{file}:{line}: expected {expected} columns as in the first row (time, then the \
+         values), found {found}"
+    )]
     Columns {
         file: String,
         line: u64,
+        expected: usize,
         found: usize,
+    },
+    #[error("{file}:{line}: {problem}")]
+    ColumnChoice {
+        file: String,
+        line: u64,
+        problem: String,
     },
     #[error("{file}:{line}: {column} '{text}' is not a finite number")]
     NotANumber {
         file: String,
         line: u64,
-        column: &'static str,
+        column: String,
         text: String,
     },
     #[error(
@@ -126,8 +136,7 @@ pub enum IdentifyError {
     },
     #[error(
         "{file}:{line}: sample interval {dt_s} s differs from the median interval \
-         {median_dt_s} s by {jitter_percent:.2} % (at most 1 % allowed); resample the \
-         recording uniformly"
+         {median_dt_s} s by {jitter_percent:.2} %: {hint}"
     )]
     NonUniformSampling {
         file: String,
@@ -135,6 +144,7 @@ pub enum IdentifyError {
         dt_s: f64,
         median_dt_s: f64,
         jitter_percent: f64,
+        hint: &'static str,
     },
     #[error("{file}: {found} samples, at least {needed} are needed to identify an axis")]
     TooFewSamples {
@@ -153,21 +163,103 @@ pub enum IdentifyError {
 
 const IN_MEMORY: &str = "(samples)";
 
-/// Reads a two-column CSV recording `time_s,acceleration` (comma separated, blanks trimmed,
-/// `#` comment lines and a first header row allowed). `file` names the source in errors.
-/// Rejects bad rows, non-increasing time and non-uniform sampling (> 1 % jitter from the
-/// median interval) with the offending line, and recordings under [`MIN_SAMPLES`].
+/// The unit of a recording's time column.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TimeUnit {
+    #[default]
+    Seconds,
+    Milliseconds,
+}
+
+/// How to read a recording: everything is detected unless given.
+#[derive(Debug, Clone, Default)]
+pub struct CsvOptions {
+    /// The field separator; `None`: a tab if the first data row has one, else `;` if it
+    /// has one, else `,`.
+    pub delimiter: Option<u8>,
+    /// The acceleration column: a header name, or a 1-based index (1 is time). `None`:
+    /// the second column of a two-column file.
+    pub column: Option<String>,
+    /// The unit of the time column (the first).
+    pub time_unit: TimeUnit,
+}
+
+/// A recording read by [`read_csv`]: uniform samples, and what was done to get them.
+#[derive(Debug, Clone)]
+pub struct Recording {
+    /// Sample times, s, uniform (resampled if the file's were jittered).
+    pub t_s: Vec<f64>,
+    /// The chosen column's values at `t_s`.
+    pub accel: Vec<f64>,
+    /// The separator read, and whether the numbers had decimal commas.
+    pub delimiter: u8,
+    pub decimal_comma: bool,
+    /// The column used: its header name, or `column N`.
+    pub column: String,
+    /// Samples in the file.
+    pub rows: usize,
+    /// What was done to the data (resampling), one sentence each.
+    pub notes: Vec<String>,
+    /// What looks wrong but was read anyway (a rate that looks like ms read as s).
+    pub warnings: Vec<String>,
+}
+
+/// Intervals up to this many median intervals are jitter (resampled); a longer one is a
+/// gap in the recording (refused: interpolating across it would invent a decay).
+pub const MAX_GAP: f64 = 1.5;
+
+/// A sample rate below this (Hz) read with time in s is warned about: such a recording
+/// cannot resolve a machine axis's resonance, and a time column in ms read as s gives
+/// exactly such rates (1 kHz in ms reads as 1 Hz).
+pub const SLOW_RATE_HZ: f64 = 50.0;
+
+/// Reads a recording: a time column first and one or more value columns, separated by
+/// `,` `;` or tab (detected, or `options.delimiter`), decimal commas accepted when the
+/// separator is not a comma; blanks trimmed; `#` comment lines, a UTF-8 byte-order mark
+/// and a first header row (the column names) allowed. `file` names the source in errors.
+/// Rejects bad rows and non-increasing time with the offending line, gaps longer than
+/// [`MAX_GAP`] intervals, and recordings under [`MIN_SAMPLES`]; timestamps jittered by
+/// more than [`MAX_JITTER`] are resampled by linear interpolation onto the uniform grid
+/// of the mean interval, with a note.
 pub fn read_csv(
-    reader: impl std::io::Read,
+    mut reader: impl std::io::Read,
     file: &str,
-) -> Result<(Vec<f64>, Vec<f64>), IdentifyError> {
+    options: &CsvOptions,
+) -> Result<Recording, IdentifyError> {
+    let mut bytes = Vec::new();
+    reader
+        .read_to_end(&mut bytes)
+        .map_err(|e| IdentifyError::Read {
+            file: file.to_owned(),
+            line: 0,
+            source: csv::Error::from(e),
+        })?;
+    let body = bytes.strip_prefix(b"\xEF\xBB\xBF").unwrap_or(&bytes);
+    let delimiter = options.delimiter.unwrap_or_else(|| detect_delimiter(body));
     let mut rdr = csv::ReaderBuilder::new()
         .has_headers(false)
         .flexible(true)
         .trim(csv::Trim::All)
         .comment(Some(b'#'))
-        .from_reader(reader);
+        .delimiter(delimiter)
+        .from_reader(body);
+    let mut decimal_comma = false;
+    let mut number = |text: &str| -> Option<f64> {
+        let v = if delimiter != b',' && text.contains(',') && !text.contains('.') {
+            decimal_comma = true;
+            text.replacen(',', ".", 1).parse::<f64>()
+        } else {
+            text.parse::<f64>()
+        };
+        v.ok().filter(|x| x.is_finite())
+    };
+    let scale = match options.time_unit {
+        TimeUnit::Seconds => 1.0,
+        TimeUnit::Milliseconds => 1e-3,
+    };
     let (mut t, mut a, mut lines) = (Vec::new(), Vec::new(), Vec::new());
+    let mut header: Option<Vec<String>> = None;
+    let mut layout: Option<(usize, usize, String)> = None; // (columns, chosen, its name)
     for (i, record) in rdr.records().enumerate() {
         let record = record.map_err(|source| IdentifyError::Read {
             file: file.to_owned(),
@@ -175,27 +267,38 @@ pub fn read_csv(
             source,
         })?;
         let line = record.position().map_or(0, |p| p.line());
-        if record.len() != 2 {
+        if i == 0 && !record.iter().all(|f| number(f).is_some()) {
+            // A first row that is not all numbers is a header.
+            header = Some(record.iter().map(str::to_owned).collect());
+            continue;
+        }
+        let (columns, chosen, _) = match &layout {
+            Some(l) => l.clone(),
+            None => {
+                let l = choose_column(file, line, record.len(), header.as_deref(), options)?;
+                layout = Some(l.clone());
+                l
+            }
+        };
+        if record.len() != columns {
             return Err(IdentifyError::Columns {
                 file: file.to_owned(),
                 line,
+                expected: columns,
                 found: record.len(),
             });
         }
-        let parse = |text: &str| text.parse::<f64>().ok().filter(|x| x.is_finite());
-        match (parse(&record[0]), parse(&record[1])) {
+        match (number(&record[0]), number(&record[chosen])) {
             (Some(ti), Some(ai)) => {
-                t.push(ti);
+                t.push(ti * scale);
                 a.push(ai);
                 lines.push(line);
             }
-            // A first row that is not two numbers is a header.
-            _ if i == 0 => {}
             (None, _) => {
                 return Err(IdentifyError::NotANumber {
                     file: file.to_owned(),
                     line,
-                    column: "time",
+                    column: "time".into(),
                     text: record[0].to_owned(),
                 })
             }
@@ -203,8 +306,8 @@ pub fn read_csv(
                 return Err(IdentifyError::NotANumber {
                     file: file.to_owned(),
                     line,
-                    column: "acceleration",
-                    text: record[1].to_owned(),
+                    column: layout.as_ref().map_or(String::new(), |l| l.2.clone()),
+                    text: record[chosen].to_owned(),
                 })
             }
         }
@@ -216,17 +319,184 @@ pub fn read_csv(
             needed: MIN_SAMPLES,
         });
     }
-    check_sampling(&t, file, |i| lines[i])?;
-    Ok((t, a))
+    let column = layout.map_or(String::new(), |l| l.2);
+    let rows = t.len();
+    let mut notes = Vec::new();
+    let mut warnings = Vec::new();
+    let sampling = sampling(&t, file, |i| lines[i])?;
+    if options.time_unit == TimeUnit::Seconds && 1.0 / sampling.median_s < SLOW_RATE_HZ {
+        warnings.push(format!(
+            "{file}: the sample interval is {} s ({:.3} Hz), too slow for a machine axis; \
+             if the time column is in milliseconds, pass --time-unit ms",
+            sampling.median_s,
+            1.0 / sampling.median_s
+        ));
+    }
+    let (t, a) = if sampling.worst_jitter > MAX_JITTER {
+        let (i, dt) = (
+            sampling.worst_index,
+            t[sampling.worst_index] - t[sampling.worst_index - 1],
+        );
+        if dt > MAX_GAP * sampling.median_s {
+            return Err(IdentifyError::NonUniformSampling {
+                file: file.to_owned(),
+                line: lines[i],
+                dt_s: dt,
+                median_dt_s: sampling.median_s,
+                jitter_percent: 100.0 * sampling.worst_jitter,
+                hint: "a gap in the recording (intervals up to 1.5 times the median are \
+                       resampled); record without dropouts, or cut the recording at the gap",
+            });
+        }
+        let (u, v) = resample(&t, &a);
+        notes.push(format!(
+            "{file}: sample intervals differ from the median {} s by up to {:.2} % (line {}); \
+             resampled by linear interpolation onto a uniform grid of {} samples every {} s",
+            sampling.median_s,
+            100.0 * sampling.worst_jitter,
+            lines[i],
+            u.len(),
+            u[1] - u[0]
+        ));
+        (u, v)
+    } else {
+        (t, a)
+    };
+    Ok(Recording {
+        t_s: t,
+        accel: a,
+        delimiter,
+        decimal_comma,
+        column,
+        rows,
+        notes,
+        warnings,
+    })
 }
 
-/// Checks that time increases and that every interval is within [`MAX_JITTER`] of the
-/// median interval; `line_of` maps a sample index to the line reported.
-fn check_sampling(
+/// The separator of the first row that is not a comment: tab, else `;`, else `,`.
+fn detect_delimiter(body: &[u8]) -> u8 {
+    let first = body
+        .split(|&b| b == b'\n')
+        .map(|l| l.trim_ascii())
+        .find(|l| !l.is_empty() && l[0] != b'#')
+        .unwrap_or(b"");
+    if first.contains(&b'\t') {
+        b'\t'
+    } else if first.contains(&b';') {
+        b';'
+    } else {
+        b','
+    }
+}
+
+/// (columns, index of the acceleration column, its name) from the first data row's width,
+/// the header and `--column`.
+fn choose_column(
+    file: &str,
+    line: u64,
+    columns: usize,
+    header: Option<&[String]>,
+    options: &CsvOptions,
+) -> Result<(usize, usize, String), IdentifyError> {
+    let names = || match header {
+        Some(h) => h.join(", "),
+        None => format!("no header; columns 1 to {columns}"),
+    };
+    let bad = |problem: String| IdentifyError::ColumnChoice {
+        file: file.to_owned(),
+        line,
+        problem,
+    };
+    if columns < 2 {
+        return Err(bad(format!(
+            "{columns} column; a recording has the time first, then the acceleration"
+        )));
+    }
+    let name_of = |i: usize| match header.and_then(|h| h.get(i)) {
+        Some(name) => name.clone(),
+        None if columns == 2 => "acceleration".into(),
+        None => format!("column {}", i + 1),
+    };
+    let chosen = match options.column.as_deref() {
+        None if columns == 2 => 1,
+        None => {
+            return Err(bad(format!(
+                "{columns} columns ({}); choose the acceleration with --column NAME or \
+                 --column INDEX (1-based; 1 is time)",
+                names()
+            )))
+        }
+        Some(c) => match c.trim().parse::<usize>() {
+            Ok(n) if (2..=columns).contains(&n) => n - 1,
+            Ok(n) => {
+                return Err(bad(format!(
+                    "--column {n}: the index must be between 2 and {columns} (1 is time; \
+                     columns: {})",
+                    names()
+                )))
+            }
+            Err(_) => {
+                let h = header.unwrap_or(&[]);
+                let found = h
+                    .iter()
+                    .position(|x| x == c)
+                    .or_else(|| h.iter().position(|x| x.eq_ignore_ascii_case(c)));
+                match found {
+                    Some(0) => {
+                        return Err(bad(format!(
+                            "--column {c}: that is the time column; choose an acceleration \
+                             ({})",
+                            names()
+                        )))
+                    }
+                    Some(i) => i,
+                    None => return Err(bad(format!("--column {c}: no such column ({})", names()))),
+                }
+            }
+        },
+    };
+    Ok((columns, chosen, name_of(chosen)))
+}
+
+/// Linear interpolation of (t, a) onto t0 + k·dt, dt the mean interval, k = 0..n−1.
+fn resample(t: &[f64], a: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let n = t.len();
+    let dt = (t[n - 1] - t[0]) / (n - 1) as f64;
+    let mut j = 0;
+    let mut u = Vec::with_capacity(n);
+    let mut v = Vec::with_capacity(n);
+    for k in 0..n {
+        let tk = if k == n - 1 {
+            t[n - 1]
+        } else {
+            t[0] + k as f64 * dt
+        };
+        while j + 2 < n && t[j + 1] < tk {
+            j += 1;
+        }
+        let w = ((tk - t[j]) / (t[j + 1] - t[j])).clamp(0.0, 1.0);
+        u.push(tk);
+        v.push(a[j] + w * (a[j + 1] - a[j]));
+    }
+    (u, v)
+}
+
+/// Median interval and the worst deviation from it, of increasing times.
+struct Sampling {
+    median_s: f64,
+    worst_jitter: f64,
+    worst_index: usize,
+    mean_s: f64,
+}
+
+/// Checks that time increases; the median interval and the worst relative deviation from
+/// it; `line_of` maps a sample index to the line reported.
+fn sampling(
     t_s: &[f64],
     file: &str,
     line_of: impl Fn(usize) -> u64,
-) -> Result<f64, IdentifyError> {
+) -> Result<Sampling, IdentifyError> {
     for i in 1..t_s.len() {
         if t_s[i].partial_cmp(&t_s[i - 1]) != Some(std::cmp::Ordering::Greater) {
             return Err(IdentifyError::NonMonotonicTime {
@@ -240,21 +510,42 @@ fn check_sampling(
     let mut dts: Vec<f64> = t_s.windows(2).map(|w| w[1] - w[0]).collect();
     dts.sort_by(f64::total_cmp);
     let median = dts[dts.len() / 2];
+    let (mut worst, mut at) = (0.0, 1);
     for i in 1..t_s.len() {
-        let dt = t_s[i] - t_s[i - 1];
-        let jitter = (dt - median).abs() / median;
-        if jitter > MAX_JITTER {
-            return Err(IdentifyError::NonUniformSampling {
-                file: file.to_owned(),
-                line: line_of(i),
-                dt_s: dt,
-                median_dt_s: median,
-                jitter_percent: 100.0 * jitter,
-            });
+        let jitter = ((t_s[i] - t_s[i - 1]) - median).abs() / median;
+        if jitter > worst {
+            (worst, at) = (jitter, i);
         }
     }
-    // The mean interval: with jitter bounded, the best period for the whole record.
-    Ok((t_s[t_s.len() - 1] - t_s[0]) / (t_s.len() - 1) as f64)
+    Ok(Sampling {
+        median_s: median,
+        worst_jitter: worst,
+        worst_index: at,
+        // with jitter bounded, the best period for the whole record
+        mean_s: (t_s[t_s.len() - 1] - t_s[0]) / (t_s.len() - 1) as f64,
+    })
+}
+
+/// Checks that time increases and that every interval is within [`MAX_JITTER`] of the
+/// median interval; returns the mean interval.
+fn check_sampling(
+    t_s: &[f64],
+    file: &str,
+    line_of: impl Fn(usize) -> u64,
+) -> Result<f64, IdentifyError> {
+    let s = sampling(t_s, file, &line_of)?;
+    if s.worst_jitter > MAX_JITTER {
+        let i = s.worst_index;
+        return Err(IdentifyError::NonUniformSampling {
+            file: file.to_owned(),
+            line: line_of(i),
+            dt_s: t_s[i] - t_s[i - 1],
+            median_dt_s: s.median_s,
+            jitter_percent: 100.0 * s.worst_jitter,
+            hint: "at most 1 % is allowed; resample the samples uniformly (read_csv does)",
+        });
+    }
+    Ok(s.mean_s)
 }
 
 /// One half-cycle extremum of the decay: time from the decay's start (s) and |a − offset|.
@@ -285,7 +576,7 @@ pub fn identify(t_s: &[f64], accel: &[f64]) -> Result<Identified, IdentifyError>
             return Err(IdentifyError::NotANumber {
                 file: IN_MEMORY.to_owned(),
                 line: i as u64 + 1,
-                column,
+                column: column.into(),
                 text: data[i].to_string(),
             });
         }
@@ -773,7 +1064,8 @@ mod tests {
         for i in 0..100 {
             text += &format!("{}, {}\n", i as f64 * 1e-3, (i as f64).sin());
         }
-        let (t, a) = read_csv(text.as_bytes(), "x.csv").unwrap();
+        let rec = read_csv(text.as_bytes(), "x.csv", &CsvOptions::default()).unwrap();
+        let (t, a) = (rec.t_s, rec.accel);
         assert_eq!((t.len(), a.len()), (100, 100));
         assert_eq!(a[3], 3f64.sin());
         let lines = |n: usize, bad: &str| {
@@ -787,7 +1079,11 @@ mod tests {
             }
             s
         };
-        let err = |s: String| read_csv(s.as_bytes(), "r.csv").unwrap_err().to_string();
+        let err = |s: String| {
+            read_csv(s.as_bytes(), "r.csv", &CsvOptions::default())
+                .unwrap_err()
+                .to_string()
+        };
         // Line numbers are 1-based: sample 10 sits on line 11.
         assert_eq!(
             err(lines(100, "0.010,abc\n")),
@@ -796,7 +1092,8 @@ mod tests {
         assert!(err(lines(100, "0.010,1,2\n")).starts_with("r.csv:11: expected 2 columns"));
         assert!(err(lines(100, "0.005,0\n"))
             .starts_with("r.csv:11: time 0.005 s does not increase (previous sample at 0.009"));
-        assert!(err(lines(100, "0.0102,0\n")).starts_with("r.csv:11: sample interval"));
+        // a gap (an interval of 2 medians) is refused; jitter is resampled (test below)
+        assert!(err(lines(100, "")).starts_with("r.csv:11: sample interval"));
         assert_eq!(
             err(lines(20, "0.010,0\n")),
             "r.csv: 20 samples, at least 64 are needed to identify an axis"

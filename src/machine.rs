@@ -5,6 +5,7 @@
 //! (`data/machines/paper-2dof.json`). Every value is validated before the planner sees it.
 
 use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
 
 /// Dynamics of one axis: the unity-gain second-order plant the shaper is tuned to.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -268,13 +269,171 @@ fn default_mode() -> ShaperMode {
     ShaperMode::PerAxis
 }
 
-/// A machine description that failed validation.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("machine: {field} = {value}: {problem}")]
+/// A machine description that failed validation: the field (its path in the file, e.g.
+/// `axes.y.zeta`), its value (empty when the file's text is at fault), and what is wrong
+/// with the fix. A JSON syntax error has `line_column` and `field` "(JSON)".
+#[derive(Debug, Clone, PartialEq)]
 pub struct MachineError {
     pub field: String,
     pub value: String,
     pub problem: String,
+    pub line_column: Option<(usize, usize)>,
+}
+
+impl std::fmt::Display for MachineError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if let Some((line, column)) = self.line_column {
+            write!(f, "{line}:{column}: ")?;
+        }
+        if self.value.is_empty() {
+            write!(f, "{}: {}", self.field, self.problem)
+        } else {
+            write!(f, "{} = {}: {}", self.field, self.value, self.problem)
+        }
+    }
+}
+
+impl std::error::Error for MachineError {}
+
+/// The most samples one elementary piece of a plan may span (a ramp from rest to full
+/// speed, a millimetre at full speed, a shaper, the compensation filter's settling): the
+/// in-memory pipeline's whole budget (`pipeline::MAX_IN_MEMORY_SAMPLES`, about 14 h at
+/// 1 kHz; a test keeps the two equal), so a machine that validates never asks a stage for
+/// a single piece it cannot hold.
+pub const SAMPLE_BUDGET: f64 = 5e7;
+
+/// The largest |coordinate| in mm (`--start`): below it the spacing of f64 positions,
+/// 2⁻⁵²·|p| (1.2e-10 mm at 1e6 mm), stays under the 1e-9 mm at which the compensation
+/// cuts its lead-in and tail, so the stages can resolve what they measure.
+pub const MAX_COORDINATE_MM: f64 = 1e6;
+
+/// The vibration tolerances for which every EI design of `shapers` is a shaper (positive
+/// amplitudes, taps from 0 on, humps at the tolerance): `shapers`' tests sweep it, with
+/// ζ up to [`EI_MAX_ZETA`]. Beyond (V 0.5 at ζ 0.15, V 0.4 at ζ 0.2, V 0.3 at ζ 0.25) the
+/// one-hump EI's solve leaves the shapers.
+pub const EI_TOLERANCE_RANGE: (f64, f64) = (0.001, 0.45);
+
+/// The largest damping ratio the EI designs are solved for over the whole
+/// [`EI_TOLERANCE_RANGE`] (`shapers`' tests sweep up to it).
+pub const EI_MAX_ZETA: f64 = 0.15;
+
+fn bad(field: &str, value: f64, problem: &str) -> MachineError {
+    MachineError {
+        field: field.into(),
+        value: format!("{value}"),
+        problem: problem.into(),
+        line_column: None,
+    }
+}
+
+/// One side of a rule tying several fields: `field` (now `value`) must be below / at least
+/// `bound`, the others held.
+struct Term {
+    field: String,
+    value: f64,
+    below: bool,
+    bound: f64,
+    unit: fn(f64, bool) -> String,
+}
+
+impl Term {
+    fn below(field: &str, value: f64, bound: f64, unit: fn(f64, bool) -> String) -> Self {
+        Term {
+            field: field.into(),
+            value,
+            below: true,
+            bound,
+            unit,
+        }
+    }
+    fn above(field: &str, value: f64, bound: f64, unit: fn(f64, bool) -> String) -> Self {
+        Term {
+            field: field.into(),
+            value,
+            below: false,
+            bound,
+            unit,
+        }
+    }
+    fn holds(&self) -> bool {
+        if self.below {
+            self.value < self.bound
+        } else {
+            self.value >= self.bound
+        }
+    }
+}
+
+/// One inequality between fields, written once per field it can be read as; the first
+/// term decides, the blamed one speaks.
+struct Rule {
+    why: String,
+    terms: Vec<Term>,
+}
+
+impl Rule {
+    fn check(self, given: &[&str]) -> Result<(), MachineError> {
+        if self.terms[0].holds() {
+            return Ok(());
+        }
+        let blamed = self
+            .terms
+            .iter()
+            .find(|t| given.contains(&t.field.as_str()))
+            .unwrap_or(&self.terms[0]);
+        // the bound rounded towards the side that holds, so that the number given works
+        let shown = (blamed.unit)(blamed.bound, !blamed.below);
+        let side = if blamed.below { "below" } else { "at least" };
+        Err(MachineError {
+            field: blamed.field.clone(),
+            value: format!("{}", blamed.value),
+            problem: format!("must be {side} {shown}: {}", self.why),
+            line_column: None,
+        })
+    }
+}
+
+/// `x` to three significant digits, rounded up or down.
+fn sig3(x: f64, up: bool) -> String {
+    if !x.is_finite() || x == 0.0 {
+        return format!("{x}");
+    }
+    let e = x.abs().log10().floor() as i32;
+    let scale = 10f64.powi(2 - e);
+    let r = if up {
+        (x * scale).ceil() / scale
+    } else {
+        (x * scale).floor() / scale
+    };
+    if !(-4..6).contains(&e) {
+        format!("{r:e}")
+    } else {
+        format!("{:.*}", (2 - e).max(0) as usize, r)
+    }
+}
+
+fn fmt_t(t: f64) -> String {
+    format!("{t} s")
+}
+fn seconds(s: f64, up: bool) -> String {
+    if s >= 1.0 {
+        format!("{} s", sig3(s, up))
+    } else if s >= 1e-3 {
+        format!("{} ms", sig3(s * 1e3, up))
+    } else if s >= 1e-6 {
+        format!("{} µs", sig3(s * 1e6, up))
+    } else {
+        format!("{} s", sig3(s, up))
+    }
+}
+fn hertz(f: f64, up: bool) -> String {
+    format!("{} Hz", sig3(f, up))
+}
+fn mm_s(v: f64, up: bool) -> String {
+    format!("{} mm/s", sig3(v, up))
+}
+fn mm_s2(v: f64, up: bool) -> String {
+    format!("{} mm/s²", sig3(v, up))
 }
 
 impl Default for Machine {
@@ -311,12 +470,37 @@ impl Machine {
         }
     }
 
-    /// Parses a machine JSON document and validates it.
+    /// Parses a machine JSON document and validates it. The document may be partial: every
+    /// field it omits, at any depth (`axes.x.zeta`, `compensation.order`), takes the
+    /// embedded paper machine's value ([`Machine::paper`]); a `null` is a value (an axis
+    /// without dynamics, "no limit"). A UTF-8 byte-order mark is skipped. Errors name the
+    /// field by its path (`axes.y.zeta`) and, for a JSON syntax error, the line and column.
     pub fn from_json(text: &str) -> Result<Self, MachineError> {
-        let m: Machine = serde_json::from_str(text).map_err(|e| MachineError {
-            field: "(file)".into(),
-            value: format!("line {} column {}", e.line(), e.column()),
-            problem: e.to_string(),
+        let text = text.strip_prefix('\u{feff}').unwrap_or(text);
+        let given: serde_json::Value = serde_json::from_str(text).map_err(|e| MachineError {
+            field: "(JSON)".into(),
+            value: String::new(),
+            problem: format!("not valid JSON: {}", strip_position(&e.to_string())),
+            line_column: Some((e.line(), e.column())),
+        })?;
+        if !given.is_object() {
+            return Err(MachineError {
+                field: "(file)".into(),
+                value: json_kind(&given),
+                problem: "a machine file is one JSON object, { \"accel_mm_s2\": 300, ... }".into(),
+                line_column: None,
+            });
+        }
+        let mut merged = serde_json::to_value(Machine::paper()).expect("a machine serializes");
+        merge(&mut merged, given);
+        let m: Machine = serde_path_to_error::deserialize(merged).map_err(|e| {
+            let path = e.path().to_string();
+            MachineError {
+                field: if path == "." { "(file)".into() } else { path },
+                value: String::new(),
+                problem: plain_serde_message(&e.into_inner().to_string()),
+                line_column: None,
+            }
         })?;
         m.validate()?;
         Ok(m)
@@ -336,13 +520,14 @@ impl Machine {
 
     /// Checks every value; the error names the field, its value and the rule.
     pub fn validate(&self) -> Result<(), MachineError> {
-        fn bad(field: &str, value: f64, problem: &str) -> MachineError {
-            MachineError {
-                field: field.into(),
-                value: format!("{value}"),
-                problem: problem.into(),
-            }
-        }
+        self.validate_blaming(&[])
+    }
+
+    /// [`Machine::validate`], where a rule that ties several fields together (the sample
+    /// period against an axis's f0, the acceleration against Vmax and T, ...) blames the
+    /// first of them that is in `given` (the fields the user just set, e.g. by a flag),
+    /// with the bound that field would have to meet; otherwise the rule's first field.
+    pub fn validate_blaming(&self, given: &[&str]) -> Result<(), MachineError> {
         let positive = |field: &str, v: f64| -> Result<(), MachineError> {
             if v.is_finite() && v > 0.0 {
                 Ok(())
@@ -350,52 +535,114 @@ impl Machine {
                 Err(bad(field, v, "must be a finite number greater than 0"))
             }
         };
-        for (name, axis) in ["x", "y", "z"].iter().zip(self.axes.as_array()) {
-            if let Some(a) = axis {
-                positive(&format!("axes.{name}.f0_hz"), a.f0_hz)?;
-                if !(a.zeta.is_finite() && (0.0..1.0).contains(&a.zeta)) {
-                    return Err(bad(
-                        &format!("axes.{name}.zeta"),
-                        a.zeta,
-                        "must satisfy 0 <= zeta < 1",
-                    ));
-                }
-                // The sampled command cannot carry content near Nyquist.
-                if a.f0_hz * self.sample_period_s >= 0.25 && self.sample_period_s > 0.0 {
-                    return Err(bad(
-                        &format!("axes.{name}.f0_hz"),
-                        a.f0_hz,
-                        "must be below a quarter of the sample rate (1/sample_period_s/4)",
-                    ));
-                }
-            }
+        let t = self.sample_period_s;
+        positive("sample_period_s", t)?;
+        if t > 0.1 {
+            return Err(bad("sample_period_s", t, "must be at most 0.1 s"));
         }
-        positive("accel_mm_s2", self.accel_mm_s2)?;
-        if let Some(v) = self.normal_accel_mm_s2 {
-            positive("normal_accel_mm_s2", v)?;
+        let rule = |r: Rule| r.check(given);
+        for (name, axis) in ["x", "y", "z"].iter().zip(self.axes.as_array()) {
+            let Some(a) = axis else { continue };
+            let f0_field = format!("axes.{name}.f0_hz");
+            positive(&f0_field, a.f0_hz)?;
+            if !(a.zeta.is_finite() && (0.0..1.0).contains(&a.zeta)) {
+                return Err(bad(
+                    &format!("axes.{name}.zeta"),
+                    a.zeta,
+                    "must satisfy 0 <= zeta < 1",
+                ));
+            }
+            // The sampled command cannot carry content near Nyquist: f0·T < 1/4.
+            rule(Rule {
+                why: format!(
+                    "axis {name}'s resonance, f0 = {} Hz, must stay below a quarter of the \
+                     sample rate 1/T, T = {}",
+                    a.f0_hz,
+                    fmt_t(t)
+                ),
+                terms: vec![
+                    Term::below("sample_period_s", t, 0.25 / a.f0_hz, seconds),
+                    Term::below(&f0_field, a.f0_hz, 0.25 / t, hertz),
+                ],
+            })?;
+            // The longest shapers (ZVDDD, EI3, three grid ZVs) last about two damped
+            // periods: 2/(f0·√(1−ζ²)) ≤ SAMPLE_BUDGET·T.
+            let fd_min = 2.0 / (SAMPLE_BUDGET * t);
+            let damped = (1.0 - a.zeta * a.zeta).sqrt();
+            rule(Rule {
+                why: format!(
+                    "the shapers of axis {name} last up to two damped periods, \
+                     2/(f0·√(1−ζ²)), which must span at most {SAMPLE_BUDGET:e} samples of T"
+                ),
+                terms: vec![
+                    Term::above(&f0_field, a.f0_hz, fd_min / damped, hertz),
+                    Term::above(
+                        "sample_period_s",
+                        t,
+                        2.0 / (SAMPLE_BUDGET * a.f0_hz * damped),
+                        seconds,
+                    ),
+                ],
+            })?;
         }
         positive("max_feed_mm_s", self.max_feed_mm_s)?;
+        positive("accel_mm_s2", self.accel_mm_s2)?;
+        // A millimetre at full speed within the sample budget: Vmax·T·budget ≥ 1 mm.
+        let mm_at = |field: &str, v: f64| Rule {
+            why: format!(
+                "a millimetre at {field} must take at most {SAMPLE_BUDGET:e} samples of T = {}",
+                fmt_t(t)
+            ),
+            terms: vec![
+                Term::above(field, v, 1.0 / (SAMPLE_BUDGET * t), mm_s),
+                Term::above("sample_period_s", t, 1.0 / (SAMPLE_BUDGET * v), seconds),
+            ],
+        };
+        rule(mm_at("max_feed_mm_s", self.max_feed_mm_s))?;
+        // The ramp from rest to full speed within the budget: Vmax/(A·T) ≤ budget.
+        let ramp = |field: &str, a: f64, v: f64| Rule {
+            why: format!(
+                "the ramp from rest to {v} mm/s at {field} = {a} must take at most \
+                 {SAMPLE_BUDGET:e} samples of T = {}",
+                fmt_t(t)
+            ),
+            terms: vec![
+                Term::above(field, a, v / (SAMPLE_BUDGET * t), mm_s2),
+                Term::below(
+                    "max_feed_mm_s",
+                    self.max_feed_mm_s,
+                    a * SAMPLE_BUDGET * t,
+                    mm_s,
+                ),
+                Term::above("sample_period_s", t, v / (SAMPLE_BUDGET * a), seconds),
+            ],
+        };
+        rule(ramp("accel_mm_s2", self.accel_mm_s2, self.max_feed_mm_s))?;
+        if let Some(v) = self.normal_accel_mm_s2 {
+            positive("normal_accel_mm_s2", v)?;
+            rule(ramp("normal_accel_mm_s2", v, self.max_feed_mm_s))?;
+        }
         for (name, l) in ["x", "y", "z"].iter().zip(self.axis_limits.as_array()) {
-            for (key, v) in [
-                ("max_speed_mm_s", l.max_speed_mm_s),
-                ("max_accel_mm_s2", l.max_accel_mm_s2),
-                ("max_velocity_step_mm_s", l.max_velocity_step_mm_s),
-            ] {
-                if let Some(v) = v {
-                    positive(&format!("axis_limits.{name}.{key}"), v)?;
-                }
+            let field = |key: &str| format!("axis_limits.{name}.{key}");
+            if let Some(v) = l.max_speed_mm_s {
+                positive(&field("max_speed_mm_s"), v)?;
+                rule(mm_at(&field("max_speed_mm_s"), v))?;
+            }
+            if let Some(v) = l.max_accel_mm_s2 {
+                positive(&field("max_accel_mm_s2"), v)?;
+                let top = l
+                    .max_speed_mm_s
+                    .unwrap_or(f64::INFINITY)
+                    .min(self.max_feed_mm_s);
+                rule(ramp(&field("max_accel_mm_s2"), v, top))?;
+            }
+            if let Some(v) = l.max_velocity_step_mm_s {
+                positive(&field("max_velocity_step_mm_s"), v)?;
             }
         }
         if let Some(v) = self.rapid_mm_s {
             positive("rapid_mm_s", v)?;
-        }
-        positive("sample_period_s", self.sample_period_s)?;
-        if self.sample_period_s > 0.1 {
-            return Err(bad(
-                "sample_period_s",
-                self.sample_period_s,
-                "must be at most 0.1 s",
-            ));
+            rule(mm_at("rapid_mm_s", v))?;
         }
         positive("eta_c", self.eta_c)?;
         positive("k_step", self.k_step)?;
@@ -406,59 +653,7 @@ impl Machine {
         if let Some(d) = self.tolerance_mm {
             positive("tolerance_mm", d)?;
         }
-        if !(self.ei_vibration_tolerance.is_finite()
-            && self.ei_vibration_tolerance > 0.0
-            && self.ei_vibration_tolerance < 0.5)
-        {
-            return Err(bad(
-                "ei_vibration_tolerance",
-                self.ei_vibration_tolerance,
-                "must be between 0 and 0.5 (a fraction: 0.05 is 5 %)",
-            ));
-        }
-        for (name, spec) in ["x", "y", "z"].iter().zip(self.axis_shapers.as_array()) {
-            let field = format!("axis_shapers.{name}");
-            match spec {
-                None => {}
-                Some(ShaperSpec::Named(ShaperKind::None)) => {
-                    return Err(MachineError { field, value: "none".into(), problem: "an axis shaper cannot be none; set axes.{name} to null to leave the axis unshaped".replace("{name}", name) });
-                }
-                Some(_)
-                    if self.axes.as_array()
-                        [["x", "y", "z"].iter().position(|n| n == name).unwrap()]
-                    .is_none() =>
-                {
-                    return Err(MachineError { field, value: "(set)".into(), problem: format!("axis {name} has no dynamics (axes.{name} is null), so it cannot be shaped") });
-                }
-                Some(ShaperSpec::Named(_)) => {}
-                Some(ShaperSpec::Custom { custom }) => {
-                    let (a, t) = (&custom.amplitudes, &custom.times_s);
-                    let problem = if a.is_empty() || a.len() != t.len() {
-                        Some("needs as many amplitudes as times, at least one".to_string())
-                    } else if a.iter().chain(t).any(|v| !v.is_finite()) {
-                        Some("every amplitude and time must be a finite number".to_string())
-                    } else if (a.iter().sum::<f64>() - 1.0).abs() > 1e-9 {
-                        Some(format!(
-                            "amplitudes must sum to 1 (they sum to {})",
-                            a.iter().sum::<f64>()
-                        ))
-                    } else if t[0] != 0.0 || t.windows(2).any(|w| w[1] <= w[0]) {
-                        Some("times must start at 0 and increase".to_string())
-                    } else if *t.last().unwrap() > 1.0 {
-                        Some("the shaper must end within 1 s".to_string())
-                    } else {
-                        None
-                    };
-                    if let Some(problem) = problem {
-                        return Err(MachineError {
-                            field,
-                            value: format!("{a:?} at {t:?}"),
-                            problem,
-                        });
-                    }
-                }
-            }
-        }
+        self.validate_shapers()?;
         let c = &self.compensation;
         if !(1..=12).contains(&c.order) {
             return Err(bad(
@@ -469,15 +664,166 @@ impl Machine {
         }
         if let Some(fc) = c.cutoff_hz {
             positive("compensation.cutoff_hz", fc)?;
-            if fc * self.sample_period_s >= 0.5 {
+        }
+        let compensated = c.enabled && self.shaper != ShaperKind::None;
+        if let (true, Some(fc)) = (compensated, self.compensation_cutoff_hz()) {
+            let field = if c.cutoff_hz.is_some() {
+                "compensation.cutoff_hz"
+            } else {
+                "compensation.cutoff_hz (null: the lowest f0 / 5)"
+            };
+            // with the default cutoff, the lowest f0 is what sets it
+            let lowest = ["x", "y", "z"]
+                .iter()
+                .zip(self.axes.as_array())
+                .filter_map(|(n, a)| a.map(|a| (format!("axes.{n}.f0_hz"), a.f0_hz)))
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .filter(|_| c.cutoff_hz.is_none());
+            let terms = |bound: f64, fc_term: Term, t_term: Term| {
+                let mut v = Vec::new();
+                if let Some((f, f0)) = &lowest {
+                    v.push(if fc_term.below {
+                        Term::below(f, *f0, 5.0 * bound, hertz)
+                    } else {
+                        Term::above(f, *f0, 5.0 * bound, hertz)
+                    });
+                }
+                v.push(fc_term);
+                v.push(t_term);
+                v
+            };
+            rule(Rule {
+                why: format!(
+                    "the compensation's Butterworth filter must stay below the Nyquist \
+                     frequency 1/(2T), T = {}",
+                    fmt_t(t)
+                ),
+                terms: terms(
+                    0.5 / t,
+                    Term::below(field, fc, 0.5 / t, hertz),
+                    Term::below("sample_period_s", t, 0.5 / fc, seconds),
+                ),
+            })?;
+            // Its slowest pole, at ωc·sin(π/2n) from the imaginary axis, must decay by
+            // 1e-300 (where the filter's runs stop) within the sample budget.
+            let n = c.order as f64;
+            let rate = 2.0 * PI * (PI / (2.0 * n)).sin();
+            let r_min = 1e300f64.ln() / (rate * SAMPLE_BUDGET);
+            rule(Rule {
+                why: format!(
+                    "the compensation's order-{} Butterworth filter at {fc} Hz must settle \
+                     within {SAMPLE_BUDGET:e} samples of T = {} (fc·T ≥ {r_min:.3e}); \
+                     or turn the compensation off",
+                    c.order,
+                    fmt_t(t)
+                ),
+                terms: terms(
+                    r_min / t,
+                    Term::above(field, fc, r_min / t, hertz),
+                    Term::above("sample_period_s", t, r_min / fc, seconds),
+                ),
+            })?;
+        }
+        Ok(())
+    }
+
+    /// The EI tolerance and the per-axis shaper choices.
+    fn validate_shapers(&self) -> Result<(), MachineError> {
+        let (lo, hi) = EI_TOLERANCE_RANGE;
+        let v = self.ei_vibration_tolerance;
+        if !(v.is_finite() && v >= lo && v <= hi) {
+            return Err(bad(
+                "ei_vibration_tolerance",
+                v,
+                &format!(
+                    "must be between {lo} and {hi} (a fraction: 0.05 is 5 %); outside it no \
+                     EI shaper of this family exists"
+                ),
+            ));
+        }
+        let names = ["x", "y", "z"];
+        let dynamics = self.axes.as_array();
+        for (i, spec) in self.axis_shapers.as_array().into_iter().enumerate() {
+            let name = names[i];
+            let field = format!("axis_shapers.{name}");
+            let problem = match spec {
+                None => continue,
+                Some(ShaperSpec::Named(ShaperKind::None)) => format!(
+                    "an axis shaper cannot be none; set axes.{name} to null to leave the axis \
+                     unshaped"
+                ),
+                Some(_) if dynamics[i].is_none() => format!(
+                    "axis {name} has no dynamics (axes.{name} is null), so it cannot be shaped"
+                ),
+                Some(ShaperSpec::Named(_)) => continue,
+                Some(ShaperSpec::Custom { custom }) => {
+                    let (a, t) = (&custom.amplitudes, &custom.times_s);
+                    let problem = if a.is_empty() || a.len() != t.len() {
+                        "needs as many amplitudes as times, at least one".to_string()
+                    } else if a.iter().chain(t).any(|v| !v.is_finite()) {
+                        "every amplitude and time must be a finite number".to_string()
+                    } else if (a.iter().sum::<f64>() - 1.0).abs() > 1e-9 {
+                        format!(
+                            "amplitudes must sum to 1 (they sum to {})",
+                            a.iter().sum::<f64>()
+                        )
+                    } else if t[0] != 0.0 || t.windows(2).any(|w| w[1] <= w[0]) {
+                        "times must start at 0 and increase".to_string()
+                    } else if *t.last().unwrap() > 1.0 {
+                        "the shaper must end within 1 s".to_string()
+                    } else {
+                        continue;
+                    };
+                    return Err(MachineError {
+                        field,
+                        value: format!("{a:?} at {t:?}"),
+                        problem,
+                        line_column: None,
+                    });
+                }
+            };
+            return Err(MachineError {
+                field,
+                value: "(set)".into(),
+                problem,
+                line_column: None,
+            });
+        }
+        // The EI designs are solved up to EI_MAX_ZETA.
+        let ei_kinds = [ShaperKind::Ei, ShaperKind::Ei2, ShaperKind::Ei3];
+        for (i, axis) in dynamics.iter().enumerate() {
+            let Some(a) = axis else { continue };
+            let kind = match self.axis_shapers.as_array()[i] {
+                Some(ShaperSpec::Named(k)) => *k,
+                Some(ShaperSpec::Custom { .. }) => continue,
+                None => self.shaper,
+            };
+            if ei_kinds.contains(&kind) && a.zeta > EI_MAX_ZETA {
                 return Err(bad(
-                    "compensation.cutoff_hz",
-                    fc,
-                    "must be below the Nyquist frequency",
+                    &format!("axes.{}.zeta", names[i]),
+                    a.zeta,
+                    &format!(
+                        "the {} shaper is designed for 0 <= zeta <= {EI_MAX_ZETA}; choose \
+                         another shaper (zvd, zvdd) for this axis",
+                        kind.name()
+                    ),
                 ));
             }
         }
         Ok(())
+    }
+
+    /// Settings that are valid but probably not what was meant, one sentence each.
+    pub fn warnings(&self) -> Vec<String> {
+        let mut w = Vec::new();
+        if let Some(r) = self.rapid_mm_s.filter(|&r| r > self.max_feed_mm_s) {
+            w.push(format!(
+                "rapid_mm_s = {r} is above max_feed_mm_s = {}: G0 moves run at {} mm/s \
+                 (rapids never exceed Vmax); raise max_feed_mm_s or lower rapid_mm_s",
+                self.max_feed_mm_s, self.max_feed_mm_s
+            ));
+        }
+        w
     }
 
     /// The compensation cutoff: the configured one, or the lowest shaped f0 / 5.
@@ -496,6 +842,75 @@ impl Machine {
     pub fn to_json_pretty(&self) -> String {
         serde_json::to_string_pretty(self).expect("a machine always serializes")
     }
+}
+
+/// Lays `given` over `base`: objects field by field (recursively), anything else replaced.
+fn merge(base: &mut serde_json::Value, given: serde_json::Value) {
+    match (base, given) {
+        (serde_json::Value::Object(b), serde_json::Value::Object(g)) => {
+            for (k, v) in g {
+                match b.get_mut(&k) {
+                    Some(slot) if slot.is_object() && v.is_object() => merge(slot, v),
+                    _ => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (b, g) => *b = g,
+    }
+}
+
+/// What a JSON value is, for an error message (`"0.05"`, `a number 3`, `an array`).
+fn json_kind(v: &serde_json::Value) -> String {
+    match v {
+        serde_json::Value::Null => "null".into(),
+        serde_json::Value::Bool(b) => format!("{b}"),
+        serde_json::Value::Number(n) => format!("{n}"),
+        serde_json::Value::String(s) => format!("{s:?}"),
+        serde_json::Value::Array(_) => "an array".into(),
+        serde_json::Value::Object(_) => "an object".into(),
+    }
+}
+
+/// serde_json's message without its trailing " at line L column C" (given separately).
+fn strip_position(msg: &str) -> &str {
+    msg.rfind(" at line ").map_or(msg, |i| &msg[..i])
+}
+
+/// serde's "invalid type: string \"0.05\", expected f64" as a person says it:
+/// "expected a number, found \"0.05\"".
+fn plain_serde_message(msg: &str) -> String {
+    let msg = strip_position(msg);
+    let Some(rest) = msg
+        .strip_prefix("invalid type: ")
+        .or_else(|| msg.strip_prefix("invalid value: "))
+    else {
+        return msg.to_string();
+    };
+    let Some((found, expected)) = rest.split_once(", expected ") else {
+        return msg.to_string();
+    };
+    let found = found
+        .strip_prefix("string ")
+        .or_else(|| {
+            found
+                .strip_prefix("floating point `")
+                .map(|f| f.trim_end_matches('`'))
+        })
+        .or_else(|| {
+            found
+                .strip_prefix("integer `")
+                .map(|f| f.trim_end_matches('`'))
+        })
+        .unwrap_or(found);
+    let expected = match expected {
+        "f64" => "a number",
+        "usize" => "a whole number (0, 1, 2, ...)",
+        "a boolean" => "true or false",
+        other => other,
+    };
+    format!("expected {expected}, found {found}")
 }
 
 #[cfg(test)]
@@ -592,5 +1007,194 @@ mod tests {
     fn default_cutoff_is_lowest_f0_over_five() {
         let fc = Machine::paper().compensation_cutoff_hz().unwrap();
         assert!((fc - 23.9 / 5.0).abs() < 1e-12);
+    }
+
+    /// A partial file takes the paper machine's value for every field it omits, at any
+    /// depth; a null is kept as a value.
+    #[test]
+    fn partial_files_take_the_paper_machine_for_what_they_omit() {
+        let m = Machine::from_json(r#"{"accel_mm_s2": 500}"#).unwrap();
+        assert_eq!(
+            m,
+            Machine {
+                accel_mm_s2: 500.0,
+                ..Machine::paper()
+            }
+        );
+        let m = Machine::from_json(
+            r#"{"axes": {"x": {"f0_hz": 30}, "y": null}, "compensation": {"order": 2}}"#,
+        )
+        .unwrap();
+        let mut want = Machine::paper();
+        want.axes.x = Some(AxisDynamics {
+            f0_hz: 30.0,
+            zeta: PAPER_X.zeta,
+        });
+        want.axes.y = None;
+        want.compensation.order = 2;
+        assert_eq!(m, want);
+        assert_eq!(Machine::from_json("{}").unwrap(), Machine::paper());
+        // a byte-order mark is skipped
+        assert_eq!(Machine::from_json("\u{feff}{}").unwrap(), Machine::paper());
+    }
+
+    /// Type errors name the field by its path; syntax errors give line and column once.
+    #[test]
+    fn file_errors_name_the_field_path_or_the_place() {
+        let e = Machine::from_json(r#"{"axes": {"y": {"zeta": "0.05"}}}"#).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            r#"axes.y.zeta: expected a number, found "0.05""#
+        );
+        let e = Machine::from_json(r#"{"compensation": {"order": 2.5}}"#).unwrap_err();
+        assert_eq!(e.field, "compensation.order");
+        assert!(e.problem.starts_with("expected a whole number"), "{e}");
+        let e = Machine::from_json(r#"{"axis_limits": {"x": {"max_sped_mm_s": 1}}}"#).unwrap_err();
+        assert_eq!(e.field, "axis_limits.x.max_sped_mm_s");
+        assert!(e.problem.contains("unknown field `max_sped_mm_s`"), "{e}");
+        let e = Machine::from_json("{\n  \"accel_mm_s2\": 300,\n  \"k_step\" 0.1\n}").unwrap_err();
+        assert_eq!(e.line_column, Some((3, 12)));
+        assert!(!e.to_string().contains("line 3"), "the place once: {e}");
+        let e = Machine::from_json("[1, 2]").unwrap_err();
+        assert!(e.problem.contains("one JSON object"), "{e}");
+    }
+
+    #[test]
+    fn a_rapid_above_vmax_is_warned_about() {
+        let mut m = Machine::paper();
+        assert!(m.warnings().is_empty());
+        m.rapid_mm_s = Some(250.0);
+        let w = m.warnings();
+        assert_eq!(w.len(), 1);
+        assert!(
+            w[0].contains("rapid_mm_s = 250 is above max_feed_mm_s = 100"),
+            "{w:?}"
+        );
+    }
+
+    /// Each multi-field rule: the bound it prints for the blamed field is a value at which
+    /// the rule holds (rounded to the side that holds).
+    #[test]
+    fn absurd_settings_are_refused_with_a_bound_that_works() {
+        type Set = fn(&mut Machine, f64);
+        let cases: [(&str, Set, f64); 9] = [
+            ("sample_period_s", |m, v| m.sample_period_s = v, 0.01),
+            ("sample_period_s", |m, v| m.sample_period_s = v, 1e-9),
+            ("accel_mm_s2", |m, v| m.accel_mm_s2 = v, 1e-6),
+            ("max_feed_mm_s", |m, v| m.max_feed_mm_s = v, 1e-6),
+            (
+                "axes.x.f0_hz",
+                |m, v| m.axes.x.as_mut().unwrap().f0_hz = v,
+                0.001,
+            ),
+            (
+                "axes.x.f0_hz",
+                |m, v| m.axes.x.as_mut().unwrap().f0_hz = v,
+                5e-324,
+            ),
+            (
+                "compensation.cutoff_hz",
+                |m, v| m.compensation.cutoff_hz = Some(v),
+                1e-9,
+            ),
+            (
+                "axis_limits.y.max_speed_mm_s",
+                |m, v| {
+                    m.axis_limits.y = Some(AxisLimits {
+                        max_speed_mm_s: Some(v),
+                        ..Default::default()
+                    })
+                },
+                1e-9,
+            ),
+            (
+                "axis_limits.y.max_accel_mm_s2",
+                |m, v| {
+                    m.axis_limits.y = Some(AxisLimits {
+                        max_accel_mm_s2: Some(v),
+                        ..Default::default()
+                    })
+                },
+                1e-9,
+            ),
+        ];
+        for (field, set, absurd) in cases {
+            let mut m = Machine::paper();
+            set(&mut m, absurd);
+            let e = m.validate_blaming(&[field]).unwrap_err();
+            assert_eq!(e.field, field, "{e}");
+            // the number after "must be below/at least"
+            let shown: f64 = e
+                .problem
+                .split_whitespace()
+                .nth(if e.problem.starts_with("must be below") {
+                    3
+                } else {
+                    4
+                })
+                .unwrap()
+                .parse()
+                .unwrap_or_else(|_| panic!("{e}"));
+            let unit = if e.problem.contains(" ms:") {
+                1e-3
+            } else if e.problem.contains(" µs:") {
+                1e-6
+            } else {
+                1.0
+            };
+            let mut fixed = Machine::paper();
+            set(&mut fixed, shown * unit);
+            eprintln!("{field} = {absurd}: {e}");
+            // the rule holds at the number shown (another rule may then speak)
+            let why = |e: &MachineError| e.problem.split_once(": ").unwrap().1.to_string();
+            if let Err(e2) = fixed.validate_blaming(&[field]) {
+                assert_ne!(why(&e2), why(&e), "{e}: {} does not work", shown * unit);
+            }
+        }
+    }
+
+    /// The flag's own words: the sample period is blamed when it was given, the axis's
+    /// f0 otherwise (DESIGN.md's T < 1/(4·f0)).
+    #[test]
+    fn a_rule_blames_the_field_that_was_given() {
+        let mut m = Machine::paper();
+        m.sample_period_s = 0.01;
+        let e = m.validate_blaming(&["sample_period_s"]).unwrap_err();
+        assert_eq!(e.field, "sample_period_s");
+        assert!(
+            e.problem
+                .starts_with("must be below 6.29 ms: axis y's resonance, f0 = 39.74 Hz"),
+            "{e}"
+        );
+        let e = m.validate_blaming(&["axes.x.f0_hz"]).unwrap_err();
+        assert_eq!(e.field, "sample_period_s", "x is fine, y breaks: {e}");
+        m.sample_period_s = 0.001;
+        m.axes.y.as_mut().unwrap().f0_hz = 300.0;
+        let e = m.validate().unwrap_err();
+        assert_eq!(e.field, "sample_period_s");
+        let e = m.validate_blaming(&["axes.y.f0_hz"]).unwrap_err();
+        assert_eq!(e.field, "axes.y.f0_hz");
+        assert!(e.problem.starts_with("must be below 250 Hz"), "{e}");
+    }
+
+    #[test]
+    fn ei_tolerance_outside_the_family_is_refused_with_the_range() {
+        for v in [0.0, 0.0005, 0.46, 0.9, f64::NAN] {
+            let m = Machine {
+                ei_vibration_tolerance: v,
+                ..Machine::paper()
+            };
+            let e = m.validate().unwrap_err();
+            assert_eq!(e.field, "ei_vibration_tolerance");
+            assert!(e.problem.contains("between 0.001 and 0.45"), "{e}");
+        }
+        let mut m = Machine {
+            shaper: ShaperKind::Ei,
+            ..Machine::paper()
+        };
+        m.axes.x.as_mut().unwrap().zeta = 0.2;
+        assert_eq!(m.validate().unwrap_err().field, "axes.x.zeta");
+        m.shaper = ShaperKind::Zvd;
+        assert_eq!(m.validate(), Ok(()));
     }
 }

@@ -25,6 +25,7 @@
 use crate::machine::{AxisDynamics, ShaperKind};
 use crate::shape::Shaper;
 use crate::sim::AxisModel;
+use rustfft::num_complex::Complex;
 use std::f64::consts::PI;
 
 fn k_factor(zeta: f64, fraction: f64) -> f64 {
@@ -76,52 +77,116 @@ fn mzv(axis: AxisDynamics) -> Shaper {
     }
 }
 
-/// One-hump EI at the design damping: impulses at 0, t2, Td with amplitudes
-/// ∝ [1, r·e^{−σt2}, e^{−σTd}], (r, t2) solved by Newton so that V(f0) = `vtol` and
-/// dV/df(f0) = 0 — the hump of the undamped closed form (r = 2(1−V)/(1+V), t2 = Td/2),
-/// centred on f0 again once damping breaks the symmetry.
-fn ei(axis: AxisDynamics, vtol: f64) -> Shaper {
-    let td = damped_period(axis);
-    let sigma = axis.zeta * 2.0 * PI * axis.f0_hz;
-    let build = |r: f64, e: f64| {
-        let t2 = 0.5 * td * (1.0 + e);
-        let a = [1.0, r * (-sigma * t2).exp(), (-sigma * td).exp()];
-        let sum: f64 = a.iter().sum();
-        Shaper {
-            amplitudes: a.iter().map(|x| x / sum).collect(),
-            times_s: vec![0.0, t2, td],
-        }
-    };
-    let h = 1e-6 * axis.f0_hz;
-    let residuals = |r: f64, e: f64| {
-        let s = build(r, e);
-        let v = |f: f64| s.residual_vibration(f, axis.zeta);
-        [
-            v(axis.f0_hz) - vtol,
-            (v(axis.f0_hz + h) - v(axis.f0_hz - h)) / (2.0 * h) * axis.f0_hz,
-        ]
-    };
-    let (mut r, mut e) = (2.0 * (1.0 - vtol) / (1.0 + vtol), 0.0);
-    for _ in 0..50 {
-        let f = residuals(r, e);
-        if f[0].abs() < 1e-14 && f[1].abs() < 1e-10 {
-            break;
-        }
-        let d = 1e-7;
-        let fr = residuals(r + d, e);
-        let fe = residuals(r, e + d);
-        let j = [
-            [(fr[0] - f[0]) / d, (fe[0] - f[0]) / d],
-            [(fr[1] - f[1]) / d, (fe[1] - f[1]) / d],
-        ];
-        let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
-        if det.abs() < 1e-300 {
-            break;
-        }
-        r -= (f[0] * j[1][1] - f[1] * j[0][1]) / det;
-        e -= (j[0][0] * f[1] - j[1][0] * f[0]) / det;
+/// ln V(ω) and ω·d ln V/dω of the impulses (`a`, `t`) on a plant of damping ζ, at ω
+/// (rad/s). V(ω) = |Y(ω)| with Y(ω) = Σ aᵢ·e^{ω(s·tᵢ − ζ·tₙ)}, s = ζ + i√(1−ζ²) (the
+/// residual of `Shaper::residual_vibration`), so d ln V/dω = Re(Y'/Y) in closed form.
+fn log_residual_and_slope(a: &[f64], t: &[f64], zeta: f64, w: f64) -> (f64, f64) {
+    let s = Complex::new(zeta, (1.0 - zeta * zeta).sqrt());
+    let tn = t[t.len() - 1];
+    let (mut y, mut dy) = (Complex::new(0.0, 0.0), Complex::new(0.0, 0.0));
+    for (&ai, &ti) in a.iter().zip(t) {
+        let e = Complex::from_polar(ai * (zeta * w * (ti - tn)).exp(), s.im * w * ti);
+        y += e;
+        dy += e * (s * ti - zeta * tn);
     }
-    build(r, e)
+    (y.norm().ln(), w * (dy / y).re)
+}
+
+/// Y(ω) = Σ aᵢ·e^{ω(s·tᵢ − ζ·tₙ)}, s = ζ + i√(1−ζ²): |Y| is `Shaper::residual_vibration`.
+fn residual_phasor(a: &[f64], t: &[f64], zeta: f64, w: f64) -> Complex<f64> {
+    let wd = w * (1.0 - zeta * zeta).sqrt();
+    let tn = t[t.len() - 1];
+    a.iter()
+        .zip(t)
+        .map(|(&ai, &ti)| Complex::from_polar(ai * (zeta * w * (ti - tn)).exp(), wd * ti))
+        .sum()
+}
+
+/// One-hump EI (Singhose, Seering & Singer): three impulses with V(f0) = `vtol`, dV/df = 0
+/// at f0 (the hump sits on f0), and V = 0 at two frequencies f_l < f0 < f_h. Undamped it
+/// is the closed form [(1+V)/4, (1−V)/2, (1+V)/4] at 0, T/2, T with zeros where
+/// cos(πf/f0) = −(1−V)/(1+V). With damping the six unknowns (two amplitudes, the last
+/// two times, f_l, f_h) are solved by a damped Newton iteration on the closed forms of
+/// [`log_residual_and_slope`] and [`residual_phasor`], following the solution from ζ = 0
+/// up to the axis's ζ in steps of 0.01. `None` if it does not converge to a shaper
+/// (positive amplitudes, increasing times); [`crate::machine`]'s validation keeps (ζ, V)
+/// where it does (tests below sweep that range).
+pub fn ei(axis: AxisDynamics, vtol: f64) -> Option<Shaper> {
+    let w0 = 2.0 * PI * axis.f0_hz;
+    // p = [a2, a3, t2/T0, t3/T0, f_l/f0, f_h/f0], a1 = 1 − a2 − a3, T0 = 1/f0
+    let build = |p: &[f64; 6]| {
+        let a = [1.0 - p[1] - p[0], p[0], p[1]];
+        let t = [0.0, p[2] / axis.f0_hz, p[3] / axis.f0_hz];
+        (a, t)
+    };
+    let residual = |zeta: f64, p: &[f64; 6]| {
+        let (a, t) = build(p);
+        let (ln_v, slope) = log_residual_and_slope(&a, &t, zeta, w0);
+        let lo = residual_phasor(&a, &t, zeta, p[4] * w0);
+        let hi = residual_phasor(&a, &t, zeta, p[5] * w0);
+        [ln_v - vtol.ln(), slope, lo.re, lo.im, hi.re, hi.im]
+    };
+    let norm = |f: &[f64; 6]| f.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let xl = (-(1.0 - vtol) / (1.0 + vtol)).acos() / PI;
+    let mut p = [
+        (1.0 - vtol) / 2.0,
+        (1.0 + vtol) / 4.0,
+        0.5,
+        1.0,
+        xl,
+        2.0 - xl,
+    ];
+    let steps = (axis.zeta / 0.01).ceil().max(1.0) as usize;
+    let is_shaper = |p: &[f64; 6]| {
+        let (a, t) = build(p);
+        a.iter().all(|&x| x > 0.0) && t[1] > 0.0 && t[2] > t[1] && p[4] > 0.0 && p[5] > p[4]
+    };
+    for k in 1..=steps {
+        let zeta = axis.zeta * k as f64 / steps as f64;
+        let mut f = residual(zeta, &p);
+        for _ in 0..100 {
+            if norm(&f) < 1e-14 {
+                break;
+            }
+            let h = 1e-7;
+            let mut jac = nalgebra::SMatrix::<f64, 6, 6>::zeros();
+            for j in 0..6 {
+                let (mut hi, mut lo) = (p, p);
+                hi[j] += h;
+                lo[j] -= h;
+                let (fh, fl) = (residual(zeta, &hi), residual(zeta, &lo));
+                for i in 0..6 {
+                    jac[(i, j)] = (fh[i] - fl[i]) / (2.0 * h);
+                }
+            }
+            let step = jac.lu().solve(&nalgebra::SVector::<f64, 6>::from(f))?;
+            // damped: the step halved until the residual falls (it cannot, once at the
+            // rounding level: then the check below decides)
+            let mut lambda = 1.0;
+            let mut improved = false;
+            while lambda > 1e-6 {
+                let q: [f64; 6] = std::array::from_fn(|i| p[i] - lambda * step[i]);
+                let fq = residual(zeta, &q);
+                if is_shaper(&q) && norm(&fq) < norm(&f) {
+                    (p, f) = (q, fq);
+                    improved = true;
+                    break;
+                }
+                lambda /= 2.0;
+            }
+            if !improved {
+                break;
+            }
+        }
+        if norm(&f).is_nan() || norm(&f) >= 1e-10 {
+            return None;
+        }
+    }
+    let (a, t) = build(&p);
+    Some(Shaper {
+        amplitudes: a.to_vec(),
+        times_s: t.to_vec(),
+    })
 }
 
 fn ei2(axis: AxisDynamics, v: f64) -> Shaper {
@@ -178,7 +243,8 @@ pub fn design(kind: ShaperKind, axis: AxisDynamics, period_s: f64, ei_vtol: f64)
         ShaperKind::Zvdd => half_period_train(axis, &binomial(3)),
         ShaperKind::Zvddd => half_period_train(axis, &binomial(4)),
         ShaperKind::Mzv => mzv(axis),
-        ShaperKind::Ei => ei(axis, ei_vtol),
+        ShaperKind::Ei => ei(axis, ei_vtol)
+            .expect("the machine's validation keeps (ζ, V) where the EI solve converges"),
         ShaperKind::Ei2 => ei2(axis, ei_vtol),
         ShaperKind::Ei3 => ei3(axis, ei_vtol),
         ShaperKind::ZvSampled => grid_zv(axis, period_s),
@@ -321,6 +387,7 @@ mod tests {
     use super::*;
     use approx::assert_relative_eq;
 
+    use super::tests_support::extrema;
     use crate::machine::{PAPER_X as X, PAPER_Y as Y};
     const T: f64 = 0.001;
 
@@ -508,5 +575,159 @@ mod tests {
             assert!(grid < zvd * 1e-2, "grid ZVD {grid} vs ZVD {zvd}");
             assert!(grid < 1e-9, "grid ZVD {grid}");
         }
+    }
+
+    const EI_SWEEP_V: [f64; 9] = [0.001, 0.01, 0.05, 0.1, 0.2, 0.25, 0.3, 0.4, 0.45];
+    const EI_SWEEP_ZETA: [f64; 6] = [0.0, 0.02, 0.0641, 0.081, 0.12, 0.15];
+
+    /// One-hump EI over the whole accepted range of V (machine::EI_TOLERANCE_RANGE) and ζ
+    /// (up to machine::EI_MAX_ZETA): a shaper (positive amplitudes summing to 1, taps from
+    /// 0 on, within one damped period), V(f0) = V and f0 the hump between two minima that
+    /// reach zero, found by scanning V(f) numerically.
+    #[test]
+    fn ei_is_an_extra_insensitive_shaper_over_the_whole_range() {
+        use crate::machine::{EI_MAX_ZETA, EI_TOLERANCE_RANGE};
+        assert_eq!(EI_SWEEP_V[0], EI_TOLERANCE_RANGE.0);
+        assert_eq!(EI_SWEEP_V[8], EI_TOLERANCE_RANGE.1);
+        assert_eq!(EI_SWEEP_ZETA[5], EI_MAX_ZETA);
+        for zeta in EI_SWEEP_ZETA {
+            let axis = AxisDynamics { f0_hz: 30.0, zeta };
+            for vtol in EI_SWEEP_V {
+                let s = design(ShaperKind::Ei, axis, T, vtol).unwrap();
+                let what = format!("ζ {zeta} V {vtol}: {s:?}");
+                assert_eq!(s.amplitudes.len(), 3, "{what}");
+                assert_relative_eq!(s.amplitudes.iter().sum::<f64>(), 1.0, epsilon = 1e-12);
+                assert!(s.amplitudes.iter().all(|&a| a > 0.0), "{what}");
+                assert_eq!(s.times_s[0], 0.0);
+                assert!(s.times_s.windows(2).all(|w| w[1] > w[0]), "{what}");
+                let td = damped_period(axis);
+                assert!((s.duration() / td - 1.0).abs() < 0.1, "{what}: vs Td {td}");
+                assert_relative_eq!(
+                    s.residual_vibration(axis.f0_hz, zeta),
+                    vtol,
+                    max_relative = 1e-9
+                );
+                let (maxima, minima) = extrema(&s, axis, 0.3, 1.7);
+                let hump = maxima
+                    .iter()
+                    .min_by(|a, b| {
+                        (a.0 - axis.f0_hz)
+                            .abs()
+                            .total_cmp(&(b.0 - axis.f0_hz).abs())
+                    })
+                    .unwrap();
+                assert!(
+                    (hump.0 / axis.f0_hz - 1.0).abs() < 1e-6,
+                    "{what}: hump {hump:?}"
+                );
+                let below = minima.iter().rfind(|m| m.0 < axis.f0_hz);
+                let above = minima.iter().find(|m| m.0 > axis.f0_hz);
+                for m in [below, above] {
+                    let m = m.unwrap_or_else(|| panic!("{what}: no minimum beside the hump"));
+                    eprintln!(
+                        "ζ {zeta} V {vtol}: minimum {:.4}·f0 V {:.3e}",
+                        m.0 / axis.f0_hz,
+                        m.1
+                    );
+                    assert!(m.1 < 1e-9, "{what}: minimum {m:?}");
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod multi_hump_tests {
+    use super::tests_support::extrema;
+    use super::*;
+    use approx::assert_relative_eq;
+
+    /// 2- and 3-hump EI over the accepted range of V, undamped (where Singhose's closed
+    /// forms are exact): every hump of V(f) inside the band rises exactly to V, the minima
+    /// between them are zeros; the 2-hump EI vanishes at f0, the 3-hump EI's middle hump
+    /// sits on f0 at V. With damping (K-weighted) the humps move off V: printed.
+    #[test]
+    fn multi_hump_ei_humps_are_at_the_tolerance_over_the_range() {
+        for kind in [ShaperKind::Ei2, ShaperKind::Ei3] {
+            for vtol in [0.001, 0.01, 0.05, 0.1, 0.2, 0.25, 0.3, 0.4, 0.45] {
+                for zeta in [0.0, 0.0641, 0.15] {
+                    let axis = AxisDynamics { f0_hz: 30.0, zeta };
+                    let s = design(kind, axis, 0.001, vtol).unwrap();
+                    let what = format!("{kind:?} ζ {zeta} V {vtol}: {s:?}");
+                    assert!(s.amplitudes.iter().all(|&a| a > 0.0), "{what}");
+                    assert_relative_eq!(s.amplitudes.iter().sum::<f64>(), 1.0, epsilon = 1e-12);
+                    let (maxima, minima) = extrema(&s, axis, 0.3, 1.7);
+                    // the humps of the insensitive band: those below 1.5·V
+                    let humps: Vec<_> = maxima.iter().filter(|m| m.1 < 1.5 * vtol).collect();
+                    let want = if kind == ShaperKind::Ei2 { 2 } else { 3 };
+                    let worst = humps
+                        .iter()
+                        .map(|h| (h.1 / vtol - 1.0).abs())
+                        .fold(0.0, f64::max);
+                    eprintln!(
+                        "{kind:?} ζ {zeta} V {vtol}: {} humps, worst off V {worst:.2e}",
+                        humps.len()
+                    );
+                    if zeta == 0.0 {
+                        assert_eq!(humps.len(), want, "{what}: {maxima:?}");
+                        assert!(worst < 1e-9, "{what}: {humps:?}");
+                        let inner = minima
+                            .iter()
+                            .filter(|m| m.0 > humps[0].0 && m.0 < humps[want - 1].0);
+                        for m in inner {
+                            assert!(m.1 < 1e-9, "{what}: minimum {m:?}");
+                        }
+                        let at_f0 = s.residual_vibration(axis.f0_hz, 0.0);
+                        match kind {
+                            ShaperKind::Ei2 => assert!(at_f0 < 1e-12, "{at_f0}"),
+                            _ => assert_relative_eq!(at_f0, vtol, max_relative = 1e-9),
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests_support {
+    use super::*;
+
+    /// (f, V) points.
+    pub type Points = Vec<(f64, f64)>;
+
+    /// V(f) of `s` for an axis of damping ζ, and its local extrema over [lo, hi]·f0 on a
+    /// fine grid, refined by golden-section search: (f, V) of the maxima and of the minima.
+    pub fn extrema(s: &Shaper, axis: AxisDynamics, lo: f64, hi: f64) -> (Points, Points) {
+        let v = |f: f64| s.residual_vibration(f, axis.zeta);
+        let n = 20_000;
+        let f = |i: usize| axis.f0_hz * (lo + (hi - lo) * i as f64 / n as f64);
+        let (mut maxima, mut minima) = (Vec::new(), Vec::new());
+        for i in 1..n {
+            let (a, b, c) = (v(f(i - 1)), v(f(i)), v(f(i + 1)));
+            let is_max = b > a && b >= c;
+            let is_min = b < a && b <= c;
+            if !(is_max || is_min) {
+                continue;
+            }
+            let sign = if is_max { -1.0 } else { 1.0 };
+            let (mut x0, mut x1) = (f(i - 1), f(i + 1));
+            let g = (5f64.sqrt() - 1.0) / 2.0;
+            for _ in 0..100 {
+                let (p, q) = (x1 - g * (x1 - x0), x0 + g * (x1 - x0));
+                if sign * v(p) < sign * v(q) {
+                    x1 = q;
+                } else {
+                    x0 = p;
+                }
+            }
+            let x = 0.5 * (x0 + x1);
+            if is_max {
+                maxima.push((x, v(x)));
+            } else {
+                minima.push((x, v(x)));
+            }
+        }
+        (maxima, minima)
     }
 }

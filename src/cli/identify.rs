@@ -1,10 +1,12 @@
 //! `cornerplan identify RECORDING.csv`: f0 and ζ of one axis from an accelerometer
-//! recording (time in s, acceleration), printed with the machine JSON's axis entry.
+//! recording (time, then one or more columns), printed with the machine JSON's axis entry.
 
 use super::Exit;
 use anyhow::{Context, Result};
-use clap::Args;
-use cornerplan::identify::{identify, machine_axis_json, read_csv, Identified};
+use clap::{Args, ValueEnum};
+use cornerplan::identify::{
+    identify, machine_axis_json, read_csv, CsvOptions, Identified, TimeUnit,
+};
 use serde::Serialize;
 use std::io::{self, Write};
 use std::path::PathBuf;
@@ -12,18 +14,54 @@ use std::path::PathBuf;
 /// Arguments of `cornerplan identify`.
 #[derive(Debug, Args)]
 pub struct IdentifyArgs {
-    /// Two-column CSV: time in s, acceleration (any unit); a header row and # comments
-    /// are allowed. Record a move whose abrupt stop is its most violent event.
+    /// CSV: time first, then the acceleration (any unit) or several columns (pick one with
+    /// --column); `,` `;` or tab separated (detected), decimal commas accepted; a header
+    /// row and # comments are allowed. Record a move whose abrupt stop is its most violent
+    /// event.
     pub recording: PathBuf,
+
+    /// The acceleration column: a header name (`ay`) or a 1-based index (1 is time);
+    /// needed when the file has more than two columns.
+    #[arg(long, value_name = "NAME|INDEX")]
+    pub column: Option<String>,
+
+    /// The field separator [default: detected: tab, else `;`, else `,`].
+    #[arg(long, value_enum)]
+    pub delimiter: Option<DelimiterArg>,
+
+    /// The unit of the time column.
+    #[arg(long, value_enum, default_value_t = TimeUnitArg::S)]
+    pub time_unit: TimeUnitArg,
 
     /// Print one JSON object instead of the text.
     #[arg(long)]
     pub json: bool,
 }
 
+/// `--delimiter`.
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum DelimiterArg {
+    /// `,`
+    Comma,
+    /// `;`
+    Semicolon,
+    /// a tab
+    Tab,
+}
+
+/// `--time-unit`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum TimeUnitArg {
+    /// seconds
+    S,
+    /// milliseconds
+    Ms,
+}
+
 #[derive(Serialize)]
 struct Out<'a> {
     file: &'a str,
+    column: &'a str,
     samples: usize,
     f_damped_hz: f64,
     f0_hz: f64,
@@ -81,22 +119,42 @@ pub fn run(args: IdentifyArgs) -> Result<Exit> {
             return Ok(Exit::InputFailed);
         }
     };
-    let identified = read_csv(reader, &file).and_then(|(t, a)| {
-        let id = identify(&t, &a)?;
-        Ok((t.len(), id))
+    let options = CsvOptions {
+        delimiter: args.delimiter.map(|d| match d {
+            DelimiterArg::Comma => b',',
+            DelimiterArg::Semicolon => b';',
+            DelimiterArg::Tab => b'\t',
+        }),
+        column: args.column.clone(),
+        time_unit: match args.time_unit {
+            TimeUnitArg::S => TimeUnit::Seconds,
+            TimeUnitArg::Ms => TimeUnit::Milliseconds,
+        },
+    };
+    let identified = read_csv(reader, &file, &options).and_then(|rec| {
+        for w in &rec.warnings {
+            eprintln!("cornerplan: warning: {w}");
+        }
+        for n in &rec.notes {
+            eprintln!("cornerplan: note: {n}");
+        }
+        let id = identify(&rec.t_s, &rec.accel)?;
+        Ok((rec, id))
     });
-    let (n, id) = match identified {
+    let (rec, id) = match identified {
         Ok(x) => x,
         Err(e) => {
             eprintln!("cornerplan: {e}");
             return Ok(Exit::InputFailed);
         }
     };
+    let n = rec.t_s.len();
     let stdout = io::stdout();
     let mut lock = io::BufWriter::new(stdout.lock());
     let written = if args.json {
         let out = Out {
             file: &file,
+            column: &rec.column,
             samples: n,
             f_damped_hz: id.f_damped_hz,
             f0_hz: id.f0_hz,
@@ -114,7 +172,7 @@ pub fn run(args: IdentifyArgs) -> Result<Exit> {
             .map_err(io::Error::from)
             .and_then(|_| lock.write_all(b"\n"))
     } else {
-        write_text(&mut lock, &file, n, &id)
+        write_text(&mut lock, &format!("{file} ({})", rec.column), n, &id)
     }
     .and_then(|_| lock.flush());
     if let Err(e) = written {

@@ -10,7 +10,7 @@ pub mod stream_out;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
-use cornerplan::machine::{Machine, ShaperKind, ShaperMode};
+use cornerplan::machine::{Machine, ShaperKind, ShaperMode, MAX_COORDINATE_MM};
 use cornerplan::parse::ParseOptions;
 use std::io::{self, Write};
 use std::path::{Path, PathBuf};
@@ -119,38 +119,60 @@ fn parse_point(s: &str) -> Result<[f64; 3], String> {
         if !v.is_finite() {
             return Err(format!("'{part}' is not a finite number"));
         }
+        if v.abs() > MAX_COORDINATE_MM {
+            return Err(format!(
+                "'{part}' mm is out of range: a coordinate must be within ±{MAX_COORDINATE_MM:e} mm \
+                 (1 km; beyond it f64 positions are coarser than the 1e-9 mm the planner resolves)"
+            ));
+        }
     }
     Ok(p)
 }
 
 impl PlanningArgs {
     /// The validated machine: the file or the embedded default, with the flags applied.
+    /// An error names the file once (`FILE:LINE:COLUMN` for a JSON syntax error, the field
+    /// path otherwise), or the flag when a flag's value breaks a rule. Warnings about the
+    /// settings go to standard error.
     pub fn machine(&self) -> Result<Machine> {
         let mut m = match &self.machine {
             Some(path) => {
                 let text = std::fs::read_to_string(path)
                     .with_context(|| format!("cannot read machine file {}", path.display()))?;
-                Machine::from_json(&text)
-                    .with_context(|| format!("in machine file {}", path.display()))?
+                Machine::from_json(&text).map_err(|e| match e.line_column {
+                    Some((line, column)) => {
+                        anyhow::anyhow!("{}:{line}:{column}: {}", path.display(), e.problem)
+                    }
+                    None => anyhow::anyhow!("in machine file {}: {e}", path.display()),
+                })?
             }
             None => Machine::paper(),
         };
+        // (field, flag) of every flag given, for the error to speak of the flag
+        let mut given: Vec<(&str, String)> = Vec::new();
+        let mut flag =
+            |field: &'static str, name: &str, v: f64| given.push((field, format!("{name} {v}")));
         if let Some(v) = self.tolerance {
             m.tolerance_mm2 = v;
             // the δ̂ tolerance asked for on the command line: the Eq. 17 mode
             m.tolerance_mm = None;
+            flag("tolerance_mm2", "--tolerance", v);
         }
         if let Some(v) = self.tolerance_mm {
             m.tolerance_mm = Some(v);
+            flag("tolerance_mm", "--tolerance-mm", v);
         }
         if let Some(v) = self.max_feed {
             m.max_feed_mm_s = v;
+            flag("max_feed_mm_s", "--max-feed", v);
         }
         if let Some(v) = self.accel {
             m.accel_mm_s2 = v;
+            flag("accel_mm_s2", "--accel", v);
         }
         if let Some(v) = self.sample_period {
             m.sample_period_s = v;
+            flag("sample_period_s", "--sample-period", v);
         }
         if let Some(s) = self.shaper {
             // the flag sets every axis: per-axis choices of the machine file give way
@@ -159,6 +181,7 @@ impl PlanningArgs {
         }
         if let Some(v) = self.ei_tolerance {
             m.ei_vibration_tolerance = v;
+            flag("ei_vibration_tolerance", "--ei-tolerance", v);
         }
         if let Some(mode) = self.shaper_mode {
             m.shaper_mode = match mode {
@@ -169,8 +192,19 @@ impl PlanningArgs {
         if self.no_compensation {
             m.compensation.enabled = false;
         }
-        m.validate()
-            .context("invalid machine settings (check the flags)")?;
+        let fields: Vec<&str> = given.iter().map(|(f, _)| *f).collect();
+        if let Err(e) = m.validate_blaming(&fields) {
+            return Err(match given.iter().find(|(f, _)| *f == e.field) {
+                Some((_, flag)) => anyhow::anyhow!("{flag}: {}", e.problem),
+                None => match &self.machine {
+                    Some(path) => anyhow::anyhow!("in machine file {}: {e}", path.display()),
+                    None => anyhow::anyhow!("invalid machine settings: {e}"),
+                },
+            });
+        }
+        for w in m.warnings() {
+            eprintln!("cornerplan: warning: {w}");
+        }
         Ok(m)
     }
 
