@@ -162,8 +162,9 @@ pub fn check_stdout() -> io::Result<()> {
 pub fn print_bytes(bytes: &[u8]) -> io::Result<()> {
     check_stdout()?;
     let mut out = io::stdout().lock();
-    out.write_all(bytes)?;
-    out.flush()
+    out.write_all(bytes)
+        .and_then(|_| out.flush())
+        .map_err(|e| io::Error::new(e.kind(), format!("cannot write to standard output: {e}")))
 }
 
 /// [`print_bytes`] of text.

@@ -298,7 +298,7 @@ pub fn run(args: PlanArgs) -> Result<Exit> {
             SummaryFormat::Csv => batch::write_csv(w, &rows),
         })?;
     }
-    table.context("cannot print the summary table to standard output")?;
+    table.context("the batch table")?;
     Ok(exit)
 }
 
