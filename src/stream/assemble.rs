@@ -2,7 +2,7 @@
 //! time, and come out as rows laid end to end with the rests between runs, plus an event
 //! per run and per stop. This is the one renderer: the streaming pipeline feeds it from
 //! the look-ahead window as blocks become final, and a plan held in memory feeds it
-//! every block at once ([`crate::trajectory::render`]).
+//! every block at once (`trajectory::render`).
 //!
 //! Global sample n is at t = n·T; t = 0 is the start of the programmed motion, so the
 //! first run's lead-in has negative indices. Between two runs the command holds the rest

@@ -1,6 +1,6 @@
 //! The pipeline: G-code in, rows and events out to a [`RowSink`], in memory that does not
 //! grow with the program. A plan held in memory goes through the same renderer
-//! ([`crate::trajectory::render`]).
+//! (`trajectory::render`).
 //!
 //! - G-code is read a chunk of lines at a time ([`crate::parse::Reader`]) and cut into
 //!   blocks ([`crate::plan::PathBuilder`]).
