@@ -25,6 +25,8 @@
 //! G41)` marks a construct LinuxCNC runs but cornerplan refuses by design (issue 12 item
 //! 7): cornerplan must then refuse it at that word with `file:line:column`. rs274 needs
 //! M2/M30 or `%` at the end; a file without (grbl's) gets an M2 appended for rs274 only.
+//! Subroutine files belong in a subfolder (`(oracle-args: --subroutine-path subs)`, which
+//! also becomes rs274's SUBROUTINE_PATH); only the folder's own files are run as programs.
 //! rs274 always gets tools 1–99 with zero offsets in its tool table (its standalone build
 //! reads the table in inches: `Z1` is 25.4 mm).
 //!
