@@ -5,9 +5,9 @@
 //! Arcs (G2/G3) are cut into chords here, so later stages see only straight moves.
 //!
 //! Dialect notes:
-//! * Line ends: `\n`, `\r\n`, and any run of `\r` optionally followed by one
-//!   `\n` each end one line, so `\r\r\n` (PyCAM) counts once and line numbers
-//!   match an editor's for LF and CRLF files.
+//! * Line ends: `\n`, `\r\n` and a lone `\r` each end one line, as an editor counts
+//!   them: in a CR-only file a blank line is a line, and PyCAM's `\r\r\n` is two line
+//!   ends (LinuxCNC itself reads by `\n` only). Columns count characters, not bytes.
 //! * A UTF-8 byte-order mark at the start of the file is skipped.
 //! * Block delete (`/` at the start of a line) is taken as switched on: the line is skipped.
 //! * `%` lines and a lone `O` program number are ignored; O-word flow control is an error.
@@ -28,7 +28,12 @@
 
 mod arc;
 mod error;
+mod expr;
+mod flow;
+#[cfg(test)]
+mod lang_tests;
 mod lex;
+mod params;
 #[cfg(test)]
 mod tests;
 
@@ -46,6 +51,11 @@ pub struct ParseOptions {
     pub arc_tolerance_mm: f64,
     /// Ignore words for axes the machine lacks (A B C U V W, and E of 3D printers) instead of failing.
     pub ignore_extra_axes: bool,
+    /// Folders searched in order for `name.ngc` when `o<name> call` names a subroutine
+    /// the program does not define (LinuxCNC's SUBROUTINE_PATH).
+    pub subroutine_path: Vec<std::path::PathBuf>,
+    /// Most iterations of one O-word loop before the program is refused as endless.
+    pub max_loop_iterations: u64,
 }
 
 impl Default for ParseOptions {
@@ -54,9 +64,14 @@ impl Default for ParseOptions {
             start_mm: [0.0; 3],
             arc_tolerance_mm: 0.001,
             ignore_extra_axes: false,
+            subroutine_path: Vec::new(),
+            max_loop_iterations: DEFAULT_MAX_LOOP_ITERATIONS,
         }
     }
 }
+
+/// The default of [`ParseOptions::max_loop_iterations`].
+pub const DEFAULT_MAX_LOOP_ITERATIONS: u64 = 10_000_000;
 
 /// One thing the machine does, in program order.
 #[derive(Debug, Clone, PartialEq)]
@@ -102,7 +117,7 @@ pub enum StopKind {
 pub struct Warning {
     /// 1-based source line.
     pub line: usize,
-    /// 1-based byte offset of the word in its line.
+    /// 1-based column of the word in its line, in characters (as in [`ParseError`]).
     pub column: usize,
     pub message: String,
 }
@@ -120,7 +135,7 @@ pub struct Program {
 /// Parses G-code bytes into commands. `file` only names the input in errors.
 ///
 /// Line numbers are 1-based (see the module notes for what ends a line);
-/// columns are 1-based byte offsets of a word's first character in its line.
+/// columns are 1-based character positions of a word's first character in its line.
 /// Runs in time linear in the input and never panics.
 pub fn parse(src: &[u8], file: &str, opts: &ParseOptions) -> Result<Program, ParseError> {
     check_options(file, opts)?;
@@ -133,10 +148,15 @@ pub fn parse(src: &[u8], file: &str, opts: &ParseOptions) -> Result<Program, Par
     while pos < src.len() {
         let (end, next) = lex::next_line(src, pos);
         line_no += 1;
-        if it.line(&src[pos..end], line_no, &mut commands)? == Flow::End {
+        if it.line(&src[pos..end], line_no, &mut commands)? == Flow::End
+            || it.resume(&mut commands, usize::MAX)? == Flow::End
+        {
             break;
         }
         pos = next;
+    }
+    if !it.ended {
+        it.finish()?;
     }
     Ok(Program {
         commands,
@@ -191,6 +211,12 @@ impl<'a, R: std::io::BufRead> Reader<'a, R> {
         // and including a `\n` always ends on a line end, so such pieces are cut exactly
         // as `parse` cuts the whole file.
         while !self.done && out.len() < min {
+            if self.interp.has_kept() {
+                if self.interp.resume(out, min)? == Flow::End {
+                    self.done = true;
+                }
+                continue;
+            }
             let buf = match self.src.fill_buf() {
                 Ok(buf) => buf,
                 Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
@@ -208,10 +234,13 @@ impl<'a, R: std::io::BufRead> Reader<'a, R> {
                     let carry = std::mem::take(&mut self.carry);
                     self.pieces(&carry, out)?;
                 }
+                if !self.interp.ended {
+                    self.interp.finish()?;
+                }
                 break;
             }
             let mut pos = 0;
-            while pos < buf.len() && !self.done && out.len() < min {
+            while pos < buf.len() && !self.done && out.len() < min && !self.interp.has_kept() {
                 let rest = &buf[pos..];
                 let stop = lex::find_line_end(rest);
                 match stop {
@@ -292,7 +321,9 @@ impl<'a, R: std::io::BufRead> Reader<'a, R> {
         while pos < text.len() {
             let (end, next) = lex::next_line(text, pos);
             *line_no += 1;
-            if interp.line(&text[pos..end], *line_no, out)? == Flow::End {
+            if interp.line(&text[pos..end], *line_no, out)? == Flow::End
+                || interp.resume(out, usize::MAX)? == Flow::End
+            {
                 *done = true;
                 break;
             }
@@ -594,6 +625,12 @@ struct Interp<'a> {
     seen_content: bool,
     /// The first non-blank line was `%`, so the next `%` ends the program.
     percent_open: bool,
+    /// The parameters, made at the first line that uses them.
+    params: Option<Box<expr::Params>>,
+    /// O-word control flow, made at the first O-word.
+    ctl: Option<Box<flow::Control>>,
+    /// An M2/M30 (or closing `%`) ended the program.
+    ended: bool,
 }
 
 impl<'a> Interp<'a> {
@@ -620,6 +657,9 @@ impl<'a> Interp<'a> {
             warned_g80: false,
             seen_content: false,
             percent_open: false,
+            params: None,
+            ctl: None,
+            ended: false,
         }
     }
 
@@ -634,10 +674,11 @@ impl<'a> Interp<'a> {
         let start = start.min(line.len());
         let end = end.clamp(start, line.len());
         let word = error::escape_line(line[start..end].trim_ascii());
+        let file = self.ctl.as_ref().and_then(|c| c.current_file());
         ParseError {
-            file: self.file.to_string(),
+            file: file.unwrap_or(self.file).to_string(),
             line: no,
-            column: start + 1,
+            column: error::char_column(line, start),
             word,
             message,
             source_line: error::escape_line(line),
@@ -656,13 +697,150 @@ impl<'a> Interp<'a> {
         });
     }
 
+    /// Takes a line of the file: runs it, or keeps it for the control flow.
     fn line(&mut self, line: &[u8], no: usize, out: &mut Vec<Command>) -> Result<Flow, ParseError> {
+        let o_word = line
+            .iter()
+            .find(|&&b| !matches!(b, b' ' | b'\t'))
+            .is_some_and(|&b| b == b'o' || b == b'O');
+        let step = match &mut self.ctl {
+            None if !o_word => flow::Step::Run,
+            ctl => {
+                let opts = self.opts;
+                let ctl = ctl.get_or_insert_with(|| {
+                    Box::new(flow::Control::new(
+                        self.file,
+                        opts.subroutine_path.clone(),
+                        opts.max_loop_iterations,
+                    ))
+                });
+                if ctl.idle() && !o_word {
+                    flow::Step::Run
+                } else {
+                    let r = ctl.file_line(line, no);
+                    r.map_err(|e| self.error_span(line, no, e.start, e.end, e.message))?
+                }
+            }
+        };
+        self.step(step, line, no, out)
+    }
+
+    /// Runs kept lines (loop bodies, subroutines, lines read ahead) until `out` holds
+    /// `min` commands or the next line is to come from the file.
+    fn resume(&mut self, out: &mut Vec<Command>, min: usize) -> Result<Flow, ParseError> {
+        while out.len() < min {
+            let Some(ctl) = self.ctl.as_mut() else { break };
+            let Some(l) = ctl.next_kept() else { break };
+            let step = ctl
+                .kept(&l.text, l.no)
+                .map_err(|e| self.error_span(&l.text, l.no, e.start, e.end, e.message))?;
+            if self.step(step, &l.text, l.no, out)? == Flow::End {
+                return Ok(Flow::End);
+            }
+        }
+        Ok(Flow::Continue)
+    }
+
+    fn has_kept(&self) -> bool {
+        self.ctl.as_ref().is_some_and(|c| c.has_kept())
+    }
+
+    /// At the end of the file: an open loop, `if`, definition or unresolved call is an error.
+    fn finish(&self) -> Result<(), ParseError> {
+        let Some(ctl) = &self.ctl else { return Ok(()) };
+        ctl.finish().map_err(|(line, message)| ParseError {
+            file: self.file.to_string(),
+            line,
+            column: usize::from(line > 0),
+            word: String::new(),
+            message,
+            source_line: String::new(),
+        })
+    }
+
+    fn step(
+        &mut self,
+        step: flow::Step,
+        line: &[u8],
+        no: usize,
+        out: &mut Vec<Command>,
+    ) -> Result<Flow, ParseError> {
+        let flow = match step {
+            flow::Step::Skip => Flow::Continue,
+            flow::Step::Run => self.run_line(line, no, out)?,
+            flow::Step::OWord(o) => return self.o_word(&o, line, no, out),
+            flow::Step::Enter(args) => {
+                self.params
+                    .get_or_insert_with(Default::default)
+                    .enter(&args);
+                Flow::Continue
+            }
+            flow::Step::Leave(value) => {
+                let params = self.params.get_or_insert_with(Default::default);
+                params.leave();
+                params.set_named("_value", value.unwrap_or(0.0));
+                params.set_named("_value_returned", f64::from(u8::from(value.is_some())));
+                Flow::Continue
+            }
+        };
+        if flow == Flow::End {
+            self.ended = true;
+        }
+        Ok(flow)
+    }
+
+    /// Runs an O-word line: its values are read with the parameters as they are now.
+    fn o_word(
+        &mut self,
+        o: &flow::OLine,
+        line: &[u8],
+        no: usize,
+        out: &mut Vec<Command>,
+    ) -> Result<Flow, ParseError> {
+        let Some(mut ctl) = self.ctl.take() else {
+            return Ok(Flow::Continue);
+        };
+        let file = ctl.current_file().unwrap_or(self.file).to_string();
+        let mut params = self.params.take().unwrap_or_default();
+        let r = {
+            let ctx = expr::Ctx {
+                params: &mut params,
+                machine: &*self,
+            };
+            let mut eval = |i: usize| {
+                expr::value_at(line, i, &ctx).map_err(|e| flow::FlowError {
+                    start: e.start,
+                    end: e.end,
+                    message: e.message,
+                })
+            };
+            let r = ctl.run_oword(o, line, no, &mut eval);
+            ctl.tidy();
+            r
+        };
+        self.params = Some(params);
+        self.ctl = Some(ctl);
+        let step = r.map_err(|e| {
+            let mut err = self.error_span(line, no, e.start, e.end, e.message);
+            err.file = file;
+            err
+        })?;
+        self.step(step, line, no, out)
+    }
+
+    fn run_line(
+        &mut self,
+        line: &[u8],
+        no: usize,
+        out: &mut Vec<Command>,
+    ) -> Result<Flow, ParseError> {
+        let warned = self.warnings.len();
         let mut words = std::mem::take(&mut self.words);
         let mut scratch = std::mem::take(&mut self.scratch);
         let lexed = if lex::lex_simple(line, &mut words) {
             Ok(LineKind::Words)
         } else {
-            lex::lex_line(line, &mut words, &mut scratch)
+            self.lex_general(line, no, &mut words, &mut scratch)
         };
         self.scratch = scratch;
         let first_content = !self.seen_content;
@@ -685,7 +863,57 @@ impl<'a> Interp<'a> {
             },
         };
         self.words = words;
+        // Warnings are written with byte columns; an editor counts characters.
+        if !line.is_ascii() {
+            for w in &mut self.warnings[warned..] {
+                if w.line == no {
+                    w.column = error::char_column(line, w.column - 1);
+                }
+            }
+        }
         result
+    }
+
+    /// [`lex::lex_line`] with the parameters; then the line's assignments take effect and
+    /// its message comments become notes (LinuxCNC's order: every value on the line is
+    /// read first, then the parameters are set, then the messages shown, then the block
+    /// executes).
+    fn lex_general(
+        &mut self,
+        line: &[u8],
+        no: usize,
+        words: &mut Vec<Word>,
+        scratch: &mut Vec<u8>,
+    ) -> Result<LineKind, lex::LexError> {
+        let mut params = self.params.take().unwrap_or_default();
+        let mut ctx = expr::Ctx {
+            params: &mut params,
+            machine: &*self,
+        };
+        let lexed = lex::lex_line(line, words, scratch, &mut ctx);
+        if lexed.is_ok() {
+            params.commit(self);
+            let messages = std::mem::take(&mut params.messages);
+            for &(kind, start, end) in &messages {
+                let text = &line[start..end];
+                let text = match kind {
+                    expr::MessageKind::Msg => String::from_utf8_lossy(text).into_owned(),
+                    _ => expr::substitute(
+                        text,
+                        &expr::Ctx {
+                            params: &mut params,
+                            machine: &*self,
+                        },
+                    ),
+                };
+                // The column of the comment's '('.
+                let open = line[..start].iter().rposition(|&b| b == b'(').unwrap_or(0);
+                self.warn(no, open, format!("{}: {}", kind.name(), text.trim_start()));
+            }
+            params.messages = messages;
+        }
+        self.params = Some(params);
+        lexed
     }
 
     /// The common block, interpreted without the general checks, none of which can fire

@@ -75,6 +75,16 @@ pub struct PlanningArgs {
     /// warning per letter, instead of rejecting the file.
     #[arg(long)]
     pub ignore_extra_axes: bool,
+
+    /// A folder searched for NAME.ngc when the program calls a subroutine o<NAME> it does
+    /// not define (LinuxCNC's convention); repeat the flag for more folders, searched in order.
+    #[arg(long, value_name = "DIR")]
+    pub subroutine_path: Vec<PathBuf>,
+
+    /// Most iterations of one O-word loop (while, do, repeat) before the program is
+    /// refused as endless.
+    #[arg(long, value_name = "N", default_value_t = cornerplan::parse::DEFAULT_MAX_LOOP_ITERATIONS)]
+    pub max_loop_iterations: u64,
 }
 
 /// A shaper name as the machine JSON spells it.
@@ -179,6 +189,8 @@ impl PlanningArgs {
             start_mm: self.start.unwrap_or([0.0; 3]),
             arc_tolerance_mm: self.arc_tolerance,
             ignore_extra_axes: self.ignore_extra_axes,
+            subroutine_path: self.subroutine_path.clone(),
+            max_loop_iterations: self.max_loop_iterations,
         }
     }
 }

@@ -13,7 +13,8 @@ pub struct ParseError {
     pub file: String,
     /// 1-based source line; 0 when the error is not tied to a line (bad options).
     pub line: usize,
-    /// 1-based byte offset of the word's first character in its line.
+    /// 1-based column of the word's first character in its line, in characters (UTF-8
+    /// scalar values; a byte that is not valid UTF-8 counts as one), as an editor shows it.
     pub column: usize,
     /// The offending word as written (e.g. `G41`, `x1.2.3`, `(`).
     pub word: String,
@@ -61,6 +62,33 @@ pub(crate) fn escape_line(bytes: &[u8]) -> String {
     out
 }
 
+/// The 1-based character column of byte offset `byte` of `line`: the UTF-8 scalar values
+/// before it, each byte that is not valid UTF-8 counting as one (as [`escape_line`] shows
+/// each such byte as one escape).
+pub(crate) fn char_column(line: &[u8], byte: usize) -> usize {
+    let mut rest = &line[..byte.min(line.len())];
+    if rest.is_ascii() {
+        return rest.len() + 1;
+    }
+    let mut count = 1;
+    while !rest.is_empty() {
+        match std::str::from_utf8(rest) {
+            Ok(s) => {
+                count += s.chars().count();
+                break;
+            }
+            Err(e) => {
+                let v = e.valid_up_to();
+                count += std::str::from_utf8(&rest[..v]).map_or(0, |s| s.chars().count());
+                let bad = e.error_len().unwrap_or(rest.len() - v);
+                count += bad;
+                rest = &rest[v + bad..];
+            }
+        }
+    }
+    count
+}
+
 fn push_hex(out: &mut String, b: u8) {
     const HEX: &[u8; 16] = b"0123456789ABCDEF";
     out.push('\\');
@@ -69,10 +97,11 @@ fn push_hex(out: &mut String, b: u8) {
     out.push(HEX[usize::from(b & 15)] as char);
 }
 
-/// One printable unit of an escaped line: its text and how many source bytes it stands for.
+/// One printable unit of an escaped line: its text and whether it starts a source
+/// character (1) or continues one (0: the second byte of an escaped C1 control character).
 struct Unit<'a> {
     text: &'a str,
-    src_bytes: usize,
+    chars: usize,
 }
 
 fn units(escaped: &str) -> Vec<Unit<'_>> {
@@ -84,7 +113,7 @@ fn units(escaped: &str) -> Vec<Unit<'_>> {
             if bytes.get(i + 1) == Some(&b'\\') {
                 out.push(Unit {
                     text: "\\",
-                    src_bytes: 1,
+                    chars: 1,
                 });
                 i += 2;
                 continue;
@@ -93,9 +122,13 @@ fn units(escaped: &str) -> Vec<Unit<'_>> {
                 && i + 4 <= escaped.len()
                 && escaped.is_char_boundary(i + 4)
             {
+                // U+0080..U+009F are escaped as \xC2 then \x80..\x9F: one character.
+                let text = &escaped[i..i + 4];
+                let continues = out.last().is_some_and(|u: &Unit| u.text == "\\xC2")
+                    && matches!(&text[2..3], "8" | "9");
                 out.push(Unit {
-                    text: &escaped[i..i + 4],
-                    src_bytes: 1,
+                    text,
+                    chars: usize::from(!continues),
                 });
                 i += 4;
                 continue;
@@ -104,10 +137,7 @@ fn units(escaped: &str) -> Vec<Unit<'_>> {
         let c = escaped[i..].chars().next().unwrap_or(' ');
         let len = c.len_utf8();
         let text = if c == '\t' { " " } else { &escaped[i..i + len] };
-        out.push(Unit {
-            text,
-            src_bytes: len,
-        });
+        out.push(Unit { text, chars: 1 });
         i += len;
     }
     out
@@ -136,16 +166,19 @@ fn render(e: &ParseError, f: &mut fmt::Formatter<'_>) -> fmt::Result {
     }
     writeln!(f, "{file}:{line}:{column}: {message}")?;
     let units = units(source_line);
-    // Find the unit holding the word's first source byte.
+    // Find the unit that starts the word's first source character.
     let target = column.saturating_sub(1);
     let mut caret_unit = units.len();
     let mut seen = 0;
     for (k, u) in units.iter().enumerate() {
-        if seen + u.src_bytes > target {
+        if u.chars == 0 {
+            continue;
+        }
+        if seen == target {
             caret_unit = k;
             break;
         }
-        seen += u.src_bytes;
+        seen += 1;
     }
     let (first, last) = if units.len() <= WINDOW {
         (0, units.len())

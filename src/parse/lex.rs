@@ -1,5 +1,7 @@
 //! Splitting text into lines and lines into words (a letter and a number).
 
+use super::expr::{self, Ctx, ExprError};
+
 /// One word of a block: an upper-cased letter and its number.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Word {
@@ -28,6 +30,16 @@ pub(crate) struct LexError {
     pub start: usize,
     pub end: usize,
     pub message: String,
+}
+
+impl From<ExprError> for LexError {
+    fn from(e: ExprError) -> Self {
+        LexError {
+            start: e.start,
+            end: e.end,
+            message: e.message,
+        }
+    }
 }
 
 /// The end of the run of digits at `line[i..]`, each appended to `mantissa` (wrapping:
@@ -72,24 +84,17 @@ fn is_blank(b: u8) -> bool {
 
 /// Finds the end of the line starting at `pos` and where the next line starts.
 ///
-/// A line ends at `\n`, at `\r\n`, or at any run of `\r` optionally followed by
-/// one `\n` (so `\r\r\n`, as PyCAM writes, is one line end, and a lone `\r`,
-/// old-Mac style, is one too). `\n\n` is two line ends: an empty line between.
+/// A line ends at `\n`, at `\r\n`, or at a lone `\r` (old-Mac style), as an editor
+/// counts them: `\n\n` and `\r\r` are two line ends with an empty line between, and so
+/// is PyCAM's `\r\r\n` (a `\r`, then a `\r\n`).
 #[inline]
 pub(crate) fn next_line(src: &[u8], pos: usize) -> (usize, usize) {
     match find_line_end(&src[pos..]) {
         None => (src.len(), src.len()),
         Some(i) => {
             let end = pos + i;
-            let mut j = end;
-            if src[j] == b'\r' {
-                while j < src.len() && src[j] == b'\r' {
-                    j += 1;
-                }
-                if j < src.len() && src[j] == b'\n' {
-                    j += 1;
-                }
-            } else {
+            let mut j = end + 1;
+            if src[end] == b'\r' && j < src.len() && src[j] == b'\n' {
                 j += 1;
             }
             (end, j)
@@ -199,12 +204,18 @@ pub(crate) fn lex_simple(line: &[u8], words: &mut Vec<Word>) -> bool {
 ///
 /// Handles `( )` and `;` comments, `%` lines, `/` block delete at the start of
 /// the line, `O` program numbers, and a RepRap `*NN` checksum, which must come
-/// after the words and is the XOR of every byte before the `*`.
+/// after the words and is the XOR of every byte before the `*`. A word's number may be
+/// a `#` parameter or a `[ ]` expression, and `#... = value` assignments are recorded in
+/// `ctx.params.pending`, `(DEBUG,` `(PRINT,` `(MSG,` comments in `ctx.params.messages`
+/// (both cleared first).
 pub(crate) fn lex_line(
     line: &[u8],
     words: &mut Vec<Word>,
     scratch: &mut Vec<u8>,
+    ctx: &mut Ctx,
 ) -> Result<LineKind, LexError> {
+    ctx.params.pending.clear();
+    ctx.params.messages.clear();
     words.clear();
     let n = line.len();
     let mut i = 0;
@@ -224,14 +235,21 @@ pub(crate) fn lex_line(
             continue;
         }
         match c {
-            b'(' => i = comment_end(line, i)?,
+            b'(' => {
+                let end = comment_end(line, i)?;
+                if let Some((kind, at)) = expr::message_kind(&line[i + 1..end - 1]) {
+                    ctx.params.messages.push((kind, i + 1 + at, end - 1));
+                }
+                i = end;
+            }
+            b'#' => i = expr::assignment_at(line, i, ctx)?,
             b';' => break,
             b'*' => {
                 check_checksum(line, i)?;
                 break;
             }
             b'a'..=b'z' | b'A'..=b'Z' => {
-                let w = lex_word(line, i, scratch)?;
+                let w = lex_word(line, i, scratch, ctx)?;
                 i = w.end;
                 if w.letter == b'O' {
                     check_o_word(line, &w, words)?;
@@ -249,15 +267,16 @@ fn bad_char(line: &[u8], i: usize) -> LexError {
     let c = line[i];
     match c {
         b')' => err(i, i + 1, "')' without an opening '(': remove it or open the comment"),
-        b'#' => err(
+        b'[' => err(
             i,
             i + 1,
-            "parameters ('#') are not supported: cornerplan reads plain G-code; expand the program in the CAM post-processor",
+            "expression '[' not after a letter: an expression is the value of a word, e.g. X[2 * #1]",
         ),
-        b'[' | b']' => err(
+        b']' => err(i, i + 1, "']' without an opening '[': remove it or open the expression"),
+        b'=' => err(
             i,
             i + 1,
-            "expressions ('[ ]') are not supported: cornerplan reads plain G-code with literal numbers",
+            "'=' not after a parameter: an assignment is #1 = value or #<name> = value",
         ),
         b'/' => err(
             i,
@@ -309,12 +328,17 @@ fn bad_char(line: &[u8], i: usize) -> LexError {
 
 /// Reads the word whose letter is at `start`. Blanks may appear anywhere inside
 /// the number (`X 1 0 . 5` is `X10.5`, as in LinuxCNC).
-fn lex_word(line: &[u8], start: usize, scratch: &mut Vec<u8>) -> Result<Word, LexError> {
+fn lex_word(line: &[u8], start: usize, scratch: &mut Vec<u8>, ctx: &Ctx) -> Result<Word, LexError> {
     let n = line.len();
     let letter = line[start].to_ascii_uppercase();
     let mut i = start + 1;
     while i < n && is_blank(line[i]) {
         i += 1;
+    }
+    if letter != b'O' && starts_value(line, i) {
+        // `X#1`, `X[2 * #<r>]`, `X-#1`: LinuxCNC's real value.
+        let (value, end) = expr::value_at(line, i, ctx)?;
+        return checked_word(line, letter, value, start, end);
     }
     if letter == b'O' && i < n && line[i] == b'<' {
         // Named O-word: `o<name> sub`; report it as flow control.
@@ -373,9 +397,6 @@ fn lex_word(line: &[u8], start: usize, scratch: &mut Vec<u8>) -> Result<Word, Le
     // Exact in an f64: at most 2^53 (and at most 19 digits, so nothing wrapped).
     let exact = count <= 19 && mantissa <= 1 << 53;
     if !digits {
-        if !signed && !dot && i < n && matches!(line[i], b'#' | b'[') {
-            return Err(bad_char(line, i));
-        }
         if !signed && !dot {
             return Err(err(
                 start,
@@ -406,6 +427,25 @@ fn lex_word(line: &[u8], start: usize, scratch: &mut Vec<u8>) -> Result<Word, Le
             }
         }
     };
+    checked_word(line, letter, value, start, end)
+}
+
+/// Whether a parameter or expression starts at `line[i]`, possibly after signs.
+fn starts_value(line: &[u8], mut i: usize) -> bool {
+    while i < line.len() && (is_blank(line[i]) || line[i] == b'-' || line[i] == b'+') {
+        i += 1;
+    }
+    i < line.len() && matches!(line[i], b'#' | b'[')
+}
+
+/// The word, unless its value is out of range.
+fn checked_word(
+    line: &[u8],
+    letter: u8,
+    value: f64,
+    start: usize,
+    end: usize,
+) -> Result<Word, LexError> {
     if !value.is_finite() || value.abs() > MAX_ABS {
         return Err(err(
             start,

@@ -181,21 +181,63 @@ fn exponent_is_a_separate_word() {
 
 #[test]
 fn line_endings_count_like_an_editor() {
-    // PyCAM's \r\r\n is one line end; so are \n, \r\n and a lone \r.
-    for (src, lines) in [
-        ("G0 X1\r\r\nG0 X2\r\r\nG0 X3", 3),
-        ("G0 X1\r\nG0 X2\r\nG0 X3\r\n", 3),
-        ("G0 X1\rG0 X2\rG0 X3", 3),
-        ("G0 X1\n\nG0 X2\n\nG0 X3\n", 5),
+    // \n, \r\n and a lone \r each end one line; PyCAM's \r\r\n is a \r then a \r\n, two
+    // line ends, as an editor shows it (a blank line between).
+    for (src, lines, at) in [
+        ("G0 X1\r\r\nG0 X2\r\r\nG0 X3", 5, [1, 3, 5]),
+        ("G0 X1\r\nG0 X2\r\nG0 X3\r\n", 3, [1, 2, 3]),
+        ("G0 X1\rG0 X2\rG0 X3", 3, [1, 2, 3]),
+        ("G0 X1\r\rG0 X2\r\rG0 X3\r", 5, [1, 3, 5]),
+        ("G0 X1\n\nG0 X2\n\nG0 X3\n", 5, [1, 3, 5]),
+        ("G0 X1\n\rG0 X2\r\n\nG0 X3", 5, [1, 3, 5]),
     ] {
         let p = ok(src);
         assert_eq!(p.lines, lines, "{src:?}");
         let l: Vec<usize> = moves(&p).iter().map(|m| m.3).collect();
-        let last = if lines == 5 { 5 } else { 3 };
-        assert_eq!(l, vec![1, if lines == 5 { 3 } else { 2 }, last], "{src:?}");
+        assert_eq!(l, at, "{src:?}");
     }
+    // Issue 14's case: an error on the fifth line of a CR-only file is on line 5.
+    let e = fail("G0 X1\r\rG0 X2\r\rG0 Y\rG0 X3\r");
+    assert_eq!((e.line, e.column), (5, 4));
     let e = fail("G0 X1\r\r\n\r\r\nG0 Y\r\r\n");
-    assert_eq!((e.line, e.column), (3, 4));
+    assert_eq!((e.line, e.column), (5, 4));
+}
+
+#[test]
+fn columns_count_characters() {
+    // "(ü€😀)" is 5 characters and 11 bytes: the Y is character 10 (byte 16).
+    let e = fail("(\u{fc}\u{20ac}\u{1f600}) G0 Y");
+    assert_eq!((e.line, e.column), (1, 10));
+    let shown = e.to_string();
+    let lines: Vec<&str> = shown.lines().collect();
+    // The caret stands under the Y, counted in characters.
+    assert_eq!(
+        lines[2].chars().position(|c| c == '^'),
+        lines[1].chars().position(|c| c == 'Y')
+    );
+    // A byte that is not UTF-8 counts as one, shown as one escape.
+    let e = fail("(\u{ff}) G0 Y\n");
+    assert_eq!(e.column, 8);
+    let e = parse(b"(\xff) G0 Y", "p", &opts()).unwrap_err();
+    assert_eq!(e.column, 8);
+    let shown = e.to_string();
+    let lines: Vec<&str> = shown.lines().collect();
+    assert_eq!(lines[1], "(\\xFF) G0 Y");
+    assert_eq!(lines[2].find('^'), Some(10));
+    // A C1 control character (two bytes) is one column, though shown as two escapes.
+    let e = fail("(\u{85}) G0 Y");
+    assert_eq!(e.column, 8);
+    let shown = e.to_string();
+    let lines: Vec<&str> = shown.lines().collect();
+    assert_eq!(lines[1], "(\\xC2\\x85) G0 Y");
+    assert_eq!(lines[2].find('^'), Some(14));
+    // Warnings count characters too.
+    let o = ParseOptions {
+        ignore_extra_axes: true,
+        ..ParseOptions::default()
+    };
+    let p = parse("(\u{e9}t\u{e9}) G0 X1 A2".as_bytes(), "p", &o).unwrap();
+    assert_eq!((p.warnings[0].line, p.warnings[0].column), (1, 13));
 }
 
 #[test]
@@ -263,8 +305,8 @@ fn malformed_words() {
         ("G0 Xnan", 4, "has no number"),
         ("G1 X1 (open", 7, "unclosed comment"),
         ("G1 X1 )", 7, "without an opening"),
-        ("G1 X#1", 5, "parameters"),
-        ("G1 X[1+2]", 5, "expressions"),
+        ("G1 X[1+2", 5, "unclosed expression"),
+        ("G1 X#<r> F1", 5, "not defined"),
         ("G0 X1 X2", 7, "repeated"),
         ("G0 X1 % ", 7, "delimiter"),
     ] {
@@ -368,8 +410,8 @@ fn unsupported_codes_name_the_fix() {
         ("G0 X1 I1", "I1", "G2 or G3"),
         ("G0 X1 P1", "P1", "G4"),
         ("G0 L1", "L1", "G10"),
-        ("o100 sub", "o100 sub", "flow control"),
-        ("o<probe> call", "o<probe>", "flow control"),
+        ("o100 endsub", "o100 endsub", "outside a subroutine"),
+        ("o<probe> frob", "o<probe> frob", "unknown O-word keyword"),
         ("O1 G0 X1", "O1", "alone"),
         ("M62", "M62", "without P"),
     ] {
@@ -803,9 +845,9 @@ fn corpus_specifics() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/corpus");
     let read = |n: &str| std::fs::read(dir.join(n)).ok();
     if let Some(src) = read("ugs-shapeoko-pycam.ngc") {
-        // \r\r\n line ends: 4610 lines, as `\n` counts.
+        // \r\r\n line ends: 4610 `\n`, each after a blank line an editor shows.
         let p = parse(&src, "pycam", &opts()).unwrap();
-        assert_eq!(p.lines, 4610);
+        assert_eq!(p.lines, 2 * 4610);
     }
     if let Some(src) = read("grblplotter-abs-rel-g91.nc") {
         // With a feed added in front, the incremental squares come out absolute.
@@ -1000,7 +1042,9 @@ mod fast_paths {
         let line = format!("X{text}");
         let mut words = Vec::new();
         let mut scratch = Vec::new();
-        let general = match lex::lex_line(line.as_bytes(), &mut words, &mut scratch) {
+        let general = match expr::offline(|ctx| {
+            lex::lex_line(line.as_bytes(), &mut words, &mut scratch, ctx)
+        }) {
             Ok(LineKind::Words) => Some(words[0].value),
             _ => None,
         };
@@ -1095,7 +1139,7 @@ mod fast_paths {
             if lex::lex_simple(line.as_bytes(), &mut fast) {
                 let mut words = Vec::new();
                 let mut scratch = Vec::new();
-                let kind = lex::lex_line(line.as_bytes(), &mut words, &mut scratch);
+                let kind = expr::offline(|ctx| lex::lex_line(line.as_bytes(), &mut words, &mut scratch, ctx));
                 prop_assert!(matches!(kind, Ok(LineKind::Words)), "{:?}", line);
                 prop_assert_eq!(fast.len(), words.len());
                 for (a, b) in fast.iter().zip(&words) {
