@@ -400,11 +400,16 @@ fn sig3(x: f64, up: bool) -> String {
     }
     let e = x.abs().log10().floor() as i32;
     let scale = 10f64.powi(2 - e);
-    let r = if up {
-        (x * scale).ceil() / scale
+    // a product that is a whole number but for rounding stays that number
+    let m = x * scale;
+    let m = if (m - m.round()).abs() < 1e-9 * m.abs() {
+        m.round()
+    } else if up {
+        m.ceil()
     } else {
-        (x * scale).floor() / scale
+        m.floor()
     };
+    let r = m / scale;
     if !(-4..6).contains(&e) {
         format!("{r:e}")
     } else {

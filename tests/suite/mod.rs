@@ -1,6 +1,7 @@
 pub mod batch;
 pub mod cli;
 pub mod common;
+pub mod config;
 pub mod corpus;
 pub mod hostile;
 pub mod invariants;
