@@ -256,6 +256,118 @@ pub struct Machine {
     pub shaper_mode: ShaperMode,
     #[serde(default)]
     pub compensation: Compensation,
+    /// The machine state a G-code program may rely on (stored work offsets, G28/G30
+    /// positions, tool table, spin-up time); absent: LinuxCNC's start-up state.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub setup: Option<Setup>,
+}
+
+/// One tool of the machine file's tool table: its length offsets, mm.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Tool {
+    /// Tool number (the T word).
+    pub t: u32,
+    /// Length offset along Z (what G43 adds to Z).
+    #[serde(default)]
+    pub z_mm: f64,
+    /// Offset along X (lathe tools; G43 adds it to X).
+    #[serde(default)]
+    pub x_mm: f64,
+}
+
+/// Stored machine state: what LinuxCNC keeps in its parameter file and tool table.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Setup {
+    /// Work offsets by coordinate system ("G54" … "G59.3"): X, Y, Z of its origin in
+    /// machine coordinates, mm. A system not listed has offset 0 (and a program that
+    /// selects it is warned).
+    #[serde(default)]
+    pub g5x_offsets: std::collections::BTreeMap<String, [f64; 3]>,
+    /// The G28 position, machine coordinates, mm.
+    #[serde(default)]
+    pub g28_mm: Option<[f64; 3]>,
+    /// The G30 position, machine coordinates, mm.
+    #[serde(default)]
+    pub g30_mm: Option<[f64; 3]>,
+    /// Where the machine is after homing (grbl `$H`), machine coordinates, mm (default 0).
+    #[serde(default)]
+    pub home_mm: Option<[f64; 3]>,
+    /// The tool table; absent: every tool has offset 0 (with a warning when used).
+    #[serde(default)]
+    pub tools: Option<Vec<Tool>>,
+    /// Time the spindle takes to reach speed after M3/M4, s: a dwell there (default 0).
+    #[serde(default)]
+    pub spin_up_s: Option<f64>,
+}
+
+/// The codes `Setup::g5x_offsets` may name, in LinuxCNC's order.
+pub const WORK_SYSTEMS: [&str; 9] = [
+    "G54", "G55", "G56", "G57", "G58", "G59", "G59.1", "G59.2", "G59.3",
+];
+
+impl Setup {
+    /// Checks every value: finite, known coordinate systems, unique tools, a sane spin-up.
+    pub fn validate(&self) -> Result<(), MachineError> {
+        let bad = |field: String, value: String, problem: &str| MachineError {
+            field,
+            value,
+            problem: problem.into(),
+        };
+        let finite = |field: String, p: &[f64]| {
+            if p.iter().all(|v| v.is_finite() && v.abs() <= 1e9) {
+                Ok(())
+            } else {
+                Err(bad(
+                    field,
+                    format!("{p:?}"),
+                    "must be finite numbers of mm, at most 1e9 in size",
+                ))
+            }
+        };
+        for (name, p) in &self.g5x_offsets {
+            if !WORK_SYSTEMS.contains(&name.as_str()) {
+                return Err(bad(
+                    format!("setup.g5x_offsets.{name}"),
+                    format!("{p:?}"),
+                    "is not a work coordinate system: use G54, G55, G56, G57, G58, G59, G59.1, G59.2 or G59.3",
+                ));
+            }
+            finite(format!("setup.g5x_offsets.{name}"), p)?;
+        }
+        for (field, p) in [
+            ("setup.g28_mm", self.g28_mm),
+            ("setup.g30_mm", self.g30_mm),
+            ("setup.home_mm", self.home_mm),
+        ] {
+            if let Some(p) = p {
+                finite(field.into(), &p)?;
+            }
+        }
+        if let Some(tools) = &self.tools {
+            for (i, t) in tools.iter().enumerate() {
+                finite(format!("setup.tools[{i}]"), &[t.z_mm, t.x_mm])?;
+                if tools[..i].iter().any(|u| u.t == t.t) {
+                    return Err(bad(
+                        format!("setup.tools[{i}].t"),
+                        t.t.to_string(),
+                        "tool number listed twice: keep one entry per tool",
+                    ));
+                }
+            }
+        }
+        if let Some(s) = self.spin_up_s {
+            if !(s.is_finite() && (0.0..=600.0).contains(&s)) {
+                return Err(bad(
+                    "setup.spin_up_s".into(),
+                    s.to_string(),
+                    "must be between 0 and 600 s",
+                ));
+            }
+        }
+        Ok(())
+    }
 }
 
 fn default_shaper() -> ShaperKind {
@@ -308,6 +420,7 @@ impl Machine {
             ei_vibration_tolerance: 0.05,
             shaper_mode: ShaperMode::PerAxis,
             compensation: Compensation::default(),
+            setup: None,
         }
     }
 
@@ -476,6 +589,9 @@ impl Machine {
                     "must be below the Nyquist frequency",
                 ));
             }
+        }
+        if let Some(setup) = &self.setup {
+            setup.validate()?;
         }
         Ok(())
     }

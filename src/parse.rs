@@ -2,7 +2,8 @@
 //! stops and path-control changes.
 //!
 //! Semantics follow LinuxCNC's RS274NGC dialect unless a note says otherwise.
-//! Arcs (G2/G3) are cut into chords here, so later stages see only straight moves.
+//! Arcs (G2/G3), splines (G5/G5.1) and canned cycles are cut into straight moves here, so
+//! later stages see only straight moves.
 //!
 //! Dialect notes:
 //! * Line ends: `\n`, `\r\n`, and any run of `\r` optionally followed by one
@@ -19,6 +20,21 @@
 //!   and kept in mm/s; a later G20/G21 does not rescale it.
 //! * LinuxCNC starts with no motion mode (as after G80), so an axis-only line
 //!   before any G0/G1/G2/G3 is an error.
+//! * Positions are machine coordinates: program coordinates plus the active work offset
+//!   (G54–G59.3), the G92 offset and the tool length offset (`offsets`). The machine
+//!   file's `setup` gives the stored offsets, G28/G30 positions and tool table; without
+//!   it everything starts at zero, as LinuxCNC with an empty parameter file, and the
+//!   first use of a value nobody set is warned about once.
+//! * G10 L2/L20 values are absolute in G91 too (LinuxCNC); G10 L2 R (rotation) and L11
+//!   are refused.
+//! * Canned cycles follow LinuxCNC's `convert_cycle_xy`: the initial level is the drill
+//!   axis position at the first cycle block since the last non-cycle motion; in G91, R
+//!   counts from it and the bottom from R; R, Z, P and Q carry over while the same cycle
+//!   repeats; G99 (back to R) is in force at start. The cycle's moves run under exact stop.
+//! * M3/M4/M5, M6, M19, M66 and M100–M199 bring the machine to rest (given as a dwell,
+//!   the spindle's spin-up time or 0 s); M codes LinuxCNC does not know are accepted with a
+//!   warning per code (they do not move the machine); M98/M99 are refused.
+//! * A `$` line (grbl) is not G-code: `$H` homes, the rest is skipped with a warning.
 //! * `G80` on the same line as G0–G3 is accepted (as Fanuc-style posts write
 //!   it, e.g. `G00 G80`), with a warning: LinuxCNC would reject it.
 //! * `G69` (cancel coordinate rotation) is accepted and ignored: rotation is never on.
@@ -27,15 +43,21 @@
 //!   LinuxCNC's inch ones, 0.0005 in and 0.05 in, so 4-decimal inch posts pass.
 
 mod arc;
+mod cycles;
 mod error;
 mod lex;
+mod offsets;
+mod spline;
 #[cfg(test)]
 mod tests;
 
 pub use error::ParseError;
 
+use crate::machine::{Setup, WORK_SYSTEMS};
 use arc::{Arc, Centre, Plane};
+use cycles::Cycle;
 use lex::{LineKind, Word};
+use offsets::Offsets;
 
 /// Options that change how text becomes motion.
 #[derive(Debug, Clone)]
@@ -46,6 +68,10 @@ pub struct ParseOptions {
     pub arc_tolerance_mm: f64,
     /// Ignore words for axes the machine lacks (A B C U V W, and E of 3D printers) instead of failing.
     pub ignore_extra_axes: bool,
+    /// The machine state the program may rely on (the machine file's `setup`): stored
+    /// work offsets, G28/G30 positions, tool table, spin-up time. None: LinuxCNC's
+    /// start-up state (all zero).
+    pub setup: Option<Setup>,
 }
 
 impl Default for ParseOptions {
@@ -54,6 +80,7 @@ impl Default for ParseOptions {
             start_mm: [0.0; 3],
             arc_tolerance_mm: 0.001,
             ignore_extra_axes: false,
+            setup: None,
         }
     }
 }
@@ -342,6 +369,37 @@ enum Motion {
     Linear,
     Cw,
     Ccw,
+    /// G5 cubic spline.
+    Cubic,
+    /// G5.1 quadratic spline.
+    Quadratic,
+    /// A canned cycle (G73, G81–G89).
+    Cycle(Cycle),
+}
+
+impl Motion {
+    fn name(self) -> &'static str {
+        match self {
+            Motion::Rapid => "G0",
+            Motion::Linear => "G1",
+            Motion::Cw => "G2",
+            Motion::Ccw => "G3",
+            Motion::Cubic => "G5",
+            Motion::Quadratic => "G5.1",
+            Motion::Cycle(c) => c.name(),
+        }
+    }
+}
+
+/// How F is read (modal group 5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum FeedMode {
+    /// G94: units per minute.
+    PerMinute,
+    /// G93: the move takes 1/F minutes.
+    InverseTime,
+    /// G95: units per spindle revolution.
+    PerRev,
 }
 
 /// An accepted G code.
@@ -351,17 +409,55 @@ enum G {
     CancelCycle,
     Dwell,
     Plane(Plane),
-    Units { inch: bool },
+    Units {
+        inch: bool,
+    },
     CutterOff,
+    /// G41/G41.1/G42/G42.1: accepted only with a zero radius.
+    CutterOn(u32),
     LengthOn,
+    /// G43.1: the axis words are the offsets.
+    LengthDynamic,
+    /// G43.2: adds a tool's offsets.
+    LengthAdd,
     LengthOff,
     CoordSys(u32),
     ExactStop,
     Blend,
-    Distance { incremental: bool },
-    ArcDistance { incremental: bool },
-    FeedPerMinute,
+    Distance {
+        incremental: bool,
+    },
+    ArcDistance {
+        incremental: bool,
+    },
+    Feed(FeedMode),
+    /// G92.
     Offset92,
+    /// G92.1 (`clear` = true: offsets and parameters zeroed) and G92.2 (offsets off,
+    /// parameters kept).
+    Offset92Off {
+        clear: bool,
+    },
+    /// G92.3: the offsets from the parameters.
+    Offset92Restore,
+    /// G10 (L1 L10 L2 L20).
+    SetData,
+    /// G28 (false) / G30 (true): to the stored position through an optional point.
+    Home {
+        g30: bool,
+    },
+    /// G28.1 / G30.1: store the current position.
+    StoreHome {
+        g30: bool,
+    },
+    /// G53: this block's positions are machine coordinates.
+    MachineCoords,
+    /// G98 (false: back to the initial level) / G99 (true: back to R).
+    Retract {
+        to_r: bool,
+    },
+    /// G97 (spindle in RPM).
+    SpindleRpm,
     CancelRotation,
 }
 
@@ -369,44 +465,93 @@ impl G {
     /// Modal group number (LinuxCNC's, 0 = non-modal) and its name for messages.
     fn group(self) -> (usize, &'static str) {
         match self {
-            G::Dwell | G::Offset92 => (0, "0 (non-modal)"),
+            G::Dwell
+            | G::Offset92
+            | G::Offset92Off { .. }
+            | G::Offset92Restore
+            | G::SetData
+            | G::Home { .. }
+            | G::StoreHome { .. }
+            | G::MachineCoords => (0, "0 (non-modal)"),
             G::Motion(_) => (1, "1 (motion)"),
             G::Plane(_) => (2, "2 (plane)"),
             G::Distance { .. } => (3, "3 (distance mode)"),
             G::ArcDistance { .. } => (4, "4 (arc distance mode)"),
-            G::FeedPerMinute => (5, "5 (feed rate mode)"),
+            G::Feed(_) => (5, "5 (feed rate mode)"),
             G::Units { .. } => (6, "6 (units)"),
-            G::CutterOff => (7, "7 (cutter compensation)"),
-            G::LengthOn | G::LengthOff => (8, "8 (tool length offset)"),
+            G::CutterOff | G::CutterOn(_) => (7, "7 (cutter compensation)"),
+            G::LengthOn | G::LengthDynamic | G::LengthAdd | G::LengthOff => {
+                (8, "8 (tool length offset)")
+            }
+            G::Retract { .. } => (10, "10 (canned cycle return)"),
             G::CoordSys(_) => (12, "12 (coordinate system)"),
             G::ExactStop | G::Blend => (13, "13 (path control)"),
+            G::SpindleRpm => (14, "14 (spindle speed mode)"),
             G::CancelRotation => (16, "16 (rotation)"),
             G::CancelCycle => (17, "1 (motion; G80)"),
         }
     }
+
+    /// Non-modal codes that take the line's axis words for themselves.
+    fn uses_axes(self) -> bool {
+        matches!(
+            self,
+            G::Offset92 | G::SetData | G::Home { .. } | G::LengthDynamic
+        )
+    }
+}
+
+/// Spindle commands (modal group 7).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Spindle {
+    Cw,
+    Ccw,
+    Off,
+    /// M19: orient (a stop).
+    Orient,
 }
 
 /// An accepted M code.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum M {
     Stop(StopKind),
-    Spindle,
+    Spindle(Spindle),
     ToolChange,
+    /// M61 Q: set the tool number without a change.
+    SetTool,
     Coolant,
+    /// M48–M53: override switches.
+    Override,
+    /// M62–M65 (need P).
     Output,
+    /// M66: wait on an input (a stop).
+    WaitInput,
+    /// M67/M68: analog output (E is the output number, Q the value).
+    Analog,
+    /// M70 save, M71 invalidate, M72 restore, M73 save with auto-restore (LinuxCNC) or a
+    /// 3D printer's progress (with P or R).
+    Modal(u32),
+    /// M100–M199: a user program (a stop).
+    User(u32),
     /// A 3D-printer code (temperatures, fans, extruder mode): no motion.
     Printer(u32),
+    /// Another controller's non-motion code LinuxCNC does not know (accepted, warned).
+    Foreign(u32),
 }
 
 impl M {
     fn group(self) -> (u32, &'static str) {
         match self {
             M::Stop(_) => (4, "4 (stopping)"),
-            M::Spindle => (7, "7 (spindle)"),
-            M::ToolChange => (6, "6 (tool change)"),
+            M::Spindle(_) => (7, "7 (spindle)"),
+            M::ToolChange | M::SetTool => (6, "6 (tool change)"),
             M::Coolant => (8, "8 (coolant)"),
-            M::Output => (5, "5 (digital output)"),
+            M::Override => (9, "9 (overrides)"),
+            M::Output | M::WaitInput | M::Analog => (5, "5 (input/output)"),
+            M::Modal(_) => (10, "of modal state save/restore"),
+            M::User(_) => (11, "10 (user-defined)"),
             M::Printer(code) => (1000 + code, "of 3D-printer codes"),
+            M::Foreign(code) => (3000 + code, "of other controllers' codes"),
         }
     }
 }
@@ -419,14 +564,6 @@ fn code10(v: f64) -> Option<u32> {
         Some(r as u32)
     } else {
         None
-    }
-}
-
-fn code_name(letter: char, code: u32) -> String {
-    if code % 10 == 0 {
-        format!("{letter}{}", code / 10)
-    } else {
-        format!("{letter}{}.{}", code / 10, code % 10)
     }
 }
 
@@ -447,20 +584,34 @@ impl std::fmt::Display for CodeName {
 
 fn classify_g(code: u32) -> Result<G, String> {
     let name = CodeName('G', code);
+    if let Some(c) = Cycle::from_code10(code) {
+        return Ok(G::Motion(Motion::Cycle(c)));
+    }
     Ok(match code {
         0 => G::Motion(Motion::Rapid),
         10 => G::Motion(Motion::Linear),
         20 => G::Motion(Motion::Cw),
         30 => G::Motion(Motion::Ccw),
         40 => G::Dwell,
+        50 => G::Motion(Motion::Cubic),
+        51 => G::Motion(Motion::Quadratic),
+        100 => G::SetData,
         170 => G::Plane(Plane::Xy),
         180 => G::Plane(Plane::Zx),
         190 => G::Plane(Plane::Yz),
         200 => G::Units { inch: true },
         210 => G::Units { inch: false },
+        280 => G::Home { g30: false },
+        281 => G::StoreHome { g30: false },
+        300 => G::Home { g30: true },
+        301 => G::StoreHome { g30: true },
         400 => G::CutterOff,
+        410 | 411 | 420 | 421 => G::CutterOn(code),
         430 => G::LengthOn,
+        431 => G::LengthDynamic,
+        432 => G::LengthAdd,
         490 => G::LengthOff,
+        530 => G::MachineCoords,
         540 | 550 | 560 | 570 | 580 | 590 | 591 | 592 | 593 => G::CoordSys(code),
         610 | 611 => G::ExactStop,
         640 => G::Blend,
@@ -470,25 +621,30 @@ fn classify_g(code: u32) -> Result<G, String> {
         910 => G::Distance { incremental: true },
         901 => G::ArcDistance { incremental: false },
         911 => G::ArcDistance { incremental: true },
-        940 => G::FeedPerMinute,
         920 => G::Offset92,
-        410 | 411 | 420 | 421 => return Err(format!(
-            "unsupported word {name} (cutter radius compensation): cornerplan plans the tool-centre path; post-process with compensation off (G40)"
+        921 => G::Offset92Off { clear: true },
+        922 => G::Offset92Off { clear: false },
+        923 => G::Offset92Restore,
+        930 => G::Feed(FeedMode::InverseTime),
+        940 => G::Feed(FeedMode::PerMinute),
+        950 => G::Feed(FeedMode::PerRev),
+        970 => G::SpindleRpm,
+        980 => G::Retract { to_r: false },
+        990 => G::Retract { to_r: true },
+        330 | 331 | 760 | 740 | 840 => return Err(format!(
+            "unsupported word {name} (spindle-synchronized motion: threading or tapping): its feed follows the spindle, which cornerplan does not model; remove it, or plan the program without the threading passes"
         )),
-        530 => return Err(
-            "G53 move in machine coordinates: machine offsets are unknown offline; remove it or post-process without G53".to_string()
+        70 | 80 => return Err(format!(
+            "unsupported word {name} (lathe diameter/radius mode): cornerplan plans mills, routers and printers; remove it for a mill program"
+        )),
+        960 => return Err(
+            "unsupported word G96 (constant surface speed, a lathe mode): the spindle speed would follow the X position; use G97 (RPM mode)".to_string()
         ),
-        280 | 281 | 300 | 301 => return Err(format!(
-            "unsupported word {name} (go to a stored home/reference position): that position is unknown offline; remove it or replace it with an explicit G0 move"
-        )),
-        330 | 331 | 760 => return Err(format!(
-            "unsupported word {name} (spindle-synchronized motion/threading): cornerplan plans feed-rate motion only; remove it"
-        )),
         382..=385 => return Err(format!(
             "unsupported word {name} (probing): probe moves depend on the workpiece; remove them for planning"
         )),
-        730 | 740 | 810..=890 => return Err(format!(
-            "unsupported word {name} (canned cycle): cornerplan needs explicit moves; expand canned cycles into G0/G1 in the post-processor"
+        870 | 880 => return Err(format!(
+            "unsupported word {name} (back boring / manual-retract boring cycle): it needs the spindle orientation and a manual retract; expand it into G0/G1 moves"
         )),
         710 => return Err(
             "unsupported word G71: in LinuxCNC G71 is a lathe roughing cycle; some other dialects use G71 to mean metric units - if so, replace it with G21".to_string()
@@ -496,23 +652,14 @@ fn classify_g(code: u32) -> Result<G, String> {
         700 | 720 => return Err(format!(
             "unsupported word {name} (lathe cycle in LinuxCNC; metric/inch units in some other dialects): replace it with G21 or G20 if units were meant"
         )),
-        930 => return Err(
-            "unsupported word G93 (inverse-time feed): cornerplan reads feeds per minute; post-process with G94".to_string()
-        ),
-        950 => return Err(
-            "unsupported word G95 (feed per revolution): the spindle speed is not modelled; post-process with G94 (feed per minute)".to_string()
-        ),
-        100 => return Err(
-            "unsupported word G10 (set offsets or tool data): offsets would change positions offline; remove it and post-process without offsets".to_string()
-        ),
-        921..=923 => return Err(format!(
-            "unsupported word {name} (G92 coordinate offsets): cornerplan takes positions as written; post-process without G92 offsets"
+        52 | 53 => return Err(format!(
+            "unsupported word {name} (NURBS motion): post-process the path as G1/G2/G3 or G5 splines"
         )),
-        50..=53 => return Err(format!(
-            "unsupported word {name} (spline/NURBS motion): post-process the path as G1/G2/G3"
+        171 | 181 | 191 => return Err(format!(
+            "unsupported word {name} (a UVW plane): cornerplan plans X Y Z; use G17, G18 or G19"
         )),
         _ => return Err(format!(
-            "unsupported word {name}: cornerplan understands G0-G4, G17-G21, G40, G43, G49, G54-G59.3, G61, G61.1, G64, G80, G90, G91, G90.1, G91.1 and G94; remove it if it does not move the machine"
+            "unsupported word {name}: cornerplan reads LinuxCNC's G codes except threading, probing, lathe modes and cutter radius compensation (see docs/gcode.md); remove it if it does not move the machine"
         )),
     })
 }
@@ -524,19 +671,26 @@ fn classify_m(code: u32) -> Result<M, String> {
         10 => M::Stop(StopKind::M1),
         20 => M::Stop(StopKind::M2),
         300 => M::Stop(StopKind::M30),
-        30 | 40 | 50 => M::Spindle,
+        30 => M::Spindle(Spindle::Cw),
+        40 => M::Spindle(Spindle::Ccw),
+        50 => M::Spindle(Spindle::Off),
+        190 => M::Spindle(Spindle::Orient),
         60 => M::ToolChange,
+        610 => M::SetTool,
         70 | 80 | 90 => M::Coolant,
+        480..=530 if code % 10 == 0 => M::Override,
         620 | 630 | 640 | 650 => M::Output,
+        660 => M::WaitInput,
+        670 | 680 => M::Analog,
+        700 | 710 | 720 | 730 => M::Modal(code),
         820 | 830 | 840 | 1040 | 1060 | 1070 | 1090 | 1400 | 1900 => M::Printer(code),
-        980 | 990 => return Err(format!(
-            "unsupported word {name} (subprogram call/return): expand subprograms in the post-processor"
+        980 | 990 | 970 | 960 => return Err(format!(
+            "unsupported word {name} (another controller's subprogram call/return): its moves live elsewhere; write the subprogram as a LinuxCNC O-word sub or expand it in the post-processor"
         )),
-        1000..=1999 => return Err(format!(
-            "unsupported word {name} (user-defined M code): it runs a script that cornerplan cannot see; remove it"
-        )),
+        1000..=1999 if code % 10 == 0 => M::User(code),
+        _ if code % 10 == 0 => M::Foreign(code),
         _ => return Err(format!(
-            "unsupported word {name}: cornerplan understands M0-M9, M30, M60, M62-M65 and the 3D-printer codes M82-M84, M104, M106, M107, M109, M140, M190; remove it if it does not move the machine"
+            "unknown M code {name}: M codes are whole numbers like M3 or M30"
         )),
     })
 }
@@ -568,10 +722,41 @@ fn slot_of(letter: u8) -> usize {
     usize::from(letter - b'A')
 }
 
+/// The modes M70 saves and M72 restores (LinuxCNC's list).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Modes {
+    plane: Plane,
+    inch: bool,
+    incremental: bool,
+    arc_incremental: bool,
+    feed_mode: FeedMode,
+    feed_mm_s: Option<f64>,
+    feed_per_rev_mm: Option<f64>,
+    spindle_rpm: Option<f64>,
+    spindle: Spindle,
+    retract_to_r: bool,
+    system: usize,
+    path: (bool, Option<f64>),
+}
+
+/// The last canned cycle's words, kept for the next block of the same cycle (LinuxCNC's
+/// sticky R, Z, P, Q), raw program values in mm (Z and R as written, incremental or not).
+#[derive(Debug, Clone, Copy, Default)]
+struct CycleWords {
+    r: f64,
+    z: f64,
+    p: f64,
+    q: f64,
+    /// The initial level (program coordinate of the drill axis) since the cycles began;
+    /// None after a non-cycle motion mode.
+    initial: Option<f64>,
+}
+
 /// The interpreter's modal state and output.
 struct Interp<'a> {
     file: &'a str,
     opts: &'a ParseOptions,
+    /// Machine position, mm.
     pos: [f64; 3],
     motion: Option<Motion>,
     /// The motion mode was cancelled by G80 (for the message).
@@ -580,8 +765,34 @@ struct Interp<'a> {
     inch: bool,
     incremental: bool,
     arc_incremental: bool,
+    feed_mode: FeedMode,
     feed_mm_s: Option<f64>,
-    coord_sys: u32,
+    /// G95 feed, mm per revolution.
+    feed_per_rev_mm: Option<f64>,
+    spindle_rpm: Option<f64>,
+    spindle: Spindle,
+    retract_to_r: bool,
+    /// G61 / G64 in force (exact stop, G64 P tolerance), for M70/M72 and the cycles.
+    path: (bool, Option<f64>),
+    off: Offsets,
+    /// Tool table: number and X, Z offsets (mm).
+    tools: Vec<(u32, [f64; 2])>,
+    /// The machine file gave a tool table.
+    tool_table: bool,
+    /// T word: the tool the next M6 loads.
+    tool_selected: u32,
+    /// Work offsets, G28/G30 positions known (from the machine file or set by the program).
+    known_g5x: [bool; 9],
+    known_g28: bool,
+    known_g30: bool,
+    known_g92: bool,
+    warned_state: bool,
+    warned_m: Vec<u32>,
+    warned_arc_tol: bool,
+    saved: Option<Modes>,
+    cycle: CycleWords,
+    /// The second control point offset (P, Q) of the last G5, mm, for the next G5.
+    last_g5: Option<[f64; 2]>,
     moved: bool,
     warnings: Vec<Warning>,
     words: Vec<Word>,
@@ -590,6 +801,7 @@ struct Interp<'a> {
     ms: Vec<(M, usize)>,
     warned_letter: [bool; 26],
     warned_g80: bool,
+    warned_dollar: bool,
     /// Some line so far held more than blanks.
     seen_content: bool,
     /// The first non-blank line was `%`, so the next `%` ends the program.
@@ -598,6 +810,33 @@ struct Interp<'a> {
 
 impl<'a> Interp<'a> {
     fn new(file: &'a str, opts: &'a ParseOptions) -> Self {
+        let mut off = Offsets::default();
+        let mut known_g5x = [false; 9];
+        let (mut known_g28, mut known_g30) = (false, false);
+        let mut tools = Vec::new();
+        let mut tool_table = false;
+        if let Some(s) = &opts.setup {
+            for (name, p) in &s.g5x_offsets {
+                if let Some(k) = WORK_SYSTEMS.iter().position(|n| n == name) {
+                    off.g5x[k][..3].copy_from_slice(p);
+                    known_g5x[k] = true;
+                }
+            }
+            if let Some(p) = s.g28_mm {
+                off.g28[..3].copy_from_slice(&p);
+                known_g28 = true;
+            }
+            if let Some(p) = s.g30_mm {
+                off.g30[..3].copy_from_slice(&p);
+                known_g30 = true;
+            }
+            if let Some(t) = &s.tools {
+                tool_table = true;
+                tools = t.iter().map(|t| (t.t, [t.x_mm, t.z_mm])).collect();
+            }
+        }
+        // G54 is in force at start: its offset is the origin of the output, known or not.
+        known_g5x[0] = true;
         Interp {
             file,
             opts,
@@ -608,8 +847,27 @@ impl<'a> Interp<'a> {
             inch: false,
             incremental: false,
             arc_incremental: true,
+            feed_mode: FeedMode::PerMinute,
             feed_mm_s: None,
-            coord_sys: 540,
+            feed_per_rev_mm: None,
+            spindle_rpm: None,
+            spindle: Spindle::Off,
+            retract_to_r: true,
+            path: (false, None),
+            off,
+            tools,
+            tool_table,
+            tool_selected: 0,
+            known_g5x,
+            known_g28,
+            known_g30,
+            known_g92: false,
+            warned_state: false,
+            warned_m: Vec::new(),
+            warned_arc_tol: false,
+            saved: None,
+            cycle: CycleWords::default(),
+            last_g5: None,
             moved: false,
             warnings: Vec::new(),
             words: Vec::with_capacity(32),
@@ -618,9 +876,82 @@ impl<'a> Interp<'a> {
             ms: Vec::with_capacity(4),
             warned_letter: [false; 26],
             warned_g80: false,
+            warned_dollar: false,
             seen_content: false,
             percent_open: false,
         }
+    }
+
+    /// Program coordinate 0 of X, Y, Z in machine coordinates.
+    fn origin(&self) -> [f64; 3] {
+        [self.off.origin(0), self.off.origin(1), self.off.origin(2)]
+    }
+
+    /// Warns, once per run, that the program reads machine state nobody set.
+    fn rely(&mut self, no: usize, start: usize, what: String) {
+        if self.warned_state {
+            return;
+        }
+        self.warned_state = true;
+        self.warn(
+            no,
+            start,
+            format!(
+                "the program relies on machine state it does not set: {what}; taken as LinuxCNC's start-up state (zero). Give the machine's values in the machine file's \"setup\" to plan the real machine (said once; later uses are not reported)"
+            ),
+        );
+    }
+
+    /// Warns once per code.
+    fn warn_code(&mut self, no: usize, start: usize, code: u32, message: String) {
+        if !self.warned_m.contains(&code) {
+            self.warned_m.push(code);
+            self.warn(no, start, message);
+        }
+    }
+
+    fn modes(&self) -> Modes {
+        Modes {
+            plane: self.plane,
+            inch: self.inch,
+            incremental: self.incremental,
+            arc_incremental: self.arc_incremental,
+            feed_mode: self.feed_mode,
+            feed_mm_s: self.feed_mm_s,
+            feed_per_rev_mm: self.feed_per_rev_mm,
+            spindle_rpm: self.spindle_rpm,
+            spindle: self.spindle,
+            retract_to_r: self.retract_to_r,
+            system: self.off.active,
+            path: self.path,
+        }
+    }
+
+    fn set_path(&mut self, path: (bool, Option<f64>), no: usize, out: &mut Vec<Command>) {
+        self.path = path;
+        out.push(Command::ExactStop {
+            on: path.0,
+            tolerance_mm: path.1,
+            line: no,
+        });
+    }
+
+    /// The tool table's offsets (X, Z) of tool `t`: zero for tool 0 and, without a table,
+    /// for every tool (with the warning); an error when a table is given without it.
+    fn tool_offsets(&mut self, t: u32, no: usize, start: usize) -> Result<[f64; 2], String> {
+        if t == 0 {
+            return Ok([0.0; 2]);
+        }
+        if let Some(&(_, o)) = self.tools.iter().find(|(n, _)| *n == t) {
+            return Ok(o);
+        }
+        if self.tool_table {
+            return Err(format!(
+                "tool {t} is not in the machine file's tool table (setup.tools): add it there or correct the tool number"
+            ));
+        }
+        self.rely(no, start, format!("the length offset of tool {t}"));
+        Ok([0.0; 2])
     }
 
     fn error_span(
@@ -657,6 +988,12 @@ impl<'a> Interp<'a> {
     }
 
     fn line(&mut self, line: &[u8], no: usize, out: &mut Vec<Command>) -> Result<Flow, ParseError> {
+        let body = line.trim_ascii_start();
+        if body.first() == Some(&b'$') {
+            self.seen_content = true;
+            self.dollar(line, body, no, out);
+            return Ok(Flow::Continue);
+        }
         let mut words = std::mem::take(&mut self.words);
         let mut scratch = std::mem::take(&mut self.scratch);
         let lexed = if lex::lex_simple(line, &mut words) {
@@ -686,6 +1023,41 @@ impl<'a> Interp<'a> {
         };
         self.words = words;
         result
+    }
+
+    /// A grbl `$` line: `$H` homes (at the start: the machine starts at home, the machine
+    /// file's `setup.home_mm` or 0,0,0; later: a rapid there); others are skipped.
+    fn dollar(&mut self, line: &[u8], body: &[u8], no: usize, out: &mut Vec<Command>) {
+        let start = line.len() - body.len();
+        let text = body
+            .split(|&b| b == b';' || b == b'(')
+            .next()
+            .unwrap_or(body);
+        if text.trim_ascii().eq_ignore_ascii_case(b"$H") {
+            let home = self
+                .opts
+                .setup
+                .as_ref()
+                .and_then(|s| s.home_mm)
+                .unwrap_or([0.0; 3]);
+            if self.moved {
+                self.push_move(home, true, f64::INFINITY, no, out);
+            } else {
+                self.pos = home;
+            }
+            return;
+        }
+        if !self.warned_dollar {
+            self.warned_dollar = true;
+            self.warn(
+                no,
+                start,
+                format!(
+                    "grbl setting or command {} skipped: `$` lines configure grbl and do not move the machine (said once)",
+                    error::escape_line(text.trim_ascii())
+                ),
+            );
+        }
     }
 
     /// The common block, interpreted without the general checks, none of which can fire
@@ -745,7 +1117,9 @@ impl<'a> Interp<'a> {
                 }
             }
         }
-        if matches!(motion, Some(Motion::Cw | Motion::Ccw)) {
+        if !matches!(motion, None | Some(Motion::Rapid | Motion::Linear))
+            || self.feed_mode != FeedMode::PerMinute
+        {
             return None;
         }
         let unit = if self.inch { 25.4 } else { 1.0 };
@@ -765,7 +1139,11 @@ impl<'a> Interp<'a> {
             for (k, v) in axis.iter().enumerate() {
                 let Some(v) = v else { continue };
                 let v = v * unit;
-                end[k] = if self.incremental { self.pos[k] + v } else { v };
+                end[k] = if self.incremental {
+                    self.pos[k] + v
+                } else {
+                    v + self.off.origin(k)
+                };
                 if !end[k].is_finite() || end[k].abs() > lex::MAX_ABS {
                     return None;
                 }
@@ -776,6 +1154,8 @@ impl<'a> Interp<'a> {
         if g_word {
             self.motion = motion;
             self.cancelled = false;
+            self.cycle.initial = None;
+            self.last_g5 = None;
         }
         if has_axes {
             match motion {
@@ -786,8 +1166,10 @@ impl<'a> Interp<'a> {
         Some(Flow::Continue)
     }
 
-    /// Interprets one block, in LinuxCNC's order of execution: feed, dwell,
-    /// plane, units, path control, distance mode, G92, motion, stop.
+    /// Interprets one block, in LinuxCNC's order of execution: feed mode, feed, spindle
+    /// speed, tool select, tool change, spindle, modal save/restore, user codes, dwell,
+    /// plane, units, cutter compensation, tool length, coordinate system, path control,
+    /// distance modes, retract mode, the non-modal codes (G10 G28 G30 G92 …), motion, stop.
     fn block(
         &mut self,
         line: &[u8],
@@ -867,12 +1249,15 @@ impl<'a> Interp<'a> {
                 }
             }
         }
+        let has_m = |pred: &dyn Fn(M) -> bool| ms.iter().find(|(m, _)| pred(*m)).map(|&(_, k)| k);
+        // M66/M67/M68 use E as an input/output number, not an axis.
+        let e_is_port = has_m(&|m| matches!(m, M::WaitInput | M::Analog)).is_some();
 
         // Axes the machine lacks.
         let mut dropped_extra = false;
         for &letter in b"ABCUVWE" {
             let s = slot_of(letter);
-            if slot[s] == NONE {
+            if slot[s] == NONE || (letter == b'E' && e_is_port) {
                 continue;
             }
             let w = words[slot[s]];
@@ -965,10 +1350,16 @@ impl<'a> Interp<'a> {
         let motion_word = has_g(&|g| matches!(g, G::Motion(_)));
         let cancel_word = has_g(&|g| g == G::CancelCycle);
         let dwell_word = has_g(&|g| g == G::Dwell);
-        let g92_word = has_g(&|g| g == G::Offset92);
         let blend_word = has_g(&|g| g == G::Blend);
-        let printer = ms.iter().any(|(m, _)| matches!(m, M::Printer(_)));
-        let output = ms.iter().any(|(m, _)| *m == M::Output);
+        let g10_word = has_g(&|g| g == G::SetData);
+        let g53_word = has_g(&|g| g == G::MachineCoords);
+        let axis_user = gs.iter().find(|(g, _)| g.uses_axes()).copied();
+        let printer = has_m(&|m| matches!(m, M::Printer(_))).is_some();
+        let other = has_m(&|m| matches!(m, M::User(_) | M::Foreign(_))).is_some();
+        let output =
+            has_m(&|m| matches!(m, M::Output | M::WaitInput | M::Analog | M::Override)).is_some();
+        let progress = has_m(&|m| m == M::Modal(730)).is_some()
+            && (slot[slot_of(b'P')] != NONE || slot[slot_of(b'R')] != NONE);
 
         for &(g, _) in gs.iter() {
             if let G::Units { inch } = g {
@@ -987,27 +1378,62 @@ impl<'a> Interp<'a> {
             slot[slot_of(b'Z')],
         ];
         let has_axes = axis_slots.iter().any(|&s| s != NONE);
+        if let (Some((g, k)), Some(m)) = (axis_user, motion_word) {
+            if has_axes {
+                let (a, b) = (&words[m], &words[k]);
+                let _ = g;
+                return Err(self.error_word(
+                    line,
+                    no,
+                    a,
+                    format!(
+                        "{} and {} on one line both use the axis words: put them on separate lines",
+                        lex::compact(&line[b.start..b.end]),
+                        lex::compact(&line[a.start..a.end])
+                    ),
+                ));
+            }
+        }
         let effective = match (line_motion, cancel_word) {
             (Some(m), _) => Some(m),
             (None, Some(_)) => None,
             (None, None) => self.motion,
         };
-        let arc_line = matches!(effective, Some(Motion::Cw | Motion::Ccw)) && g92_word.is_none();
+        let axes_for_motion = axis_user.is_none();
+        let arc_line = matches!(effective, Some(Motion::Cw | Motion::Ccw)) && axes_for_motion;
+        let spline_line =
+            matches!(effective, Some(Motion::Cubic | Motion::Quadratic)) && axes_for_motion;
+        let cycle_line = matches!(effective, Some(Motion::Cycle(_))) && axes_for_motion && has_axes;
 
         // Words that only make sense with certain codes.
         let p_ok = dwell_word.is_some()
             || blend_word.is_some()
             || output
             || printer
+            || other
+            || progress
+            || g10_word.is_some()
+            || spline_line
+            || cycle_line
             || (arc_line && has_axes);
+        let q_ok = blend_word.is_some()
+            || printer
+            || other
+            || output
+            || spline_line
+            || cycle_line
+            || has_m(&|m| m == M::SetTool).is_some();
+        let r_ok = arc_line || printer || other || progress || cycle_line || g10_word.is_some();
+        let l_ok = g10_word.is_some() || cycle_line || output || other;
+        let ij_ok = arc_line || spline_line;
         let checks: [(u8, bool, &str); 7] = [
-            (b'I', arc_line, "I is an arc centre word: it needs G2 or G3"),
-            (b'J', arc_line, "J is an arc centre word: it needs G2 or G3"),
+            (b'I', ij_ok, "I is an arc centre word: it needs G2 or G3 (or G5, G5.1)"),
+            (b'J', ij_ok, "J is an arc centre word: it needs G2 or G3 (or G5, G5.1)"),
             (b'K', arc_line, "K is an arc centre word: it needs G2 or G3"),
-            (b'R', arc_line || printer, "R is an arc radius word: it needs G2 or G3"),
-            (b'P', p_ok, "P word with no code that uses it: P goes with G4, G64, G2/G3 (turns) and M62-M65"),
-            (b'Q', blend_word.is_some() || printer, "Q word with no code that uses it: Q goes with G64"),
-            (b'L', false, "L word: it belongs to G10 and canned cycles, which cornerplan does not support; remove it"),
+            (b'R', r_ok, "R word with no code that uses it: R goes with G2/G3 (radius), canned cycles (retract level) and G10 L2"),
+            (b'P', p_ok, "P word with no code that uses it: P goes with G4, G10, G64, G2/G3 (turns), G5, canned cycles (dwell) and M62-M66"),
+            (b'Q', q_ok, "Q word with no code that uses it: Q goes with G64, G5, G73/G83 (peck), M61 and M66-M68"),
+            (b'L', l_ok, "L word with no code that uses it: L goes with G10 and canned cycles (repeats)"),
         ];
         for (letter, ok, msg) in checks {
             let s = slot[slot_of(letter)];
@@ -1030,14 +1456,24 @@ impl<'a> Interp<'a> {
             }
         }
         // H (a tool length offset register) and D (a cutter radius register) select values
-        // that only G43 and G41/G42 use; without those they do nothing, and G41/G42 are
-        // refused, so both are accepted and ignored (issue 5's list of words that do not
-        // move the machine).
+        // that only G43 and G41/G42 use; without those they do nothing, and are accepted.
 
-        // Feed.
-        let f = slot[slot_of(b'F')];
-        if f != NONE {
-            let w = words[f];
+        let word_at = |letter: u8| {
+            let s = slot[slot_of(letter)];
+            (s != NONE).then(|| words[s])
+        };
+
+        // Feed mode, then feed.
+        for &(g, _) in gs.iter() {
+            if let G::Feed(mode) = g {
+                if mode != self.feed_mode && mode == FeedMode::InverseTime {
+                    // LinuxCNC: entering G93 sets the feed rate to 0.
+                    self.feed_mm_s = None;
+                }
+                self.feed_mode = mode;
+            }
+        }
+        if let Some(w) = word_at(b'F') {
             if w.value < 0.0 {
                 return Err(self.error_word(
                     line,
@@ -1047,11 +1483,118 @@ impl<'a> Interp<'a> {
                         .to_string(),
                 ));
             }
-            self.feed_mm_s = Some(w.value * unit / 60.0);
+            match self.feed_mode {
+                FeedMode::PerMinute => self.feed_mm_s = Some(w.value * unit / 60.0),
+                FeedMode::PerRev => self.feed_per_rev_mm = Some(w.value * unit),
+                FeedMode::InverseTime => {}
+            }
+        }
+        if let Some(w) = word_at(b'S') {
+            if w.value < 0.0 {
+                return Err(self.error_word(
+                    line,
+                    no,
+                    &w,
+                    "negative spindle speed: S is in revolutions per minute and must be 0 or more"
+                        .to_string(),
+                ));
+            }
+            self.spindle_rpm = Some(w.value);
+        }
+        if let Some(w) = word_at(b'T') {
+            if w.value < 0.0 || w.value.fract() != 0.0 || w.value > 1e6 {
+                return Err(self.error_word(
+                    line,
+                    no,
+                    &w,
+                    "T (tool number) must be a whole number, 0 or more".to_string(),
+                ));
+            }
+            self.tool_selected = w.value as u32;
         }
 
-        let p = slot[slot_of(b'P')];
+        // The M codes before motion: tool change, spindle, modal state, user codes.
+        let mut ended = false;
+        for &(m, k) in ms.iter() {
+            let w = words[k];
+            match m {
+                M::ToolChange => {
+                    self.off.tool_number = self.tool_selected;
+                    out.push(Command::Dwell {
+                        seconds: 0.0,
+                        line: no,
+                    });
+                }
+                M::SetTool => {
+                    let Some(q) = word_at(b'Q').filter(|q| q.value >= 0.0 && q.value.fract() == 0.0)
+                    else {
+                        return Err(self.error_word(
+                            line,
+                            no,
+                            &w,
+                            "M61 needs Q, the tool number now in the spindle (a whole number, 0 or more)".to_string(),
+                        ));
+                    };
+                    self.off.tool_number = q.value as u32;
+                }
+                M::Spindle(s) => {
+                    let starts = matches!(s, Spindle::Cw | Spindle::Ccw) && s != self.spindle;
+                    if s != Spindle::Orient {
+                        self.spindle = s;
+                    }
+                    let spin_up = self.opts.setup.as_ref().and_then(|s| s.spin_up_s);
+                    out.push(Command::Dwell {
+                        seconds: if starts { spin_up.unwrap_or(0.0) } else { 0.0 },
+                        line: no,
+                    });
+                }
+                M::WaitInput => out.push(Command::Dwell {
+                    seconds: 0.0,
+                    line: no,
+                }),
+                M::Modal(700) | M::Modal(730) => self.saved = Some(self.modes()),
+                M::Modal(710) => self.saved = None,
+                M::Modal(_) => {
+                    let Some(s) = self.saved else {
+                        return Err(self.error_word(
+                            line,
+                            no,
+                            &w,
+                            "M72 without saved modal state: save it with M70 (or M73) first".to_string(),
+                        ));
+                    };
+                    self.restore(s, no, out);
+                }
+                M::User(code) => {
+                    self.warn_code(
+                        no,
+                        w.start,
+                        code,
+                        format!(
+                            "{} is a user-defined M code: it runs a program cornerplan cannot see, taken as a stop with no motion",
+                            CodeName('M', code)
+                        ),
+                    );
+                    out.push(Command::Dwell {
+                        seconds: 0.0,
+                        line: no,
+                    });
+                }
+                M::Foreign(code) => self.warn_code(
+                    no,
+                    w.start,
+                    code,
+                    format!(
+                        "{} is not a LinuxCNC code (LinuxCNC would refuse the program); other controllers use it for functions that do not move the machine, so it is taken as doing nothing",
+                        CodeName('M', code)
+                    ),
+                ),
+                M::Stop(_) | M::Coolant | M::Override | M::Output | M::Analog | M::Printer(_) => {}
+            }
+        }
+
         // Dwell.
+        let p = slot[slot_of(b'P')];
         if let Some(k) = dwell_word {
             if p == NONE {
                 return Err(self.error_word(
@@ -1075,29 +1618,62 @@ impl<'a> Interp<'a> {
 
         // Modes.
         for &(g, k) in gs.iter() {
+            let w = words[k];
             match g {
                 G::Plane(pl) => self.plane = pl,
-                G::Distance { incremental } => self.incremental = incremental,
-                G::ArcDistance { incremental } => self.arc_incremental = incremental,
-                G::CoordSys(c) => {
-                    if c != self.coord_sys && self.moved {
-                        let w = &words[k];
-                        self.warn(
+                G::CutterOn(code) => {
+                    let zero = word_at(b'D').is_some_and(|d| d.value == 0.0);
+                    if !zero {
+                        return Err(self.error_word(
+                            line,
                             no,
-                            w.start,
+                            &w,
                             format!(
-                                "{} switches work coordinate system after motion: its offset is unknown offline, so positions are taken as written",
-                                code_name('G', c)
+                                "unsupported word {} (cutter radius compensation): cornerplan plans the tool-centre path; post-process with compensation off (G40), or give D0 (radius 0)",
+                                CodeName('G', code)
                             ),
-                        );
+                        ));
                     }
-                    self.coord_sys = c;
                 }
-                G::ExactStop => out.push(Command::ExactStop {
-                    on: true,
-                    tolerance_mm: None,
-                    line: no,
-                }),
+                G::LengthOn | G::LengthAdd => {
+                    let t = match word_at(b'H') {
+                        Some(h) if h.value < 0.0 || h.value.fract() != 0.0 => {
+                            return Err(self.error_word(
+                                line,
+                                no,
+                                &h,
+                                "H (tool number of the length offset) must be a whole number, 0 or more".to_string(),
+                            ))
+                        }
+                        Some(h) => h.value as u32,
+                        None => self.off.tool_number,
+                    };
+                    let o = self
+                        .tool_offsets(t, no, w.start)
+                        .map_err(|m| self.error_word(line, no, &w, m))?;
+                    if g == G::LengthOn {
+                        self.off.tool = [0.0; offsets::AXES];
+                    }
+                    self.off.tool[0] += o[0];
+                    self.off.tool[2] += o[1];
+                }
+                G::LengthDynamic => {
+                    self.off.tool = [0.0; offsets::AXES];
+                    for (axis, &s) in axis_slots.iter().enumerate() {
+                        if s != NONE {
+                            self.off.tool[axis] = words[s].value * unit;
+                        }
+                    }
+                }
+                G::LengthOff => self.off.tool = [0.0; offsets::AXES],
+                G::CoordSys(c) => {
+                    let k = Offsets::system_index(c).expect("a work system code");
+                    if !self.known_g5x[k] {
+                        self.rely(no, w.start, format!("the {} work offset", CodeName('G', c)));
+                    }
+                    self.off.active = k;
+                }
+                G::ExactStop => self.set_path((true, None), no, out),
                 G::Blend => {
                     let tolerance_mm = if p != NONE {
                         let w = words[p];
@@ -1114,29 +1690,110 @@ impl<'a> Interp<'a> {
                     } else {
                         None
                     };
-                    out.push(Command::ExactStop {
-                        on: false,
-                        tolerance_mm,
-                        line: no,
-                    });
+                    self.set_path((false, tolerance_mm), no, out);
+                }
+                G::Distance { incremental } => self.incremental = incremental,
+                G::ArcDistance { incremental } => self.arc_incremental = incremental,
+                G::Retract { to_r } => self.retract_to_r = to_r,
+                _ => {}
+            }
+        }
+
+        // The non-modal codes.
+        for &(g, k) in gs.iter() {
+            let w = words[k];
+            match g {
+                G::SetData => self.g10(line, no, words, &slot, axis_slots, k, unit)?,
+                G::Offset92 => {
+                    if !has_axes {
+                        if dropped_extra {
+                            continue;
+                        }
+                        return Err(self.error_word(
+                            line,
+                            no,
+                            &w,
+                            "G92 without axis words: write the coordinates the current position is to have, e.g. G92 X0 Y0".to_string(),
+                        ));
+                    }
+                    for (axis, &s) in axis_slots.iter().enumerate() {
+                        let active = if self.off.g92_on {
+                            self.off.g92[axis]
+                        } else {
+                            0.0
+                        };
+                        self.off.g92[axis] = if s == NONE {
+                            active
+                        } else {
+                            self.pos[axis]
+                                - self.off.g5x[self.off.active][axis]
+                                - self.off.tool[axis]
+                                - words[s].value * unit
+                        };
+                    }
+                    self.off.g92_on = true;
+                    self.known_g92 = true;
+                }
+                G::Offset92Off { clear } => {
+                    if clear {
+                        self.off.g92 = [0.0; offsets::AXES];
+                        self.known_g92 = true;
+                    }
+                    self.off.g92_on = false;
+                }
+                G::Offset92Restore => {
+                    if !self.known_g92 {
+                        self.rely(
+                            no,
+                            w.start,
+                            "the G92 offset that G92.3 restores".to_string(),
+                        );
+                    }
+                    self.off.g92_on = true;
+                }
+                G::StoreHome { g30 } => {
+                    let stored = if g30 {
+                        &mut self.off.g30
+                    } else {
+                        &mut self.off.g28
+                    };
+                    stored[..3].copy_from_slice(&self.pos);
+                    if g30 {
+                        self.known_g30 = true;
+                    } else {
+                        self.known_g28 = true;
+                    }
+                }
+                G::Home { g30 } => {
+                    let known = if g30 { self.known_g30 } else { self.known_g28 };
+                    if !known {
+                        self.rely(
+                            no,
+                            w.start,
+                            format!("the {} position", if g30 { "G30" } else { "G28" }),
+                        );
+                    }
+                    // Through the point the axis words give (program coordinates), then
+                    // the named axes (all when none is named) to the stored position.
+                    let via = self
+                        .targets(axis_slots, words, unit, false)
+                        .map_err(|s| self.out_of_range(line, no, &words[s]))?;
+                    self.push_move(via, true, f64::INFINITY, no, out);
+                    let stored = if g30 { self.off.g30 } else { self.off.g28 };
+                    let mut end = self.pos;
+                    for (axis, &s) in axis_slots.iter().enumerate() {
+                        if s != NONE || !has_axes {
+                            end[axis] = stored[axis];
+                        }
+                    }
+                    self.push_move(end, true, f64::INFINITY, no, out);
                 }
                 _ => {}
             }
         }
 
-        // G92.
-        if let Some(k) = g92_word {
-            if has_axes || !dropped_extra {
-                return Err(self.error_word(
-                    line,
-                    no,
-                    &words[k],
-                    "unsupported word G92 (coordinate system offset): positions would shift by an amount unknown offline; post-process without G92".to_string(),
-                ));
-            }
-        }
-
         // Motion.
+        let prev_motion = self.motion;
         if cancel_word.is_some() {
             if let (Some(k), false) = (motion_word, self.warned_g80) {
                 self.warned_g80 = true;
@@ -1158,11 +1815,46 @@ impl<'a> Interp<'a> {
             if motion_word.is_some() {
                 self.cancelled = false;
             }
+            if !matches!(effective, Some(Motion::Cycle(_))) {
+                self.cycle.initial = None;
+            }
+            if effective != Some(Motion::Cubic) {
+                self.last_g5 = None;
+            }
         }
-        if g92_word.is_none() {
+        if let Some(k) = g53_word {
+            if !matches!(effective, Some(Motion::Rapid | Motion::Linear)) || !has_axes {
+                return Err(self.error_word(
+                    line,
+                    no,
+                    &words[k],
+                    "G53 needs G0 or G1 and axis words: it moves in machine coordinates for this line only, e.g. G53 G0 Z0".to_string(),
+                ));
+            }
+            if self.incremental {
+                return Err(self.error_word(
+                    line,
+                    no,
+                    &words[k],
+                    "G53 in incremental mode (G91): machine coordinates are absolute; switch to G90 for this line".to_string(),
+                ));
+            }
+        }
+        if axes_for_motion {
             if has_axes {
-                self.motion_block(line, no, words, &slot, axis_slots, motion_word, unit, out)?;
-            } else if arc_line {
+                self.motion_block(
+                    line,
+                    no,
+                    words,
+                    &slot,
+                    axis_slots,
+                    motion_word,
+                    prev_motion,
+                    g53_word.is_some(),
+                    unit,
+                    out,
+                )?;
+            } else if arc_line || spline_line {
                 let centre_word = [b'I', b'J', b'K', b'R']
                     .iter()
                     .map(|&l| slot[slot_of(l)])
@@ -1173,7 +1865,8 @@ impl<'a> Interp<'a> {
                         no,
                         &words[s],
                         format!(
-                            "arc with no end point: add the end-point words of the {} plane (equal to the start for a full circle)",
+                            "{} with no end point: add the end-point words of the {} plane (equal to the start for a full circle)",
+                            if arc_line { "arc" } else { "spline" },
                             self.plane.name()
                         ),
                     ));
@@ -1186,11 +1879,205 @@ impl<'a> Interp<'a> {
             if let M::Stop(kind) = m {
                 out.push(Command::Stop { kind, line: no });
                 if matches!(kind, StopKind::M2 | StopKind::M30) {
-                    return Ok(Flow::End);
+                    ended = true;
                 }
             }
         }
-        Ok(Flow::Continue)
+        Ok(if ended { Flow::End } else { Flow::Continue })
+    }
+
+    /// M72: the saved modes back.
+    fn restore(&mut self, s: Modes, no: usize, out: &mut Vec<Command>) {
+        self.plane = s.plane;
+        self.inch = s.inch;
+        self.incremental = s.incremental;
+        self.arc_incremental = s.arc_incremental;
+        self.feed_mode = s.feed_mode;
+        self.feed_mm_s = s.feed_mm_s;
+        self.feed_per_rev_mm = s.feed_per_rev_mm;
+        self.spindle_rpm = s.spindle_rpm;
+        self.spindle = s.spindle;
+        self.retract_to_r = s.retract_to_r;
+        self.off.active = s.system;
+        if s.path != self.path {
+            self.set_path(s.path, no, out);
+        }
+    }
+
+    fn out_of_range(&self, line: &[u8], no: usize, w: &Word) -> ParseError {
+        self.error_word(
+            line,
+            no,
+            w,
+            "position out of range: the move would end more than 1e9 mm from the origin"
+                .to_string(),
+        )
+    }
+
+    /// The machine position the axis words name: program coordinates in G90 (machine ones
+    /// when `machine`, for G53), increments in G91; axes without a word stay. Err: the slot
+    /// of a word whose position is out of range.
+    fn targets(
+        &self,
+        axis_slots: [usize; 3],
+        words: &[Word],
+        unit: f64,
+        machine: bool,
+    ) -> Result<[f64; 3], usize> {
+        let mut end = self.pos;
+        for (axis, &s) in axis_slots.iter().enumerate() {
+            if s == NONE {
+                continue;
+            }
+            let v = words[s].value * unit;
+            end[axis] = if machine {
+                v
+            } else if self.incremental {
+                self.pos[axis] + v
+            } else {
+                v + self.off.origin(axis)
+            };
+            if !end[axis].is_finite() || end[axis].abs() > lex::MAX_ABS {
+                return Err(s);
+            }
+        }
+        Ok(end)
+    }
+
+    /// G10: L2 / L20 set a work offset (P0 = the active system), L1 / L10 a tool's offsets.
+    #[allow(clippy::too_many_arguments)]
+    fn g10(
+        &mut self,
+        line: &[u8],
+        no: usize,
+        words: &[Word],
+        slot: &[usize; 26],
+        axis_slots: [usize; 3],
+        k: usize,
+        unit: f64,
+    ) -> Result<(), ParseError> {
+        let g = &words[k];
+        let get = |letter: u8| {
+            let s = slot[slot_of(letter)];
+            (s != NONE).then(|| words[s])
+        };
+        let Some(l) = get(b'L') else {
+            return Err(self.error_word(
+                line,
+                no,
+                g,
+                "G10 without L: write L2 or L20 (work offsets) or L1 or L10 (tool table)"
+                    .to_string(),
+            ));
+        };
+        let Some(p) = get(b'P') else {
+            return Err(self.error_word(
+                line,
+                no,
+                g,
+                "G10 without P: write the coordinate system (P1 = G54 … P9 = G59.3, P0 = the active one) or the tool number".to_string(),
+            ));
+        };
+        let whole = p.value >= 0.0 && p.value.fract() == 0.0;
+        match l.value {
+            v if v == 2.0 || v == 20.0 => {
+                if !whole || p.value > 9.0 {
+                    return Err(self.error_word(
+                        line,
+                        no,
+                        &p,
+                        "G10 L2/L20 P must be a coordinate system number from 0 (the active one) to 9 (G59.3)".to_string(),
+                    ));
+                }
+                if let Some(r) = get(b'R').filter(|r| r.value != 0.0) {
+                    return Err(self.error_word(
+                        line,
+                        no,
+                        &r,
+                        "G10 L2 R (coordinate system rotation) is not supported: cornerplan keeps the axes unrotated; remove R or post-process the rotation".to_string(),
+                    ));
+                }
+                let sys = if p.value == 0.0 {
+                    self.off.active
+                } else {
+                    p.value as usize - 1
+                };
+                for (axis, &s) in axis_slots.iter().enumerate() {
+                    if s == NONE {
+                        continue;
+                    }
+                    let v = words[s].value * unit;
+                    self.off.g5x[sys][axis] = if l.value == 2.0 {
+                        v
+                    } else {
+                        let g92 = if self.off.g92_on { self.off.g92[axis] } else { 0.0 };
+                        self.pos[axis] - g92 - self.off.tool[axis] - v
+                    };
+                }
+                self.known_g5x[sys] = true;
+            }
+            v if v == 1.0 || v == 10.0 => {
+                if !whole || p.value == 0.0 || p.value > 1e6 {
+                    return Err(self.error_word(
+                        line,
+                        no,
+                        &p,
+                        "G10 L1/L10 P must be a tool number, 1 or more".to_string(),
+                    ));
+                }
+                let t = p.value as u32;
+                let i = match self.tools.iter().position(|(n, _)| *n == t) {
+                    Some(i) => i,
+                    None => {
+                        self.tools.push((t, [0.0; 2]));
+                        self.tools.len() - 1
+                    }
+                };
+                for (axis, col) in [(0, 0), (2, 1)] {
+                    let s = axis_slots[axis];
+                    if s == NONE {
+                        continue;
+                    }
+                    let v = words[s].value * unit;
+                    self.tools[i].1[col] = if l.value == 1.0 {
+                        v
+                    } else {
+                        let g92 = if self.off.g92_on { self.off.g92[axis] } else { 0.0 };
+                        self.pos[axis] - self.off.g5x[self.off.active][axis] - g92 - v
+                    };
+                }
+            }
+            _ => {
+                return Err(self.error_word(
+                    line,
+                    no,
+                    &l,
+                    "G10 L must be 1 or 10 (tool table) or 2 or 20 (work offsets); L11 and the lathe forms are not supported".to_string(),
+                ))
+            }
+        }
+        Ok(())
+    }
+
+    /// The feed of a cutting move of `length_mm` (G94 F, G93 inverse time, G95 per
+    /// revolution), or why there is none.
+    fn feed(&self, name: &str, length_mm: f64, f_word: Option<f64>) -> Result<f64, String> {
+        match self.feed_mode {
+            FeedMode::PerMinute => match self.feed_mm_s {
+                None => Err(format!("{name} move without a feed rate: add an F word (units per minute, e.g. F600) on this line or before it")),
+                Some(f) if f <= 0.0 => Err(format!("{name} move at feed rate F0: set a positive F (units per minute) on this line or before it")),
+                Some(f) => Ok(f),
+            },
+            FeedMode::InverseTime => match f_word {
+                Some(f) if f > 0.0 => Ok(length_mm * f / 60.0),
+                _ => Err(format!("{name} move in inverse-time mode (G93) without a positive F on its line: F is 1/minutes for this move, e.g. F2 for 30 s")),
+            },
+            FeedMode::PerRev => match (self.feed_per_rev_mm, self.spindle_rpm) {
+                (None, _) | (Some(0.0), _) => Err(format!("{name} move in feed-per-revolution mode (G95) without a positive F (units per revolution)")),
+                (_, None) | (_, Some(0.0)) => Err(format!("{name} move in feed-per-revolution mode (G95) with no spindle speed: give S (revolutions per minute) before it, or use G94")),
+                (Some(f), Some(s)) => Ok(f * s / 60.0),
+            },
+        }
     }
 
     #[allow(clippy::too_many_arguments)]
@@ -1202,6 +2089,8 @@ impl<'a> Interp<'a> {
         slot: &[usize; 26],
         axis_slots: [usize; 3],
         motion_word: Option<usize>,
+        prev_motion: Option<Motion>,
+        machine: bool,
         unit: f64,
         out: &mut Vec<Command>,
     ) -> Result<(), ParseError> {
@@ -1215,61 +2104,87 @@ impl<'a> Interp<'a> {
             };
             return Err(self.error_word(line, no, &words[blame], why.to_string()));
         };
-        let mut end = self.pos;
-        for (axis, &s) in axis_slots.iter().enumerate() {
-            if s == NONE {
-                continue;
-            }
-            let v = words[s].value * unit;
-            end[axis] = if self.incremental {
-                self.pos[axis] + v
-            } else {
-                v
-            };
-            if !end[axis].is_finite() || end[axis].abs() > lex::MAX_ABS {
-                return Err(self.error_word(
-                    line,
-                    no,
-                    &words[s],
-                    "position out of range: the move would end more than 1e9 mm from the origin"
-                        .to_string(),
-                ));
-            }
+        if let Motion::Cycle(c) = motion {
+            return self.cycle_block(
+                line,
+                no,
+                words,
+                slot,
+                axis_slots,
+                blame,
+                c,
+                prev_motion == Some(motion),
+                unit,
+                out,
+            );
         }
+        let end = self
+            .targets(axis_slots, words, unit, machine)
+            .map_err(|s| self.out_of_range(line, no, &words[s]))?;
         if motion == Motion::Rapid {
             self.push_move(end, true, f64::INFINITY, no, out);
             return Ok(());
         }
-        let name = match motion {
-            Motion::Linear => "G1",
-            Motion::Cw => "G2",
-            _ => "G3",
+        let f_word = {
+            let s = slot[slot_of(b'F')];
+            (s != NONE).then(|| words[s].value)
         };
-        let feed = match self.feed_mm_s {
-            None => {
-                return Err(self.error_word(
-                    line,
-                    no,
-                    &words[blame],
-                    format!("{name} move without a feed rate: add an F word (units per minute, e.g. F600) on this line or before it"),
-                ))
-            }
-            Some(f) if f <= 0.0 => {
-                return Err(self.error_word(
-                    line,
-                    no,
-                    &words[blame],
-                    format!("{name} move at feed rate F0: set a positive F (units per minute) on this line or before it"),
-                ))
-            }
-            Some(f) => f,
-        };
+        let name = motion.name();
         if motion == Motion::Linear {
+            let length = norm3(end, self.pos);
+            let feed = self
+                .feed(name, length, f_word)
+                .map_err(|m| self.error_word(line, no, &words[blame], m))?;
             self.push_move(end, false, feed, no, out);
             return Ok(());
         }
+        // A curve: check the feed first, cut it into chords, then (G93) time them.
+        self.feed(name, 1.0, f_word)
+            .map_err(|m| self.error_word(line, no, &words[blame], m))?;
+        let first = out.len();
+        let start = self.pos;
+        if matches!(motion, Motion::Cubic | Motion::Quadratic) {
+            self.spline_block(
+                line, no, words, slot, axis_slots, blame, motion, end, unit, out,
+            )?;
+        } else {
+            self.arc_block(line, no, words, slot, blame, motion, end, unit, out)?;
+        }
+        // The feed over the chords: G93's time spread over their length.
+        let mut at = start;
+        let mut length = 0.0;
+        for c in &out[first..] {
+            if let Command::Move { end_mm, .. } = c {
+                length += norm3(*end_mm, at);
+                at = *end_mm;
+            }
+        }
+        let feed = self
+            .feed(name, length, f_word)
+            .map_err(|m| self.error_word(line, no, &words[blame], m))?;
+        for c in &mut out[first..] {
+            if let Command::Move { feed_mm_s, .. } = c {
+                *feed_mm_s = feed;
+            }
+        }
+        Ok(())
+    }
 
-        // Arc.
+    /// G2/G3 to `end` (machine coordinates): helical when the plane's normal moves.
+    #[allow(clippy::too_many_arguments)]
+    fn arc_block(
+        &mut self,
+        line: &[u8],
+        no: usize,
+        words: &[Word],
+        slot: &[usize; 26],
+        blame: usize,
+        motion: Motion,
+        end: [f64; 3],
+        unit: f64,
+        out: &mut Vec<Command>,
+    ) -> Result<(), ParseError> {
+        let name = motion.name();
         let (a, b, nrm) = self.plane.axes();
         let letter_of = |axis: usize| b"IJK"[axis];
         let off_word = slot[slot_of(letter_of(nrm))];
@@ -1322,7 +2237,7 @@ impl<'a> Interp<'a> {
                 c[axis] = if self.arc_incremental {
                     self.pos[axis] + v
                 } else {
-                    v
+                    v + self.off.origin(axis)
                 };
             }
             Centre::Point(c)
@@ -1358,16 +2273,354 @@ impl<'a> Interp<'a> {
                 out.push(Command::Move {
                     end_mm: q,
                     rapid: false,
-                    feed_mm_s: feed,
+                    feed_mm_s: 0.0,
                     line: no,
                 });
                 at = q;
                 moved = true;
             }
         });
-        result.map_err(|m| self.error_word(line, no, &words[blame], m))?;
+        let coarse = result.map_err(|m| self.error_word(line, no, &words[blame], m))?;
+        if let Some(r) = coarse {
+            if !self.warned_arc_tol {
+                self.warned_arc_tol = true;
+                self.warn(
+                    no,
+                    words[blame].start,
+                    format!(
+                        "the arc tolerance ({} mm) is not below this arc's radius ({r:.4} mm): chords that far off would flatten the arc, so it is cut into chords of at most 90 degrees instead; lower --arc-tolerance (said once)",
+                        self.opts.arc_tolerance_mm
+                    ),
+                );
+            }
+        }
         self.pos = at;
         self.moved |= moved;
+        Ok(())
+    }
+
+    /// G5 / G5.1 to `end` (machine coordinates) in the XY plane.
+    #[allow(clippy::too_many_arguments)]
+    fn spline_block(
+        &mut self,
+        line: &[u8],
+        no: usize,
+        words: &[Word],
+        slot: &[usize; 26],
+        axis_slots: [usize; 3],
+        blame: usize,
+        motion: Motion,
+        end: [f64; 3],
+        unit: f64,
+        out: &mut Vec<Command>,
+    ) -> Result<(), ParseError> {
+        let name = motion.name();
+        if self.plane != Plane::Xy {
+            return Err(self.error_word(
+                line,
+                no,
+                &words[blame],
+                format!(
+                    "{name} in the {} plane: splines are in the XY plane only (G17)",
+                    self.plane.name()
+                ),
+            ));
+        }
+        if axis_slots[2] != NONE && end[2] != self.pos[2] {
+            return Err(self.error_word(
+                line,
+                no,
+                &words[axis_slots[2]],
+                format!("{name} with Z motion: splines stay in the XY plane (LinuxCNC refuses Z on them); move Z on its own line"),
+            ));
+        }
+        let get = |letter: u8| {
+            let s = slot[slot_of(letter)];
+            (s != NONE).then(|| words[s].value * unit)
+        };
+        let (i, j, pw, qw) = (get(b'I'), get(b'J'), get(b'P'), get(b'Q'));
+        let s0 = [self.pos[0], self.pos[1]];
+        let e = [end[0], end[1]];
+        let ctrl: Vec<[f64; 2]> = if motion == Motion::Cubic {
+            let (Some(pp), Some(qq)) = (pw, qw) else {
+                return Err(self.error_word(
+                    line,
+                    no,
+                    &words[blame],
+                    "G5 needs both P and Q (the second control point, as an offset from the end point)".to_string(),
+                ));
+            };
+            let first = match (i, j, self.last_g5) {
+                (Some(i), Some(j), _) => [s0[0] + i, s0[1] + j],
+                (None, None, Some(prev)) => [s0[0] - prev[0], s0[1] - prev[1]],
+                _ => {
+                    return Err(self.error_word(
+                        line,
+                        no,
+                        &words[blame],
+                        "G5 needs both I and J (the first control point, as an offset from the start), unless it follows another G5".to_string(),
+                    ))
+                }
+            };
+            self.last_g5 = Some([pp, qq]);
+            vec![s0, first, [e[0] + pp, e[1] + qq], e]
+        } else {
+            if i.is_none() && j.is_none() {
+                return Err(self.error_word(
+                    line,
+                    no,
+                    &words[blame],
+                    "G5.1 needs I and J (the control point, as an offset from the start)"
+                        .to_string(),
+                ));
+            }
+            if pw.is_some() || qw.is_some() {
+                let s = [slot[slot_of(b'P')], slot[slot_of(b'Q')]]
+                    .into_iter()
+                    .find(|&s| s != NONE)
+                    .unwrap_or(blame);
+                return Err(self.error_word(
+                    line,
+                    no,
+                    &words[s],
+                    "G5.1 takes I and J only: P and Q belong to G5".to_string(),
+                ));
+            }
+            vec![s0, [s0[0] + i.unwrap_or(0.0), s0[1] + j.unwrap_or(0.0)], e]
+        };
+        let z = self.pos[2];
+        let mut at = self.pos;
+        let result = spline::linearize(&ctrl, self.opts.arc_tolerance_mm, &mut |q| {
+            let q = [q[0], q[1], z];
+            if q != at {
+                out.push(Command::Move {
+                    end_mm: q,
+                    rapid: false,
+                    feed_mm_s: 0.0,
+                    line: no,
+                });
+                at = q;
+            }
+        });
+        result.map_err(|m| self.error_word(line, no, &words[blame], m))?;
+        self.moved |= at != self.pos;
+        self.pos = at;
+        Ok(())
+    }
+
+    /// One block of a canned cycle: its holes (L of them; in G91 each one the X Y
+    /// increment further on), each as LinuxCNC moves (see `cycles`), under exact stop.
+    #[allow(clippy::too_many_arguments)]
+    fn cycle_block(
+        &mut self,
+        line: &[u8],
+        no: usize,
+        words: &[Word],
+        slot: &[usize; 26],
+        axis_slots: [usize; 3],
+        blame: usize,
+        c: Cycle,
+        same: bool,
+        unit: f64,
+        out: &mut Vec<Command>,
+    ) -> Result<(), ParseError> {
+        let name = c.name();
+        let get = |letter: u8| {
+            let s = slot[slot_of(letter)];
+            (s != NONE).then(|| words[s])
+        };
+        if self.feed_mode == FeedMode::InverseTime {
+            return Err(self.error_word(
+                line,
+                no,
+                &words[blame],
+                format!("{name} in inverse-time mode (G93): canned cycles need G94 or G95"),
+            ));
+        }
+        let (a, b, n) = self.plane.axes();
+        let axis_letter = b"XYZ"[n];
+        let err = |s: &Self, m: String| s.error_word(line, no, &words[blame], m);
+        let z = match (axis_slots[n], same) {
+            (s, _) if s != NONE => words[s].value * unit,
+            (_, true) => self.cycle.z,
+            _ => return Err(err(
+                self,
+                format!(
+                    "{name} without {}: give the hole's bottom ({} word) on the cycle's first line",
+                    axis_letter as char, axis_letter as char
+                ),
+            )),
+        };
+        let r = match (get(b'R'), same) {
+            (Some(w), _) => w.value * unit,
+            (None, true) => self.cycle.r,
+            _ => {
+                return Err(err(
+                    self,
+                    format!("{name} without R: give the retract level R on the cycle's first line"),
+                ))
+            }
+        };
+        let q = match (get(b'Q'), same) {
+            _ if !c.pecks() => 0.0,
+            (Some(w), _) => w.value * unit,
+            (None, true) => self.cycle.q,
+            _ => {
+                return Err(err(
+                    self,
+                    format!("{name} without Q: give the peck depth Q (a positive distance)"),
+                ))
+            }
+        };
+        if c.pecks() && q <= 0.0 {
+            return Err(err(
+                self,
+                format!(
+                    "{name} with Q {}: the peck depth must be positive",
+                    q / unit
+                ),
+            ));
+        }
+        let p = match (get(b'P'), same) {
+            _ if !c.dwells() => 0.0,
+            (Some(w), _) => w.value,
+            (None, true) => self.cycle.p,
+            _ => {
+                return Err(err(
+                    self,
+                    format!("{name} without P: give the dwell at the bottom in seconds, e.g. P0.5"),
+                ))
+            }
+        };
+        if p < 0.0 {
+            return Err(err(
+                self,
+                format!("{name} with a negative dwell P{p}: P is in seconds, 0 or more"),
+            ));
+        }
+        let repeats = match get(b'L') {
+            None => 1,
+            Some(w) if w.value >= 1.0 && w.value.fract() == 0.0 && w.value <= 10_000.0 => {
+                w.value as usize
+            }
+            Some(w) => {
+                return Err(self.error_word(
+                    line,
+                    no,
+                    &w,
+                    "L (number of repeats) must be a whole number from 1 to 10000".to_string(),
+                ))
+            }
+        };
+        if c == Cycle::G86 && !matches!(self.spindle, Spindle::Cw | Spindle::Ccw) {
+            return Err(err(self, "G86 with the spindle stopped: LinuxCNC requires it turning; start it with M3 or M4 first".to_string()));
+        }
+        let name_feed = name.to_string();
+        let feed = self.feed(&name_feed, 1.0, None).map_err(|m| err(self, m))?;
+        self.cycle.r = r;
+        self.cycle.z = z;
+        self.cycle.q = q;
+        self.cycle.p = p;
+
+        // Program coordinates along the drill axis.
+        let o = self.origin();
+        let mut current = self.pos[n] - o[n];
+        let initial = *self.cycle.initial.get_or_insert(current);
+        let mut old = initial;
+        let (r_lv, bottom) = if self.incremental {
+            (r + old, r + old + z)
+        } else {
+            (r, z)
+        };
+        if r_lv < bottom {
+            return Err(err(self, format!("{name} with the bottom {} above the retract level R: the bottom must be at or below R", axis_letter as char)));
+        }
+        let lv = cycles::Levels {
+            r: r_lv + o[n],
+            bottom: bottom + o[n],
+            clear: 0.0,
+        };
+        if c.pecks() && cycles::pecks(&lv, q) * repeats as f64 > cycles::MAX_PECKS {
+            return Err(err(
+                self,
+                format!(
+                    "{name} would peck more than {} times: Q is too small for the depth",
+                    cycles::MAX_PECKS
+                ),
+            ));
+        }
+        let saved_path = self.path;
+        if !saved_path.0 {
+            self.set_path((true, None), no, out);
+        }
+        if old < r_lv {
+            let mut up = self.pos;
+            up[n] = r_lv + o[n];
+            self.push_move(up, true, f64::INFINITY, no, out);
+            old = r_lv;
+            current = r_lv;
+        }
+        let clear = if self.retract_to_r { r_lv } else { old };
+        let lv = cycles::Levels {
+            clear: clear + o[n],
+            ..lv
+        };
+        // Hole positions.
+        let mut hole = [self.pos[a], self.pos[b]];
+        let mut step = [0.0; 2];
+        for (k, axis) in [a, b].into_iter().enumerate() {
+            let s = axis_slots[axis];
+            if s == NONE {
+                continue;
+            }
+            let v = words[s].value * unit;
+            if self.incremental {
+                step[k] = v;
+            } else {
+                hole[k] = v + o[axis];
+            }
+        }
+        for rep in 0..repeats {
+            hole = [hole[0] + step[0], hole[1] + step[1]];
+            if hole
+                .iter()
+                .any(|v| !v.is_finite() || v.abs() > lex::MAX_ABS)
+            {
+                return Err(self.out_of_range(line, no, &words[blame]));
+            }
+            // The first hole is reached at the current level when above R, the others
+            // (and the first otherwise) at the clear level; then down to R.
+            let level = if rep == 0 && current > r_lv {
+                current + o[n]
+            } else {
+                lv.clear
+            };
+            let mut p3 = self.pos;
+            p3[a] = hole[0];
+            p3[b] = hole[1];
+            p3[n] = level;
+            self.push_move(p3, true, f64::INFINITY, no, out);
+            if level > lv.r {
+                p3[n] = lv.r;
+                self.push_move(p3, true, f64::INFINITY, no, out);
+            }
+            let mut steps = Vec::new();
+            cycles::drill(c, lv, q, p, cycles::RAPID_DELTA_MM, &mut |s| steps.push(s));
+            for s in steps {
+                match s {
+                    cycles::Step::Rapid(z) | cycles::Step::Feed(z) => {
+                        p3[n] = z;
+                        let rapid = matches!(s, cycles::Step::Rapid(_));
+                        let f = if rapid { f64::INFINITY } else { feed };
+                        self.push_move(p3, rapid, f, no, out);
+                    }
+                    cycles::Step::Dwell(seconds) => out.push(Command::Dwell { seconds, line: no }),
+                }
+            }
+        }
+        if !saved_path.0 {
+            self.set_path(saved_path, no, out);
+        }
         Ok(())
     }
 
@@ -1392,4 +2645,8 @@ impl<'a> Interp<'a> {
         self.pos = end;
         self.moved = true;
     }
+}
+
+fn norm3(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
 }

@@ -174,11 +174,13 @@ impl PlanningArgs {
         Ok(m)
     }
 
-    pub fn parse_options(&self) -> ParseOptions {
+    /// How the program is read on `machine` (whose `setup` gives the stored machine state).
+    pub fn parse_options(&self, machine: &Machine) -> ParseOptions {
         ParseOptions {
             start_mm: self.start.unwrap_or([0.0; 3]),
             arc_tolerance_mm: self.arc_tolerance,
             ignore_extra_axes: self.ignore_extra_axes,
+            setup: machine.setup.clone(),
         }
     }
 }

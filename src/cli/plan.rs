@@ -250,8 +250,8 @@ pub fn run(args: PlanArgs) -> Result<Exit> {
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let settings = Settings {
         format: args.format.format(),
+        opts: args.planning.parse_options(&machine),
         machine,
-        opts: args.planning.parse_options(),
         precision: args.precision as usize,
         quiet: args.quiet,
         encoders: if batch_mode {

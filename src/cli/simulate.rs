@@ -43,7 +43,12 @@ pub fn run(args: SimulateArgs) -> Result<Exit> {
             return Ok(Exit::InputFailed);
         }
     };
-    let out = match pipeline::run(&src, &file, &machine, &args.planning.parse_options()) {
+    let out = match pipeline::run(
+        &src,
+        &file,
+        &machine,
+        &args.planning.parse_options(&machine),
+    ) {
         Ok(o) => o,
         Err(e) => {
             eprintln!("{e}");

@@ -1,6 +1,6 @@
 //! G2/G3 arcs: finding the centre and cutting the arc into chords.
 
-use std::f64::consts::TAU;
+use std::f64::consts::{FRAC_PI_2, TAU};
 
 /// Working plane of an arc, named by its G code.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -72,11 +72,15 @@ const R_SLACK_MM: f64 = 0.002;
 /// larger of start and end radius. When the two radii differ (within the
 /// accepted rounding) the radius changes linearly with angle, and the normal
 /// axis always moves linearly with angle (helix).
+///
+/// A tolerance at or above the radius would let one chord stand for a half or whole
+/// circle (flattening it or dropping a full circle): the chords are then at most 90°
+/// each instead, and the radius is returned (`Some`) for the caller's warning.
 pub(crate) fn linearize(
     arc: &Arc,
     tol_mm: f64,
     out: &mut impl FnMut([f64; 3]),
-) -> Result<(), String> {
+) -> Result<Option<f64>, String> {
     let (a, b, nrm) = arc.plane.axes();
     let (su, sv) = (arc.start[a], arc.start[b]);
     let (eu, ev) = (arc.end[a], arc.end[b]);
@@ -148,6 +152,12 @@ pub(crate) fn linearize(
             "arc of radius {r_max:.4} mm would need more than {MAX_CHORDS:e} chords at tolerance {tol_mm} mm: raise the arc tolerance"
         ));
     }
+    let coarse = tol_mm >= r_max;
+    let n = if coarse {
+        n.max((sweep / FRAC_PI_2 - 1e-9).ceil())
+    } else {
+        n
+    };
     let n = (n as usize).max(1);
     let dir = if arc.ccw { 1.0 } else { -1.0 };
     let (ns, ne) = (arc.start[nrm], arc.end[nrm]);
@@ -162,5 +172,5 @@ pub(crate) fn linearize(
         out(p);
     }
     out(arc.end);
-    Ok(())
+    Ok(coarse.then_some(r_max))
 }

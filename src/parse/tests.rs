@@ -345,29 +345,44 @@ fn feed_is_required() {
 #[test]
 fn unsupported_codes_name_the_fix() {
     for (src, word, what) in [
-        ("G53 G0 Z0", "G53", "machine coordinates"),
-        ("G28", "G28", "G0"),
-        ("G30", "G30", "G0"),
         ("G33 Z-1 K1", "G33", "spindle"),
+        ("G76 P1 Z-1", "G76", "threading"),
+        ("G84 X1 Z-1 R1", "G84", "tapping"),
+        ("G7", "G7", "lathe"),
+        ("G8", "G8", "lathe"),
+        ("G96 S100", "G96", "G97"),
         ("G38.2 Z-1 F10", "G38.2", "probing"),
-        ("G81 X1 Y1 Z-1 R1 F10", "G81", "canned cycle"),
-        ("G83 X1", "G83", "canned cycle"),
-        ("G93", "G93", "G94"),
-        ("G95", "G95", "G94"),
-        ("G10 L2 P1 X0", "G10", "offsets"),
-        ("G92 X0 Y0", "G92", "G92"),
-        ("G92", "G92", "G92"),
+        ("G5.2 X1", "G5.2", "NURBS"),
         ("G71", "G71", "metric"),
         ("G42 D1", "G42", "G40"),
-        ("G12", "G12", "cornerplan understands"),
-        ("G1.5", "G1.5", "cornerplan understands"),
+        ("G41 G1 X1 F10", "G41", "D0"),
+        ("G10 L2 P1 R45", "R45", "rotation"),
+        ("G10 L11 P1 Z1", "L11", "L11"),
+        ("G53 G2 X1 I1", "G53", "G0 or G1"),
+        ("G91 G53 G0 X1", "G53", "G90"),
+        ("G28 G1 X1 F10", "G1", "separate lines"),
+        ("G92", "G92", "axis words"),
+        ("G93 G1 X1 F0", "G1", "inverse-time"),
+        ("G95 G1 X1 F0.1", "G1", "spindle speed"),
+        ("G81 X1 Z-1 F10", "G81", "without R"),
+        ("G81 X1 R1 F10", "G81", "without Z"),
+        ("G83 X1 Z-1 R1 F10", "G83", "without Q"),
+        ("G82 X1 Z-1 R1 F10", "G82", "without P"),
+        ("G81 X1 Z1 R-1 F10", "G81", "at or below R"),
+        ("G86 X1 Z-1 R1 P1 F10", "G86", "M3"),
+        ("G5 X1 Y1 P1 Q1 F10", "G5", "I and J"),
+        ("G5 X1 Y1 Z1 I1 J1 P1 Q1 F10", "Z1", "XY plane"),
+        ("M72", "M72", "M70"),
+        ("G12", "G12", "cornerplan reads"),
+        ("G1.5", "G1.5", "cornerplan reads"),
         ("M98 P100", "M98", "subprogram"),
-        ("M66 P0", "M66", "cornerplan understands"),
+        ("M99", "M99", "subprogram"),
         ("G1 X1 A5 F60", "A5", "ignore extra axes"),
         ("G1 X1 E5 F60", "E5", "3D printer"),
         ("G0 X1 I1", "I1", "G2 or G3"),
         ("G0 X1 P1", "P1", "G4"),
         ("G0 L1", "L1", "G10"),
+        ("G43 H1.5", "H1.5", "whole number"),
         ("o100 sub", "o100 sub", "flow control"),
         ("o<probe> call", "o<probe>", "flow control"),
         ("O1 G0 X1", "O1", "alone"),
@@ -392,7 +407,9 @@ fn h_and_d_words_are_ignored() {
         ends(&p),
         vec![[1.0, 0.0, 0.0], [2.0, 0.0, 0.0], [3.0, 0.0, 0.0]]
     );
-    assert!(p.warnings.is_empty());
+    // G43 H2 reads tool 2's length, which nothing gave: zero, said once.
+    assert_eq!(p.warnings.len(), 1, "{:?}", p.warnings);
+    assert!(p.warnings[0].message.contains("tool 2"));
 }
 
 #[test]
@@ -406,8 +423,9 @@ fn extra_axes_can_be_ignored() {
     // One warning per letter.
     assert_eq!(p.warnings.len(), 2);
     assert_eq!((p.warnings[0].line, p.warnings[0].column), (1, 5));
-    // G92 with a real axis stays an error.
-    assert!(parse(b"G92 X0 E0", "t", &o).is_err());
+    // G92 with a real axis sets the offset of that axis (the E word dropped).
+    let p = parse(b"G0 X5\nG92 X0 E0\nG0 X1", "t", &o).unwrap();
+    assert_eq!(ends(&p), vec![[5.0, 0.0, 0.0], [6.0, 0.0, 0.0]]);
 }
 
 // ---------------------------------------------------------------- dwell, stop, path control
@@ -1177,4 +1195,242 @@ mod fast_paths {
         assert_eq!(it.simple_block(1, &words, &mut out), Some(Flow::Continue));
         assert_eq!(out.len(), 1);
     }
+}
+
+// ---------------------------------------------------------------- machine state (issue 12)
+//
+// The expected positions are rs274's (LinuxCNC's interpreter) canonical output for the same
+// lines, in program coordinates, plus the offsets it reports (SET_G5X_OFFSET,
+// SET_G92_OFFSET, USE_TOOL_LENGTH_OFFSET): cornerplan's output is machine coordinates.
+
+fn with_setup(setup: crate::machine::Setup) -> ParseOptions {
+    ParseOptions {
+        setup: Some(setup),
+        ..opts()
+    }
+}
+
+/// rs274: `G10 L2 P1 X10 Y20 Z30` then `G0 X0 Y0 Z0` goes to machine (10, 20, 30); `G92 X5`
+/// there makes the G92 offset -5, so `G0 X0` is machine X 5; `G53 G0 X0` is machine X 0;
+/// G28.1 stores (0, 20, 30); `G28 Y3` goes through program Y 3 to machine Y 20; G30
+/// (nothing stored) to machine 0.
+#[test]
+fn work_offsets_g92_g53_and_g28_as_linuxcnc() {
+    let p = ok("G21 G90\nG0 X1 Y2 Z3\nG10 L2 P1 X10 Y20 Z30\nG0 X0 Y0 Z0\nG92 X5\nG0 X0\nG53 G0 X0\nG28.1\nG0 X1\nG28 Y3\nG30\nM2");
+    let want = [
+        [1.0, 2.0, 3.0],
+        [10.0, 20.0, 30.0],
+        [5.0, 20.0, 30.0],
+        [0.0, 20.0, 30.0],
+        [6.0, 20.0, 30.0],
+        [6.0, 23.0, 30.0],
+        [6.0, 20.0, 30.0],
+        [0.0, 0.0, 0.0],
+    ];
+    let e = ends(&p);
+    assert_eq!(e.len(), want.len(), "{e:?}");
+    for (a, b) in e.iter().zip(want) {
+        assert_pt(*a, b, 1e-12);
+    }
+    // Only G30 read a position nobody set.
+    assert_eq!(p.warnings.len(), 1, "{:?}", p.warnings);
+    assert!(p.warnings[0].message.contains("G30 position"));
+    assert_eq!(p.warnings[0].line, 11);
+}
+
+/// rs274: G10 L20 P1 X2 with the G92 offset -1 at machine X 0 sets the G54 X offset to -1
+/// (so the program X there is 2); with a 25.4 mm tool length, L20 Z2 at machine Z 0 sets
+/// the offset to -27.4.
+#[test]
+fn g10_l20_counts_g92_and_the_tool() {
+    let setup = crate::machine::Setup {
+        tools: Some(vec![crate::machine::Tool {
+            t: 1,
+            z_mm: 25.4,
+            x_mm: 0.0,
+        }]),
+        ..Default::default()
+    };
+    let src =
+        b"G21\nG92 X1\nG10 L20 P1 X2\nG0 X2\nG92.1\nG0 X0\nT1 M6\nG43\nG10 L20 P1 Z2\nG0 Z0\nM2";
+    let p = parse(src, "t", &with_setup(setup)).unwrap();
+    // X2 with g5x -1 and g92 -1: machine 0 (no move); after G92.1, X0 is machine -1;
+    // Z0 with g5x -27.4 and tool 25.4: machine -2.
+    assert_eq!(ends(&p), vec![[-1.0, 0.0, 0.0], [-1.0, 0.0, -2.0]]);
+    assert!(p.warnings.is_empty(), "{:?}", p.warnings);
+}
+
+#[test]
+fn tool_length_and_stored_positions_from_the_machine_file() {
+    let mut g5x = std::collections::BTreeMap::new();
+    g5x.insert("G55".to_string(), [100.0, 50.0, -20.0]);
+    let setup = crate::machine::Setup {
+        g5x_offsets: g5x,
+        g28_mm: Some([0.0, 0.0, 40.0]),
+        tools: Some(vec![crate::machine::Tool {
+            t: 3,
+            z_mm: 12.5,
+            x_mm: 0.0,
+        }]),
+        ..Default::default()
+    };
+    let p = parse(
+        b"G55 G0 X1 Y2 Z3\nT3 M6 G43 H3\nG0 Z0\nG49 G0 Z0\nG28 Z5\n",
+        "t",
+        &with_setup(setup.clone()),
+    )
+    .unwrap();
+    assert_eq!(
+        ends(&p),
+        vec![
+            [101.0, 52.0, -17.0],
+            [101.0, 52.0, -7.5],
+            [101.0, 52.0, -20.0],
+            [101.0, 52.0, -15.0],
+            [101.0, 52.0, 40.0]
+        ]
+    );
+    assert!(p.warnings.is_empty(), "{:?}", p.warnings);
+    // A tool the table lacks is an error when a table is given.
+    let e = parse(b"G43 H4", "t", &with_setup(setup)).unwrap_err();
+    assert!(e.message.contains("tool 4"), "{e}");
+}
+
+/// rs274's STRAIGHT_TRAVERSE/FEED for `G98 G81 X1 Y1 Z-2 R1` from Z5, and for the G91
+/// block `G81 X1 Z-2 R-3 L3` (still G98) from Z-4 with a repeat `X1`: initial level -4,
+/// R -7, bottom -9, holes 1 apart, each time back to -4.
+#[test]
+fn canned_cycles_make_linuxcncs_moves() {
+    let p = ok("G21 F60\nG0 Z5\nG98 G81 X1 Y1 Z-2 R1\nG80\nG91 G0 Z-9\nG81 X1 Z-2 R-3 L3\nX1\n");
+    let got: Vec<([f64; 3], bool)> = moves(&p).iter().map(|m| (m.0, m.1)).collect();
+    let mut want = vec![
+        ([0.0, 0.0, 5.0], true),
+        ([1.0, 1.0, 5.0], true),
+        ([1.0, 1.0, 1.0], true),
+        ([1.0, 1.0, -2.0], false),
+        ([1.0, 1.0, 5.0], true),
+        ([1.0, 1.0, -4.0], true),
+    ];
+    for x in [2.0, 3.0, 4.0, 5.0] {
+        want.extend([
+            ([x, 1.0, -4.0], true),
+            ([x, 1.0, -7.0], true),
+            ([x, 1.0, -9.0], false),
+            ([x, 1.0, -4.0], true),
+        ]);
+    }
+    assert_eq!(got, want);
+    // LinuxCNC runs each cycle block in exact-stop mode: G61 around it, G64 after.
+    let path: Vec<bool> = p
+        .commands
+        .iter()
+        .filter_map(|c| match c {
+            Command::ExactStop { on, .. } => Some(*on),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(path, vec![true, false, true, false, true, false]);
+}
+
+/// 1/F minutes for the whole move, whatever its length; per revolution F·S.
+#[test]
+fn inverse_time_and_per_revolution_feeds() {
+    let p = ok("G93 G1 X30 F2\nG2 X30 Y0 I-10 J0 F1\nS1000 G95 G1 X0 F0.06");
+    let m = moves(&p);
+    assert!(close(m[0].2, 30.0 / 30.0, 1e-12));
+    // the circle's chords total just under 2π·10; the time is 60 s
+    let n = m.len();
+    let chords: f64 = (1..n - 1).map(|i| norm3(m[i].0, m[i - 1].0)).sum::<f64>();
+    assert!(
+        close(m[1].2, chords / 60.0, 1e-9),
+        "{} {}",
+        m[1].2,
+        chords / 60.0
+    );
+    assert!(close(m[n - 1].2, 0.06 * 1000.0 / 60.0, 1e-12));
+}
+
+#[test]
+fn splines_end_exactly_and_stay_in_plane() {
+    let p = ok("G0 Z1\nG1 F600 X0\nG5 X10 Y0 I3 J5 P-3 Q5\nG5 X20 Y0 P-3 Q-5\nG5.1 X30 Y0 I5 J5");
+    let e = ends(&p);
+    assert!(e.iter().all(|q| q[2] == 1.0));
+    assert!(e.contains(&[10.0, 0.0, 1.0]) && e.contains(&[20.0, 0.0, 1.0]));
+    assert_eq!(*e.last().unwrap(), [30.0, 0.0, 1.0]);
+    // the first G5's midpoint (t = 1/2) is (5, 3.75): some chord end is within tolerance
+    let mid = e
+        .iter()
+        .map(|q| (q[0] - 5.0).hypot(q[1] - 3.75))
+        .fold(f64::INFINITY, f64::min);
+    assert!(mid < 0.05, "{mid}");
+}
+
+#[test]
+fn words_around_motion_are_accepted_with_one_warning_per_code() {
+    let p = ok("M3 S1000\nM31\nM31\nM101\nM101 P1 Q2\nM7 M48\nM66 P0 L0\nM67 E0 Q5\nM70\nG91 G18\nM72\nG1 X1 F60\nM73 P50 R10\nM5\nT2 M6");
+    assert_eq!(ends(&p), vec![[1.0, 0.0, 0.0]]);
+    let msgs: Vec<&str> = p.warnings.iter().map(|w| w.message.as_str()).collect();
+    assert_eq!(msgs.len(), 2, "{msgs:?}");
+    assert!(msgs[0].contains("M31") && msgs[1].contains("M101"));
+    // M72 restored G90: X1 is absolute. Stops: M3, M101 twice, M66, M5, M6.
+    let dwells = p
+        .commands
+        .iter()
+        .filter(|c| matches!(c, Command::Dwell { .. }))
+        .count();
+    assert_eq!(dwells, 6);
+}
+
+#[test]
+fn spin_up_dwell_from_the_machine_file() {
+    let setup = crate::machine::Setup {
+        spin_up_s: Some(2.5),
+        ..Default::default()
+    };
+    let p = parse(b"M3 S100\nM3\nM4\nM5", "t", &with_setup(setup)).unwrap();
+    let secs: Vec<f64> = p
+        .commands
+        .iter()
+        .filter_map(|c| match c {
+            Command::Dwell { seconds, .. } => Some(*seconds),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(secs, vec![2.5, 0.0, 2.5, 0.0]);
+}
+
+#[test]
+fn grbl_home_and_settings() {
+    let setup = crate::machine::Setup {
+        home_mm: Some([-5.0, -5.0, 0.0]),
+        ..Default::default()
+    };
+    let p = parse(b"$H\n$X\n$$\nG91 G0 X1\n", "t", &with_setup(setup)).unwrap();
+    assert_eq!(ends(&p), vec![[-4.0, -5.0, 0.0]]);
+    assert_eq!(p.warnings.len(), 1);
+    assert!(p.warnings[0].message.contains("$X"));
+}
+
+#[test]
+fn arc_tolerance_above_the_radius_keeps_the_circle() {
+    let o = ParseOptions {
+        arc_tolerance_mm: 5.0,
+        ..opts()
+    };
+    let p = parse(b"G1 X1 F60\nG2 X1 Y0 I-1 J0", "t", &o).unwrap();
+    // a full circle of radius 1 as four 90-degree chords, not dropped
+    assert_eq!(ends(&p).len(), 5);
+    assert_eq!(p.warnings.len(), 1);
+    assert!(p.warnings[0].message.contains("arc tolerance"));
+}
+
+#[test]
+fn lower_case_and_blanks_inside_numbers() {
+    // rs274 reads `g1 x 1 0.5 y-2 . 5 f 6 00` as G1 X10.5 Y-2.5 F600
+    let p = ok("g21 g90\ng1 x 1 0.5 y-2 . 5 f 6 00\n");
+    assert_eq!(moves(&p), vec![([10.5, -2.5, 0.0], false, 10.0, 2)]);
+}
+
+fn norm3(a: [f64; 3], b: [f64; 3]) -> f64 {
+    super::norm3(a, b)
 }
