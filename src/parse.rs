@@ -735,7 +735,7 @@ struct Modes {
     spindle_rpm: Option<f64>,
     spindle: Spindle,
     retract_to_r: bool,
-    system: usize,
+    /// G61 / G64 in force (exact stop, G64 P tolerance).
     path: (bool, Option<f64>),
 }
 
@@ -761,19 +761,8 @@ struct Interp<'a> {
     motion: Option<Motion>,
     /// The motion mode was cancelled by G80 (for the message).
     cancelled: bool,
-    plane: Plane,
-    inch: bool,
-    incremental: bool,
-    arc_incremental: bool,
-    feed_mode: FeedMode,
-    feed_mm_s: Option<f64>,
-    /// G95 feed, mm per revolution.
-    feed_per_rev_mm: Option<f64>,
-    spindle_rpm: Option<f64>,
-    spindle: Spindle,
-    retract_to_r: bool,
-    /// G61 / G64 in force (exact stop, G64 P tolerance), for M70/M72 and the cycles.
-    path: (bool, Option<f64>),
+    /// Plane, units, distance modes, feed, spindle, retract and path modes.
+    m: Modes,
     off: Offsets,
     /// Tool table: number and X, Z offsets (mm).
     tools: Vec<(u32, [f64; 2])>,
@@ -789,7 +778,7 @@ struct Interp<'a> {
     warned_state: bool,
     warned_m: Vec<u32>,
     warned_arc_tol: bool,
-    saved: Option<Modes>,
+    saved: Option<(Modes, usize)>,
     cycle: CycleWords,
     /// The second control point offset (P, Q) of the last G5, mm, for the next G5.
     last_g5: Option<[f64; 2]>,
@@ -843,17 +832,19 @@ impl<'a> Interp<'a> {
             pos: opts.start_mm,
             motion: None,
             cancelled: false,
-            plane: Plane::Xy,
-            inch: false,
-            incremental: false,
-            arc_incremental: true,
-            feed_mode: FeedMode::PerMinute,
-            feed_mm_s: None,
-            feed_per_rev_mm: None,
-            spindle_rpm: None,
-            spindle: Spindle::Off,
-            retract_to_r: true,
-            path: (false, None),
+            m: Modes {
+                plane: Plane::Xy,
+                inch: false,
+                incremental: false,
+                arc_incremental: true,
+                feed_mode: FeedMode::PerMinute,
+                feed_mm_s: None,
+                feed_per_rev_mm: None,
+                spindle_rpm: None,
+                spindle: Spindle::Off,
+                retract_to_r: true,
+                path: (false, None),
+            },
             off,
             tools,
             tool_table,
@@ -910,25 +901,8 @@ impl<'a> Interp<'a> {
         }
     }
 
-    fn modes(&self) -> Modes {
-        Modes {
-            plane: self.plane,
-            inch: self.inch,
-            incremental: self.incremental,
-            arc_incremental: self.arc_incremental,
-            feed_mode: self.feed_mode,
-            feed_mm_s: self.feed_mm_s,
-            feed_per_rev_mm: self.feed_per_rev_mm,
-            spindle_rpm: self.spindle_rpm,
-            spindle: self.spindle,
-            retract_to_r: self.retract_to_r,
-            system: self.off.active,
-            path: self.path,
-        }
-    }
-
     fn set_path(&mut self, path: (bool, Option<f64>), no: usize, out: &mut Vec<Command>) {
-        self.path = path;
+        self.m.path = path;
         out.push(Command::ExactStop {
             on: path.0,
             tolerance_mm: path.1,
@@ -1118,15 +1092,15 @@ impl<'a> Interp<'a> {
             }
         }
         if !matches!(motion, None | Some(Motion::Rapid | Motion::Linear))
-            || self.feed_mode != FeedMode::PerMinute
+            || self.m.feed_mode != FeedMode::PerMinute
         {
             return None;
         }
-        let unit = if self.inch { 25.4 } else { 1.0 };
+        let unit = if self.m.inch { 25.4 } else { 1.0 };
         let feed = match f_word {
             Some(f) if f < 0.0 => return None,
             Some(f) => Some(f * unit / 60.0),
-            None => self.feed_mm_s,
+            None => self.m.feed_mm_s,
         };
         let has_axes = axis.iter().any(Option::is_some);
         let mut end = self.pos;
@@ -1139,7 +1113,7 @@ impl<'a> Interp<'a> {
             for (k, v) in axis.iter().enumerate() {
                 let Some(v) = v else { continue };
                 let v = v * unit;
-                end[k] = if self.incremental {
+                end[k] = if self.m.incremental {
                     self.pos[k] + v
                 } else {
                     v + self.off.origin(k)
@@ -1150,7 +1124,7 @@ impl<'a> Interp<'a> {
             }
         }
         // Accepted: now the state changes, in `block`'s order.
-        self.feed_mm_s = feed;
+        self.m.feed_mm_s = feed;
         if g_word {
             self.motion = motion;
             self.cancelled = false;
@@ -1363,10 +1337,10 @@ impl<'a> Interp<'a> {
 
         for &(g, _) in gs.iter() {
             if let G::Units { inch } = g {
-                self.inch = inch;
+                self.m.inch = inch;
             }
         }
-        let unit = if self.inch { 25.4 } else { 1.0 };
+        let unit = if self.m.inch { 25.4 } else { 1.0 };
 
         let line_motion = motion_word.map(|k| match gs.iter().find(|(_, kk)| *kk == k) {
             Some((G::Motion(m), _)) => *m,
@@ -1466,11 +1440,11 @@ impl<'a> Interp<'a> {
         // Feed mode, then feed.
         for &(g, _) in gs.iter() {
             if let G::Feed(mode) = g {
-                if mode != self.feed_mode && mode == FeedMode::InverseTime {
+                if mode != self.m.feed_mode && mode == FeedMode::InverseTime {
                     // LinuxCNC: entering G93 sets the feed rate to 0.
-                    self.feed_mm_s = None;
+                    self.m.feed_mm_s = None;
                 }
-                self.feed_mode = mode;
+                self.m.feed_mode = mode;
             }
         }
         if let Some(w) = word_at(b'F') {
@@ -1483,9 +1457,9 @@ impl<'a> Interp<'a> {
                         .to_string(),
                 ));
             }
-            match self.feed_mode {
-                FeedMode::PerMinute => self.feed_mm_s = Some(w.value * unit / 60.0),
-                FeedMode::PerRev => self.feed_per_rev_mm = Some(w.value * unit),
+            match self.m.feed_mode {
+                FeedMode::PerMinute => self.m.feed_mm_s = Some(w.value * unit / 60.0),
+                FeedMode::PerRev => self.m.feed_per_rev_mm = Some(w.value * unit),
                 FeedMode::InverseTime => {}
             }
         }
@@ -1499,7 +1473,7 @@ impl<'a> Interp<'a> {
                         .to_string(),
                 ));
             }
-            self.spindle_rpm = Some(w.value);
+            self.m.spindle_rpm = Some(w.value);
         }
         if let Some(w) = word_at(b'T') {
             if w.value < 0.0 || w.value.fract() != 0.0 || w.value > 1e6 {
@@ -1538,9 +1512,9 @@ impl<'a> Interp<'a> {
                     self.off.tool_number = q.value as u32;
                 }
                 M::Spindle(s) => {
-                    let starts = matches!(s, Spindle::Cw | Spindle::Ccw) && s != self.spindle;
+                    let starts = matches!(s, Spindle::Cw | Spindle::Ccw) && s != self.m.spindle;
                     if s != Spindle::Orient {
-                        self.spindle = s;
+                        self.m.spindle = s;
                     }
                     let spin_up = self.opts.setup.as_ref().and_then(|s| s.spin_up_s);
                     out.push(Command::Dwell {
@@ -1552,7 +1526,7 @@ impl<'a> Interp<'a> {
                     seconds: 0.0,
                     line: no,
                 }),
-                M::Modal(700) | M::Modal(730) => self.saved = Some(self.modes()),
+                M::Modal(700) | M::Modal(730) => self.saved = Some((self.m, self.off.active)),
                 M::Modal(710) => self.saved = None,
                 M::Modal(_) => {
                     let Some(s) = self.saved else {
@@ -1620,7 +1594,7 @@ impl<'a> Interp<'a> {
         for &(g, k) in gs.iter() {
             let w = words[k];
             match g {
-                G::Plane(pl) => self.plane = pl,
+                G::Plane(pl) => self.m.plane = pl,
                 G::CutterOn(code) => {
                     let zero = word_at(b'D').is_some_and(|d| d.value == 0.0);
                     if !zero {
@@ -1692,9 +1666,9 @@ impl<'a> Interp<'a> {
                     };
                     self.set_path((false, tolerance_mm), no, out);
                 }
-                G::Distance { incremental } => self.incremental = incremental,
-                G::ArcDistance { incremental } => self.arc_incremental = incremental,
-                G::Retract { to_r } => self.retract_to_r = to_r,
+                G::Distance { incremental } => self.m.incremental = incremental,
+                G::ArcDistance { incremental } => self.m.arc_incremental = incremental,
+                G::Retract { to_r } => self.m.retract_to_r = to_r,
                 _ => {}
             }
         }
@@ -1831,7 +1805,7 @@ impl<'a> Interp<'a> {
                     "G53 needs G0 or G1 and axis words: it moves in machine coordinates for this line only, e.g. G53 G0 Z0".to_string(),
                 ));
             }
-            if self.incremental {
+            if self.m.incremental {
                 return Err(self.error_word(
                     line,
                     no,
@@ -1867,7 +1841,7 @@ impl<'a> Interp<'a> {
                         format!(
                             "{} with no end point: add the end-point words of the {} plane (equal to the start for a full circle)",
                             if arc_line { "arc" } else { "spline" },
-                            self.plane.name()
+                            self.m.plane.name()
                         ),
                     ));
                 }
@@ -1887,20 +1861,12 @@ impl<'a> Interp<'a> {
     }
 
     /// M72: the saved modes back.
-    fn restore(&mut self, s: Modes, no: usize, out: &mut Vec<Command>) {
-        self.plane = s.plane;
-        self.inch = s.inch;
-        self.incremental = s.incremental;
-        self.arc_incremental = s.arc_incremental;
-        self.feed_mode = s.feed_mode;
-        self.feed_mm_s = s.feed_mm_s;
-        self.feed_per_rev_mm = s.feed_per_rev_mm;
-        self.spindle_rpm = s.spindle_rpm;
-        self.spindle = s.spindle;
-        self.retract_to_r = s.retract_to_r;
-        self.off.active = s.system;
-        if s.path != self.path {
-            self.set_path(s.path, no, out);
+    fn restore(&mut self, (modes, system): (Modes, usize), no: usize, out: &mut Vec<Command>) {
+        let path = self.m.path;
+        self.m = modes;
+        self.off.active = system;
+        if modes.path != path {
+            self.set_path(modes.path, no, out);
         }
     }
 
@@ -1932,7 +1898,7 @@ impl<'a> Interp<'a> {
             let v = words[s].value * unit;
             end[axis] = if machine {
                 v
-            } else if self.incremental {
+            } else if self.m.incremental {
                 self.pos[axis] + v
             } else {
                 v + self.off.origin(axis)
@@ -2062,8 +2028,8 @@ impl<'a> Interp<'a> {
     /// The feed of a cutting move of `length_mm` (G94 F, G93 inverse time, G95 per
     /// revolution), or why there is none.
     fn feed(&self, name: &str, length_mm: f64, f_word: Option<f64>) -> Result<f64, String> {
-        match self.feed_mode {
-            FeedMode::PerMinute => match self.feed_mm_s {
+        match self.m.feed_mode {
+            FeedMode::PerMinute => match self.m.feed_mm_s {
                 None => Err(format!("{name} move without a feed rate: add an F word (units per minute, e.g. F600) on this line or before it")),
                 Some(f) if f <= 0.0 => Err(format!("{name} move at feed rate F0: set a positive F (units per minute) on this line or before it")),
                 Some(f) => Ok(f),
@@ -2072,7 +2038,7 @@ impl<'a> Interp<'a> {
                 Some(f) if f > 0.0 => Ok(length_mm * f / 60.0),
                 _ => Err(format!("{name} move in inverse-time mode (G93) without a positive F on its line: F is 1/minutes for this move, e.g. F2 for 30 s")),
             },
-            FeedMode::PerRev => match (self.feed_per_rev_mm, self.spindle_rpm) {
+            FeedMode::PerRev => match (self.m.feed_per_rev_mm, self.m.spindle_rpm) {
                 (None, _) | (Some(0.0), _) => Err(format!("{name} move in feed-per-revolution mode (G95) without a positive F (units per revolution)")),
                 (_, None) | (_, Some(0.0)) => Err(format!("{name} move in feed-per-revolution mode (G95) with no spindle speed: give S (revolutions per minute) before it, or use G94")),
                 (Some(f), Some(s)) => Ok(f * s / 60.0),
@@ -2185,7 +2151,7 @@ impl<'a> Interp<'a> {
         out: &mut Vec<Command>,
     ) -> Result<(), ParseError> {
         let name = motion.name();
-        let (a, b, nrm) = self.plane.axes();
+        let (a, b, nrm) = self.m.plane.axes();
         let letter_of = |axis: usize| b"IJK"[axis];
         let off_word = slot[slot_of(letter_of(nrm))];
         if off_word != NONE {
@@ -2196,7 +2162,7 @@ impl<'a> Interp<'a> {
                 format!(
                     "{} word in a {} arc: this plane's centre words are {} and {}",
                     letter_of(nrm) as char,
-                    self.plane.name(),
+                    self.m.plane.name(),
                     letter_of(a) as char,
                     letter_of(b) as char
                 ),
@@ -2234,7 +2200,7 @@ impl<'a> Interp<'a> {
                 } else {
                     words[s].value * unit
                 };
-                c[axis] = if self.arc_incremental {
+                c[axis] = if self.m.arc_incremental {
                     self.pos[axis] + v
                 } else {
                     v + self.off.origin(axis)
@@ -2260,11 +2226,11 @@ impl<'a> Interp<'a> {
         let spec = Arc {
             start: self.pos,
             end,
-            plane: self.plane,
+            plane: self.m.plane,
             ccw: motion == Motion::Ccw,
             centre,
             turns,
-            radius_tol_mm: if self.inch { 0.0005 * 25.4 } else { 0.005 },
+            radius_tol_mm: if self.m.inch { 0.0005 * 25.4 } else { 0.005 },
         };
         let mut at = self.pos;
         let mut moved = false;
@@ -2315,14 +2281,14 @@ impl<'a> Interp<'a> {
         out: &mut Vec<Command>,
     ) -> Result<(), ParseError> {
         let name = motion.name();
-        if self.plane != Plane::Xy {
+        if self.m.plane != Plane::Xy {
             return Err(self.error_word(
                 line,
                 no,
                 &words[blame],
                 format!(
                     "{name} in the {} plane: splines are in the XY plane only (G17)",
-                    self.plane.name()
+                    self.m.plane.name()
                 ),
             ));
         }
@@ -2429,7 +2395,7 @@ impl<'a> Interp<'a> {
             let s = slot[slot_of(letter)];
             (s != NONE).then(|| words[s])
         };
-        if self.feed_mode == FeedMode::InverseTime {
+        if self.m.feed_mode == FeedMode::InverseTime {
             return Err(self.error_word(
                 line,
                 no,
@@ -2437,19 +2403,21 @@ impl<'a> Interp<'a> {
                 format!("{name} in inverse-time mode (G93): canned cycles need G94 or G95"),
             ));
         }
-        let (a, b, n) = self.plane.axes();
+        let (a, b, n) = self.m.plane.axes();
         let axis_letter = b"XYZ"[n];
         let err = |s: &Self, m: String| s.error_word(line, no, &words[blame], m);
         let z = match (axis_slots[n], same) {
             (s, _) if s != NONE => words[s].value * unit,
             (_, true) => self.cycle.z,
-            _ => return Err(err(
-                self,
-                format!(
+            _ => {
+                return Err(err(
+                    self,
+                    format!(
                     "{name} without {}: give the hole's bottom ({} word) on the cycle's first line",
                     axis_letter as char, axis_letter as char
                 ),
-            )),
+                ))
+            }
         };
         let r = match (get(b'R'), same) {
             (Some(w), _) => w.value * unit,
@@ -2512,7 +2480,7 @@ impl<'a> Interp<'a> {
                 ))
             }
         };
-        if c == Cycle::G86 && !matches!(self.spindle, Spindle::Cw | Spindle::Ccw) {
+        if c == Cycle::G86 && !matches!(self.m.spindle, Spindle::Cw | Spindle::Ccw) {
             return Err(err(self, "G86 with the spindle stopped: LinuxCNC requires it turning; start it with M3 or M4 first".to_string()));
         }
         let name_feed = name.to_string();
@@ -2527,7 +2495,7 @@ impl<'a> Interp<'a> {
         let mut current = self.pos[n] - o[n];
         let initial = *self.cycle.initial.get_or_insert(current);
         let mut old = initial;
-        let (r_lv, bottom) = if self.incremental {
+        let (r_lv, bottom) = if self.m.incremental {
             (r + old, r + old + z)
         } else {
             (r, z)
@@ -2549,7 +2517,7 @@ impl<'a> Interp<'a> {
                 ),
             ));
         }
-        let saved_path = self.path;
+        let saved_path = self.m.path;
         if !saved_path.0 {
             self.set_path((true, None), no, out);
         }
@@ -2560,7 +2528,7 @@ impl<'a> Interp<'a> {
             old = r_lv;
             current = r_lv;
         }
-        let clear = if self.retract_to_r { r_lv } else { old };
+        let clear = if self.m.retract_to_r { r_lv } else { old };
         let lv = cycles::Levels {
             clear: clear + o[n],
             ..lv
@@ -2574,7 +2542,7 @@ impl<'a> Interp<'a> {
                 continue;
             }
             let v = words[s].value * unit;
-            if self.incremental {
+            if self.m.incremental {
                 step[k] = v;
             } else {
                 hole[k] = v + o[axis];

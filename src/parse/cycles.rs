@@ -150,6 +150,10 @@ pub(crate) fn drill(
 mod tests {
     use super::*;
 
+    fn levels(r: f64, bottom: f64, clear: f64) -> Levels {
+        Levels { r, bottom, clear }
+    }
+
     fn steps(cycle: Cycle, lv: Levels, q: f64, p: f64) -> Vec<Step> {
         let mut v = Vec::new();
         drill(cycle, lv, q, p, RAPID_DELTA_MM, &mut |s| v.push(s));
@@ -161,11 +165,7 @@ mod tests {
     /// the last depth between them.
     #[test]
     fn g83_matches_linuxcnc() {
-        let lv = Levels {
-            r: 2.0,
-            bottom: -3.0,
-            clear: 2.0,
-        };
+        let lv = levels(2.0, -3.0, 2.0);
         let s = steps(Cycle::G83, lv, 1.2, 0.0);
         let want = [
             Step::Feed(0.8),
@@ -199,11 +199,7 @@ mod tests {
     /// by a rapid 0.254 up; then the rapid to R.
     #[test]
     fn g73_breaks_chips_by_the_rapid_delta() {
-        let lv = Levels {
-            r: 1.0,
-            bottom: -2.0,
-            clear: 1.0,
-        };
+        let lv = levels(1.0, -2.0, 1.0);
         let s = steps(Cycle::G73, lv, 0.7, 0.0);
         let feeds: Vec<f64> = s
             .iter()
@@ -223,11 +219,7 @@ mod tests {
 
     #[test]
     fn bores_feed_out_and_dwell() {
-        let lv = Levels {
-            r: 1.0,
-            bottom: -1.0,
-            clear: 5.0,
-        };
+        let lv = levels(1.0, -1.0, 5.0);
         assert_eq!(
             steps(Cycle::G89, lv, 0.0, 0.5),
             vec![

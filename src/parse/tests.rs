@@ -754,16 +754,10 @@ fn corpus_files() {
     }
     use Expect::*;
     let table = [
-        (
-            "lcnc-cereal-vcarve.ngc",
-            Error(17, 4, "G53 move in machine coordinates"),
-        ),
+        ("lcnc-cereal-vcarve.ngc", Commands),
         ("lcnc-lhchips4-3d.ngc", Commands),
         ("lcnc-trochoidal-gcmc.ngc", Commands),
-        (
-            "lcnc-51meander-plasma.ngc",
-            Error(901, 5, "unsupported word G28"),
-        ),
+        ("lcnc-51meander-plasma.ngc", Commands),
         ("lcnc-rgh-inch.ngc", Commands),
         ("ugs-gates-cambam.nc", Commands),
         ("ugs-shapeoko-pycam.ngc", Commands),
@@ -772,17 +766,14 @@ fn corpus_files() {
             "gcoders-tweakie-nospace.gcode",
             Error(3, 1, "unsupported word G71"),
         ),
-        (
-            "gcode-ncviewer-fusion-inch.gcode",
-            Error(8, 5, "G53 move in machine coordinates"),
-        ),
+        ("gcode-ncviewer-fusion-inch.gcode", Commands),
         (
             "grblplotter-abs-rel-g91.nc",
             Error(6, 1, "G1 move without a feed rate"),
         ),
         (
             "asyncgcode-slic3r-3dprint.gcode",
-            Error(12, 1, "unsupported word G28"),
+            Error(21, 5, "unsupported word E0"),
         ),
     ];
     for (name, expect) in table {
@@ -1191,7 +1182,7 @@ mod fast_paths {
         let opts = ParseOptions::default();
         let mut it = Interp::new("p", &opts);
         let mut out = Vec::new();
-        it.feed_mm_s = Some(100.0);
+        it.m.feed_mm_s = Some(100.0);
         assert_eq!(it.simple_block(1, &words, &mut out), Some(Flow::Continue));
         assert_eq!(out.len(), 1);
     }

@@ -12,11 +12,11 @@ use std::path::PathBuf;
 /// Every corpus file and whether it plans (with the default options).
 pub const OUTCOMES: &[(&str, bool)] = &[
     ("asyncgcode-slic3r-3dprint.gcode", false),
-    ("gcode-ncviewer-fusion-inch.gcode", false),
+    ("gcode-ncviewer-fusion-inch.gcode", true),
     ("gcoders-tweakie-nospace.gcode", false),
     ("grblplotter-abs-rel-g91.nc", false),
-    ("lcnc-51meander-plasma.ngc", false),
-    ("lcnc-cereal-vcarve.ngc", false),
+    ("lcnc-51meander-plasma.ngc", true),
+    ("lcnc-cereal-vcarve.ngc", true),
     ("lcnc-lhchips4-3d.ngc", true),
     ("lcnc-rgh-inch.ngc", true),
     ("lcnc-trochoidal-gcmc.ngc", true),
@@ -29,17 +29,10 @@ pub const OUTCOMES: &[(&str, bool)] = &[
 const REFUSED: &[(&str, usize, usize, &str, &str)] = &[
     (
         "asyncgcode-slic3r-3dprint.gcode",
-        12,
-        1,
-        "G28",
-        "unsupported word G28 (go to a stored home/reference position)",
-    ),
-    (
-        "gcode-ncviewer-fusion-inch.gcode",
-        8,
+        21,
         5,
-        "G53",
-        "G53 move in machine coordinates",
+        "E0",
+        "unsupported word E0 (extruder axis E of a 3D printer)",
     ),
     (
         "gcoders-tweakie-nospace.gcode",
@@ -54,20 +47,6 @@ const REFUSED: &[(&str, usize, usize, &str, &str)] = &[
         1,
         "G1",
         "G1 move without a feed rate",
-    ),
-    (
-        "lcnc-51meander-plasma.ngc",
-        901,
-        5,
-        "G28",
-        "unsupported word G28 (go to a stored home/reference position)",
-    ),
-    (
-        "lcnc-cereal-vcarve.ngc",
-        17,
-        4,
-        "G53",
-        "G53 move in machine coordinates",
     ),
 ];
 
