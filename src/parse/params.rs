@@ -3,53 +3,57 @@
 //! coordinate system (#5220, `#<_coord_system>`) and the stored positions and offsets
 //! (#5161-#5169 G28, #5181-#5189 G30, #5211-#5219 G92, #5221-#5389 G54-G59.3).
 //!
-//! Positions are in program units (G20/G21 in force) in the current coordinate system.
-//! The stored positions and offsets read 0 (LinuxCNC's start-up state) until the
-//! interpreter models them; writes to them are stored as ordinary parameters.
+//! Positions are in program units (G20/G21 in force) in the current coordinate system;
+//! the stored positions and offsets are the interpreter's [`super::offsets::Offsets`]
+//! (mm there, converted here), and writing one of them (`#5221 = 10`) sets it.
 
 use super::arc::Plane;
+use super::cycles::Cycle;
 use super::expr::MachineParams;
-use super::{Interp, Motion};
+use super::{FeedMode, Interp, Motion};
 
 impl MachineParams for Interp<'_> {
     fn numbered(&self, n: u32) -> Option<f64> {
-        let unit = if self.inch { 25.4 } else { 1.0 };
-        match n {
-            5420..=5422 => Some(self.pos[(n - 5420) as usize] / unit),
-            // A B C U V W: the machine has none, so they stay 0.
-            5423..=5428 => Some(0.0),
-            // The coordinate system as 1 (G54) ..= 9 (G59.3).
-            5220 => Some(f64::from(coord_index(self.coord_sys))),
-            _ => None,
+        let unit = self.unit();
+        if let Some(v) = self.off.position_param(n, self.pos) {
+            return Some(v / unit);
         }
+        // The coordinate system index and the G92 flag are not lengths.
+        if matches!(n, 5210 | 5220) {
+            return self.off.param(n);
+        }
+        self.off.param(n).map(|v| v / unit)
     }
 
     fn named(&self, name: &str) -> Option<f64> {
-        let unit = if self.inch { 25.4 } else { 1.0 };
+        let unit = self.unit();
         let flag = |b: bool| Some(f64::from(u8::from(b)));
         match name {
-            "_x" => Some(self.pos[0] / unit),
-            "_y" => Some(self.pos[1] / unit),
-            "_z" => Some(self.pos[2] / unit),
+            "_x" => self.numbered(5420),
+            "_y" => self.numbered(5421),
+            "_z" => self.numbered(5422),
             "_a" | "_b" | "_c" | "_u" | "_v" | "_w" => Some(0.0),
-            "_coord_system" => Some(f64::from(self.coord_sys)),
-            "_metric" => flag(!self.inch),
-            "_imperial" => flag(self.inch),
-            "_absolute" => flag(!self.incremental),
-            "_incremental" => flag(self.incremental),
-            "_inverse_time" => flag(false),
-            "_units_per_minute" => flag(true),
-            "_units_per_rev" => flag(false),
-            "_feed" => Some(self.feed_mm_s.map_or(0.0, |f| f * 60.0 / unit)),
-            "_rpm" | "_speed" => Some(0.0),
+            "_coord_system" => Some(f64::from(super::offsets::SYSTEMS[self.off.active])),
+            "_metric" => flag(!self.m.inch),
+            "_imperial" => flag(self.m.inch),
+            "_absolute" => flag(!self.m.incremental),
+            "_incremental" => flag(self.m.incremental),
+            "_inverse_time" => flag(self.m.feed_mode == FeedMode::InverseTime),
+            "_units_per_minute" => flag(self.m.feed_mode == FeedMode::PerMinute),
+            "_units_per_rev" => flag(self.m.feed_mode == FeedMode::PerRev),
+            "_feed" => Some(self.m.feed_mm_s.map_or(0.0, |f| f * 60.0 / unit)),
+            "_rpm" | "_speed" => Some(self.m.spindle_rpm.unwrap_or(0.0)),
             "_motion_mode" => Some(match self.motion {
                 None => 800.0,
                 Some(Motion::Rapid) => 0.0,
                 Some(Motion::Linear) => 10.0,
                 Some(Motion::Cw) => 20.0,
                 Some(Motion::Ccw) => 30.0,
+                Some(Motion::Cubic) => 50.0,
+                Some(Motion::Quadratic) => 51.0,
+                Some(Motion::Cycle(c)) => cycle_code(c),
             }),
-            "_plane" => Some(match self.plane {
+            "_plane" => Some(match self.m.plane {
                 Plane::Xy => 170.0,
                 Plane::Zx => 180.0,
                 Plane::Yz => 190.0,
@@ -59,16 +63,36 @@ impl MachineParams for Interp<'_> {
         }
     }
 
-    fn write(&mut self, _n: u32, _value: f64) -> bool {
-        false
+    fn write(&mut self, n: u32, value: f64) -> bool {
+        let v = if matches!(n, 5210 | 5220) {
+            value
+        } else {
+            value * self.unit()
+        };
+        self.off.set_param(n, v)
     }
 }
 
-/// G54 → 1 ... G59 → 6, G59.1 → 7, G59.2 → 8, G59.3 → 9 (the code ×10).
-fn coord_index(code: u32) -> u32 {
-    match code {
-        540..=590 => (code - 540) / 10 + 1,
-        591..=593 => code - 591 + 7,
-        _ => 1,
+impl Interp<'_> {
+    /// mm per program unit.
+    fn unit(&self) -> f64 {
+        if self.m.inch {
+            25.4
+        } else {
+            1.0
+        }
+    }
+}
+
+/// `#<_motion_mode>` of a canned cycle: its G code ×10.
+fn cycle_code(c: Cycle) -> f64 {
+    match c {
+        Cycle::G73 => 730.0,
+        Cycle::G81 => 810.0,
+        Cycle::G82 => 820.0,
+        Cycle::G83 => 830.0,
+        Cycle::G85 => 850.0,
+        Cycle::G86 => 860.0,
+        Cycle::G89 => 890.0,
     }
 }
