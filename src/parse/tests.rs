@@ -571,7 +571,14 @@ fn checksum_good_and_bad() {
 
 /// Expected chord count from the sagitta bound: n = ceil(sweep / (2 acos(1 - tol/r))).
 fn chord_count(sweep: f64, r: f64, tol: f64) -> usize {
-    (sweep / (2.0 * (1.0 - tol / r).acos())).ceil() as usize
+    let n = (sweep / (2.0 * (1.0 - tol / r).clamp(-1.0, 1.0).acos())).ceil();
+    // A tolerance at or above the radius: chords of at most 90° (arc.rs).
+    let n = if tol >= r {
+        n.max((sweep / std::f64::consts::FRAC_PI_2 - 1e-9).ceil())
+    } else {
+        n
+    };
+    (n as usize).max(1)
 }
 
 fn check_on_circle(pts: &[[f64; 3]], c: (f64, f64), r: f64, axes: (usize, usize)) {
@@ -854,9 +861,10 @@ fn corpus_specifics() {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/corpus");
     let read = |n: &str| std::fs::read(dir.join(n)).ok();
     if let Some(src) = read("ugs-shapeoko-pycam.ngc") {
-        // \r\r\n line ends: 4610 `\n`, each after a blank line an editor shows.
+        // \r\r\n line ends: 4610 `\n`, each after a blank line an editor shows; the
+        // count stops at the M2 line, the last but one (its blank line follows).
         let p = parse(&src, "pycam", &opts()).unwrap();
-        assert_eq!(p.lines, 2 * 4610);
+        assert_eq!(p.lines, 2 * 4610 - 1);
     }
     if let Some(src) = read("grblplotter-abs-rel-g91.nc") {
         // With a feed added in front, the incremental squares come out absolute.
