@@ -66,6 +66,8 @@ pub struct AxisIntegrals {
     plant: Plant,
     window_s: f64,
     step: f64,
+    /// The closed forms split into powers of τ and e^{−λτ} (see [`Sums`]).
+    split: Split,
     /// Per knot: [I_s, I_s', I_r, I_r'] (a fixed length, so a clamped knot index needs no
     /// bounds check).
     table: Box<[[f64; 4]; KNOTS + 1]>,
@@ -77,11 +79,13 @@ const KNOTS: usize = 2048;
 impl AxisIntegrals {
     /// Tabulates the axis's integrals over its shaper's window [0, t_last].
     pub fn new(shaper: &Shaper, axis: AxisDynamics) -> Self {
+        let plant = Plant::new(axis);
         let mut me = AxisIntegrals {
             shaper: shaper.clone(),
-            plant: Plant::new(axis),
+            plant,
             window_s: shaper.duration(),
             step: shaper.duration() / KNOTS as f64,
+            split: Split::new(plant, shaper),
             table: Box::new([[0.0; 4]; KNOTS + 1]),
         };
         for k in 0..=KNOTS {
@@ -164,6 +168,8 @@ pub struct Event {
 pub struct Estimator {
     /// Per axis X, Y, Z: the integrals if the axis is shaped.
     pub axes: [Option<AxisIntegrals>; 3],
+    /// Every b and t_last of every axis's split, sorted.
+    bounds: Vec<f64>,
 }
 
 impl Estimator {
@@ -211,6 +217,466 @@ impl Estimator {
             .flatten()
             .map(|a| a.window_s())
             .fold(0.0, f64::max)
+    }
+}
+
+/// e^{z} for complex z = (re, im).
+fn cexp(z: (f64, f64)) -> (f64, f64) {
+    let m = z.0.exp();
+    (m * z.1.cos(), m * z.1.sin())
+}
+
+fn cadd(a: (f64, f64), b: (f64, f64)) -> (f64, f64) {
+    (a.0 + b.0, a.1 + b.1)
+}
+
+/// One impulse of the shaper in the split form: amplitude A, time t, b = t_last − t (an
+/// event at τ < b has w = t_last − τ past the impulse) and e^{λb}.
+#[derive(Debug, Clone, Copy)]
+struct Tap {
+    amp: f64,
+    t: f64,
+    b: f64,
+    grow: (f64, f64),
+}
+
+/// The closed forms of I_s and I_r, split so that a sum over many events needs only their
+/// sums of powers of τ and of e^{−λτ}. Per impulse (A, t), with x = w − t:
+/// - w ≤ t: A·[S·w + R·w²/2];
+/// - w > t: A·[S·(t − Re c₁) + R·(t²/2 − Re c₂) + R·x·(t − Re c₁) + Re(e^{λx}(c₁S + c₂R))],
+///
+/// with c₁ = c/λ and c₂ = c/λ² (E(x) = Re[c₁(e^{λx} − 1)], F(x) = Re[c₂(e^{λx} − 1)] −
+/// x·Re c₁, the integrals of [`Plant::integrals`]); and e^{λx} = e^{λb}·e^{−λτ}.
+#[derive(Debug, Clone)]
+struct Split {
+    lambda: (f64, f64),
+    c1: (f64, f64),
+    c2: (f64, f64),
+    taps: Vec<Tap>,
+}
+
+impl Split {
+    fn new(plant: Plant, shaper: &Shaper) -> Self {
+        let c1 = cdiv(plant.c, plant.lambda);
+        let c2 = cdiv(c1, plant.lambda);
+        let end = shaper.duration();
+        let taps = shaper
+            .amplitudes
+            .iter()
+            .zip(&shaper.times_s)
+            .map(|(&amp, &t)| {
+                let b = end - t;
+                Tap {
+                    amp,
+                    t,
+                    b,
+                    grow: cexp((plant.lambda.0 * b, plant.lambda.1 * b)),
+                }
+            })
+            .collect();
+        Split {
+            lambda: plant.lambda,
+            c1,
+            c2,
+            taps,
+        }
+    }
+
+    /// e^{−λτ}.
+    fn decay(&self, tau: f64) -> (f64, f64) {
+        if tau == 0.0 {
+            return (1.0, 0.0);
+        }
+        cexp((-self.lambda.0 * tau, -self.lambda.1 * tau))
+    }
+}
+
+/// One axis's sums over a run of events, τ from the run's start: Σ S, Σ S·τ, Σ R, Σ R·τ,
+/// Σ R·τ², Σ S·e^{−λτ}, Σ R·e^{−λτ}, and e^{−λ·duration} to move a later run's sums onto
+/// this run's clock.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct AxisSums {
+    s0: f64,
+    s1: f64,
+    r0: f64,
+    r1: f64,
+    r2: f64,
+    zs: (f64, f64),
+    zr: (f64, f64),
+    shift: (f64, f64),
+}
+
+const NO_SUMS: AxisSums = AxisSums {
+    s0: 0.0,
+    s1: 0.0,
+    r0: 0.0,
+    r1: 0.0,
+    r2: 0.0,
+    zs: (0.0, 0.0),
+    zr: (0.0, 0.0),
+    shift: (1.0, 0.0),
+};
+
+/// What a run of consecutive junctions and blocks adds to δ̂ₐ wherever it lies in an
+/// estimate window, as sums that do not depend on where: with them, Eq. 17 superposed over
+/// the whole run costs a few operations per shaper impulse rather than some per event.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sums {
+    /// Duration of the run, s.
+    dur: f64,
+    /// The run holds a junction that ends every walk through it (a run break or the end).
+    blocked: bool,
+    axes: [AxisSums; 3],
+}
+
+impl Default for Sums {
+    fn default() -> Self {
+        Sums {
+            dur: 0.0,
+            blocked: false,
+            axes: [NO_SUMS; 3],
+        }
+    }
+}
+
+impl Sums {
+    /// Duration of the run, s.
+    pub fn duration(&self) -> f64 {
+        self.dur
+    }
+
+    /// Marks the run as one no walk crosses.
+    pub fn block(&mut self) {
+        self.blocked = true;
+    }
+}
+
+/// Local index of the first junction of a walk where the sums of runs may take over from
+/// the event-by-event walk: a walk through fewer junctions is bit for bit today's.
+pub const DENSE_LEGS: usize = 32;
+
+/// Junctions per leaf of a [`SumTree`].
+const BUCKET: usize = 4;
+
+/// The sums of runs of 8·2^l consecutive junctions (level l), aligned on the program's
+/// junction numbers (so a window's tree holds the same runs however the program was cut
+/// into windows), recomputed only where a junction changed and only when an estimate asks.
+/// Built the first time a walk is dense; until then it costs nothing.
+#[derive(Debug, Clone, Default)]
+pub struct SumTree {
+    /// Program junction number of junction 0 of the window.
+    base: usize,
+    len: usize,
+    /// Per level, per node from the level's first (see [`SumTree::first`]): its sums and
+    /// whether a junction below changed since.
+    levels: Vec<Vec<(Sums, bool)>>,
+}
+
+impl SumTree {
+    /// The program's index of the first node of `level` held.
+    fn first(&self, level: usize) -> usize {
+        (self.base / BUCKET) >> level
+    }
+
+    /// The tree now spans junctions `0 .. len` of the window (those from the old end on are
+    /// new).
+    pub fn resize(&mut self, len: usize) {
+        let old = self.len;
+        self.len = len;
+        if self.levels.is_empty() || len == 0 {
+            return;
+        }
+        let last = (self.base + len - 1) / BUCKET;
+        let mut level = 0;
+        loop {
+            let count = (last >> level) - self.first(level) + 1;
+            if level == self.levels.len() {
+                self.levels.push(Vec::new());
+            }
+            self.levels[level].resize(count, (Sums::default(), false));
+            if count == 1 {
+                break;
+            }
+            level += 1;
+        }
+        // new nodes are marked with their ancestors (a node is marked only with its
+        // parent, so that marking can stop at the first marked one)
+        self.touch(old.min(len).saturating_sub(1), len - 1);
+    }
+
+    /// Junctions `0 .. count` of the window were dropped.
+    pub fn drain(&mut self, count: usize) {
+        self.base += count;
+        self.len -= count;
+        self.levels.clear();
+    }
+
+    /// Junctions `lo ..= hi` of the window changed (marks their buckets and every node
+    /// above them, up to the first one already marked: a marked node's ancestors are all
+    /// marked).
+    pub fn touch(&mut self, lo: usize, hi: usize) {
+        if self.levels.is_empty() || self.len == 0 {
+            return;
+        }
+        let hi = hi.min(self.len - 1);
+        if lo > hi {
+            return;
+        }
+        let firsts: Vec<usize> = (0..self.levels.len()).map(|l| self.first(l)).collect();
+        for bucket in (self.base + lo) / BUCKET..=(self.base + hi) / BUCKET {
+            let mut i = bucket;
+            for (level, nodes) in self.levels.iter_mut().enumerate() {
+                let node = &mut nodes[i - firsts[level]];
+                if node.1 {
+                    break;
+                }
+                node.1 = true;
+                i /= 2;
+            }
+        }
+    }
+
+    fn build(&mut self) {
+        let len = self.len;
+        self.len = 0;
+        self.levels.push(Vec::new());
+        self.resize(len);
+    }
+
+    /// Where node `i` (the program's numbering) of `level` is held, recomputed first if a
+    /// junction below changed; None where the node is not held.
+    fn node(
+        &mut self,
+        level: usize,
+        i: usize,
+        est: &Estimator,
+        leg: &impl Fn(usize) -> Sums,
+    ) -> Option<usize> {
+        let at = i.checked_sub(self.first(level))?;
+        if !self.levels.get(level)?.get(at)?.1 {
+            return Some(at);
+        }
+        let mut acc = Sums::default();
+        if level == 0 {
+            let (lo, hi) = (i * BUCKET, (i + 1) * BUCKET);
+            if lo < self.base || hi > self.base + self.len {
+                // not all inside the window
+                acc.blocked = true;
+            } else {
+                for g in lo..hi {
+                    est.append(&mut acc, &leg(g - self.base));
+                }
+            }
+        } else {
+            let left = self.node(level - 1, 2 * i, est, leg);
+            let right = self.node(level - 1, 2 * i + 1, est, leg);
+            match (left, right) {
+                (Some(l), Some(r)) => {
+                    let below = &self.levels[level - 1];
+                    acc = below[l].0;
+                    est.append(&mut acc, &below[r].0);
+                }
+                _ => acc.blocked = true,
+            }
+        }
+        self.levels[level][at] = (acc, false);
+        Some(at)
+    }
+
+    /// The longest run starting at junction `j` of the window (a multiple of the bucket in
+    /// the program's numbering) that the tree holds whole, that no walk stops inside, and
+    /// that ends before `limit` when started at `tau`: its sums and its number of
+    /// junctions. `level` is the level of the walk's last run (one above is tried first:
+    /// runs grow a level at a time, so a walk tries few nodes that do not fit); `tries`
+    /// counts the nodes looked at.
+    #[allow(clippy::too_many_arguments)]
+    pub fn run_at(
+        &mut self,
+        j: usize,
+        tau: f64,
+        limit: f64,
+        est: &Estimator,
+        leg: &impl Fn(usize) -> Sums,
+        level: &mut usize,
+        tries: &mut usize,
+    ) -> Option<(&Sums, usize)> {
+        let g = self.base + j;
+        if g % BUCKET != 0 || j >= self.len {
+            return None;
+        }
+        if self.levels.is_empty() {
+            self.build();
+        }
+        let bucket = g / BUCKET;
+        let top = (bucket.trailing_zeros() as usize)
+            .min(self.levels.len() - 1)
+            .min(*level + 1);
+        for l in (0..=top).rev() {
+            *tries += 1;
+            let Some(at) = self.node(l, bucket >> l, est, leg) else {
+                continue;
+            };
+            let s = &self.levels[l][at].0;
+            if !s.blocked && tau + s.dur < limit {
+                *level = l;
+                return Some((&self.levels[l][at].0, BUCKET << l));
+            }
+        }
+        None
+    }
+}
+
+/// The sums of the runs a walk took whole, gathered between two consecutive boundaries of
+/// the split (every b and t_last of every axis), and added to δ̂ₐ when the walk leaves them.
+#[derive(Debug, Clone)]
+pub struct Gathered {
+    /// Index of the boundary the gathered runs lie below.
+    upper: usize,
+    /// Start of the first gathered run (τ from the junction).
+    anchor: f64,
+    /// Where the next run must start to be gathered with these.
+    next: f64,
+    sums: Sums,
+    any: bool,
+}
+
+impl Estimator {
+    /// The estimator of these axes (None: not shaped).
+    pub fn new(axes: [Option<AxisIntegrals>; 3]) -> Self {
+        // an event's w crosses an impulse of some axis only at one of these
+        let mut bounds: Vec<f64> = axes
+            .iter()
+            .flatten()
+            .flat_map(|ax| ax.split.taps.iter().map(|t| t.b).chain([ax.window_s]))
+            .collect();
+        bounds.sort_by(f64::total_cmp);
+        bounds.dedup();
+        Estimator { axes, bounds }
+    }
+
+    /// The boundaries of the split, sorted (the last is the longest window).
+    pub fn bounds(&self) -> &[f64] {
+        &self.bounds
+    }
+
+    /// Adds one event at `tau` (from the run's start) to a run's sums.
+    pub fn push(&self, sums: &mut Sums, tau: f64, step: [f64; 3], slope: [f64; 3]) {
+        for (a, integrals) in self.axes.iter().enumerate() {
+            let Some(ax) = integrals else { continue };
+            let (s, r) = (step[a], slope[a]);
+            if s == 0.0 && r == 0.0 {
+                continue;
+            }
+            let e = ax.split.decay(tau);
+            let m = &mut sums.axes[a];
+            m.s0 += s;
+            m.s1 += s * tau;
+            m.r0 += r;
+            m.r1 += r * tau;
+            m.r2 += r * tau * tau;
+            m.zs = cadd(m.zs, (s * e.0, s * e.1));
+            m.zr = cadd(m.zr, (r * e.0, r * e.1));
+        }
+    }
+
+    /// Closes a run's sums at its duration.
+    pub fn close(&self, sums: &mut Sums, dur: f64) {
+        sums.dur = dur;
+        for (a, integrals) in self.axes.iter().enumerate() {
+            if let Some(ax) = integrals {
+                sums.axes[a].shift = ax.split.decay(dur);
+            }
+        }
+    }
+
+    /// `acc` followed by `next`: `next`'s sums moved onto `acc`'s clock.
+    fn append(&self, acc: &mut Sums, next: &Sums) {
+        let d = acc.dur;
+        for (a, integrals) in self.axes.iter().enumerate() {
+            if integrals.is_none() {
+                continue;
+            }
+            let (m, n) = (&mut acc.axes[a], &next.axes[a]);
+            m.s1 += n.s1 + d * n.s0;
+            m.s0 += n.s0;
+            m.r2 += n.r2 + 2.0 * d * n.r1 + d * d * n.r0;
+            m.r1 += n.r1 + d * n.r0;
+            m.r0 += n.r0;
+            m.zs = cadd(m.zs, cmul(m.shift, n.zs));
+            m.zr = cadd(m.zr, cmul(m.shift, n.zr));
+            m.shift = cmul(m.shift, n.shift);
+        }
+        acc.dur += next.dur;
+        acc.blocked |= next.blocked;
+    }
+
+    /// Nothing gathered yet.
+    pub fn gathered(&self) -> Gathered {
+        Gathered {
+            upper: 0,
+            anchor: 0.0,
+            next: 0.0,
+            sums: Sums::default(),
+            any: false,
+        }
+    }
+
+    /// Gathers a run of sums starting at `tau` and lying below boundary `upper` (and at or
+    /// above the one before); first adds to δ̂ₐ what was gathered elsewhere.
+    pub fn gather(&self, g: &mut Gathered, upper: usize, tau: f64, run: &Sums, d: &mut [f64; 3]) {
+        if g.any && (g.upper != upper || g.next != tau) {
+            self.flush(g, d);
+        }
+        if !g.any {
+            *g = Gathered {
+                upper,
+                anchor: tau,
+                next: tau,
+                sums: Sums::default(),
+                any: true,
+            };
+        }
+        self.append(&mut g.sums, run);
+        g.next = tau + run.dur;
+    }
+
+    /// Adds the gathered runs' terms to δ̂ₐ (the split closed forms, per impulse).
+    pub fn flush(&self, g: &mut Gathered, d: &mut [f64; 3]) {
+        if !g.any {
+            return;
+        }
+        g.any = false;
+        let upper = self.bounds[g.upper];
+        let anchor = g.anchor;
+        for (a, integrals) in self.axes.iter().enumerate() {
+            let Some(ax) = integrals else { continue };
+            if upper > ax.window_s {
+                // at or past this axis's window end
+                continue;
+            }
+            let sp = &ax.split;
+            let m = &g.sums.axes[a];
+            let back = sp.decay(anchor);
+            let z1 = cmul(sp.c1, m.zs);
+            let z2 = cmul(sp.c2, m.zr);
+            let z = cadd(z1, z2);
+            let mut sum = 0.0;
+            for tap in &sp.taps {
+                let term = if upper <= tap.b {
+                    let x0 = tap.b - anchor;
+                    let lag = tap.t - sp.c1.0;
+                    let poly = m.s0 * lag
+                        + m.r0 * (tap.t * tap.t / 2.0 - sp.c2.0)
+                        + lag * (x0 * m.r0 - m.r1);
+                    poly + cmul(cmul(tap.grow, back), z).0
+                } else {
+                    let u0 = ax.window_s - anchor;
+                    u0 * m.s0 - m.s1 + (u0 * u0 * m.r0 - 2.0 * u0 * m.r1 + m.r2) / 2.0
+                };
+                sum += tap.amp * term;
+            }
+            d[a] += sum;
+        }
     }
 }
 

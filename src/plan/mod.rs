@@ -16,7 +16,7 @@ use crate::profile::Phases;
 use crate::shape::AxisShaping;
 #[cfg(test)]
 use deviation::Event;
-use deviation::{AxisIntegrals, Estimator};
+use deviation::{AxisIntegrals, Estimator, SumTree, Sums, DENSE_LEGS};
 use regulate::Regulator;
 use serde::Serialize;
 use std::f64::consts::PI;
@@ -165,6 +165,43 @@ impl Leg {
         }
         me
     }
+}
+
+impl Leg {
+    /// The leg's events as one run of [`Sums`] (what [`Planner::delta_walk`] adds of it,
+    /// from the junction's time on); a leg that ends the walk blocks the run.
+    pub(crate) fn sums(&self, est: &Estimator) -> Sums {
+        let mut sums = Sums::default();
+        let zero = [0.0; 3];
+        est.push(&mut sums, 0.0, self.step, self.slope);
+        if self.ends_walk {
+            sums.block();
+            return sums;
+        }
+        let mut t = 0.0;
+        if self.rest {
+            t += self.pause_s;
+            est.push(&mut sums, t, zero, self.resume);
+        }
+        for i in 0..self.phases {
+            if i > 0 && self.changes[i - 1] {
+                est.push(&mut sums, t, zero, self.change[i - 1]);
+            }
+            t += self.dur[i];
+        }
+        est.close(&mut sums, t);
+        sums
+    }
+}
+
+/// What one δ̂ estimate found: δ̂ (mm²), δ̂ₐ (mm), the highest junction whose speed it read,
+/// and how many junctions and runs of junctions it visited.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Walk {
+    pub delta: f64,
+    pub axis: [f64; 3],
+    pub read: usize,
+    pub visits: usize,
 }
 
 /// The largest path rate along unit direction `u` such that no axis's rate exceeds its
@@ -686,11 +723,13 @@ pub struct Planner {
 impl Planner {
     pub fn new(machine: &Machine, shaping: &AxisShaping) -> Self {
         let dynamics = machine.axes.as_array();
-        let estimator = shaping.is_shaped().then(|| Estimator {
-            axes: std::array::from_fn(|a| match (shaping.shaped[a], dynamics[a]) {
-                (true, Some(d)) => Some(AxisIntegrals::new(&shaping.shapers[a], d)),
-                _ => None,
-            }),
+        let estimator = shaping.is_shaped().then(|| {
+            Estimator::new(std::array::from_fn(|a| {
+                match (shaping.shaped[a], dynamics[a]) {
+                    (true, Some(d)) => Some(AxisIntegrals::new(&shaping.shapers[a], d)),
+                    _ => None,
+                }
+            }))
         });
         Planner {
             machine: machine.clone(),
@@ -699,25 +738,57 @@ impl Planner {
         }
     }
 
-    /// δ̂ at junction j (mm²), δ̂ₐ per axis (mm) and the highest junction whose speed the
-    /// estimate read (it also reads the speed at j − 1, through the profile of block j − 1).
-    /// `legs[i]` is [`Leg::new`] of junction i and block i; the last leg is the end.
+    /// δ̂ at junction j: `legs[i]` is [`Leg::new`] of junction i and block i; the last leg
+    /// is the end; `tree` holds runs of the same legs (see [`SumTree`]). The estimate also
+    /// reads the speed at j − 1, through the profile of block j − 1.
     ///
     /// The events of the velocity command from junction j onward (Eq. 17 superposed, see
     /// [`Estimator::per_axis`]) summed as they are met, in the order of the event list they
     /// replace and with its numbers (each leg computes them with the same expressions), so
-    /// every sum is the same bit for bit.
-    pub(crate) fn delta_walk(&self, legs: &[Leg], j: usize) -> (f64, [f64; 3], usize) {
+    /// that every sum is the same bit for bit — for the first [`DENSE_LEGS`] junctions.
+    /// Past those, whole runs of junctions that lie between two boundaries of the split
+    /// closed forms are taken from the tree at a cost per run (so a window holding
+    /// thousands of tiny blocks costs a few dozen runs); they agree with the event by event
+    /// sum to the rounding of the table (below 1e-12 of δ̂ₐ; see the tests).
+    pub(crate) fn delta_walk(&self, legs: &[Leg], tree: Option<&mut SumTree>, j: usize) -> Walk {
         let Some(est) = &self.estimator else {
-            return (0.0, [0.0; 3], j);
+            return Walk {
+                delta: 0.0,
+                axis: [0.0; 3],
+                read: j,
+                visits: 0,
+            };
         };
         let window = est.window_s();
+        let bounds = est.bounds();
+        let leg_sums = |g: usize| legs[g].sums(est);
+        let mut tree = tree;
+        let mut gathered = est.gathered();
+        let mut upper = 0;
+        let mut level = usize::MAX - 1;
+        let mut visits = 0;
         let mut d = [0.0; 3];
         let n = legs.len() - 1;
         let zero = [0.0; 3];
         let mut tau = 0.0;
         let mut jj = j;
         let end = loop {
+            visits += 1;
+            if let Some(tree) = tree.as_deref_mut().filter(|_| jj - j >= DENSE_LEGS) {
+                // tau < window here: the first boundary above it exists
+                while bounds[upper] <= tau {
+                    upper += 1;
+                }
+                let limit = bounds[upper];
+                if let Some((run, count)) =
+                    tree.run_at(jj, tau, limit, est, &leg_sums, &mut level, &mut visits)
+                {
+                    est.gather(&mut gathered, upper, tau, &run, &mut d);
+                    tau += run.duration();
+                    jj += count;
+                    continue;
+                }
+            }
             // the junction jj at time tau
             let leg = &legs[jj];
             let read = if jj < n { jj + 1 } else { jj };
@@ -746,7 +817,13 @@ impl Planner {
             }
             jj += 1;
         };
-        (d.iter().map(|d| d * d).sum(), d, end)
+        est.flush(&mut gathered, &mut d);
+        Walk {
+            delta: d.iter().map(|d| d * d).sum(),
+            axis: d,
+            read: end,
+            visits,
+        }
     }
 
     /// The reference walk (the estimate before [`Planner::delta_walk`]), kept for its test.

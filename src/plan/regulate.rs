@@ -28,6 +28,7 @@
 //! was too short and [`Regulator::overrun`] says so (the streaming pipeline fails rather than
 //! write a different plan).
 
+use super::deviation::SumTree;
 use super::{eta, turning_angle, Block, Junction, Leg, Planner, Segments};
 
 /// The working state over blocks `base .. base + blocks.len()` of the program. Local index
@@ -55,6 +56,14 @@ pub struct Regulator<'p> {
     segs: Vec<Segments>,
     /// Per junction: what the δ̂ walks read there at the current speeds.
     legs: Vec<Leg>,
+    /// Runs of the legs, for walks through dense windows.
+    tree: SumTree,
+    /// Whether walks take runs from the tree (off: event by event, as before the tree;
+    /// for the tests that compare the two).
+    dense: bool,
+    /// Junctions and runs visited by the δ̂ walks: in all, and at most by one walk.
+    pub visits: usize,
+    pub max_visits: usize,
     /// Per junction: how many junctions past it its last δ̂ estimate read a speed of.
     reads: Vec<usize>,
     /// Per junction: above the tolerance and can still be lowered.
@@ -123,6 +132,10 @@ impl<'p> Regulator<'p> {
             delta_axis: Vec::new(),
             segs: Vec::new(),
             legs: Vec::new(),
+            tree: SumTree::default(),
+            dense: true,
+            visits: 0,
+            max_visits: 0,
             reads: Vec::new(),
             violator: Vec::new(),
             violators: 0,
@@ -303,6 +316,7 @@ impl<'p> Regulator<'p> {
         for j in lo..=hi {
             self.legs[j] = Leg::new(&self.blocks, &self.junctions, &self.v, &self.segs, j);
         }
+        self.tree.touch(lo, hi);
     }
 
     fn set_violator(&mut self, j: usize, on: bool) {
@@ -328,13 +342,6 @@ impl<'p> Regulator<'p> {
         Some(self.violator_floor)
     }
 
-    /// Re-estimates δ̂ at local junctions `lo ..= hi` and keeps the violator set.
-    fn estimate(&mut self, lo: usize, hi: usize) {
-        for j in lo..=hi.min(self.nb()) {
-            self.estimate_at(j);
-        }
-    }
-
     /// Re-estimates δ̂ at local junctions `lo ..= hi` whose estimate can read a speed in
     /// `changed` (local junctions whose V changed): the others would read what they read
     /// last time and give the same δ̂.
@@ -350,10 +357,14 @@ impl<'p> Regulator<'p> {
 
     fn estimate_at(&mut self, j: usize) {
         let tol = self.planner.machine.tolerance_mm2;
-        let (d, da, end) = self.planner.delta_walk(&self.legs, j);
+        let tree = self.dense.then_some(&mut self.tree);
+        let walk = self.planner.delta_walk(&self.legs, tree, j);
+        let d = walk.delta;
         self.delta[j] = d;
-        self.delta_axis[j] = da;
-        self.reads[j] = end - j;
+        self.delta_axis[j] = walk.axis;
+        self.reads[j] = walk.read - j;
+        self.visits += walk.visits;
+        self.max_visits = self.max_visits.max(walk.visits);
         let g = self.base + j;
         let regulated = self.options.regulated.as_ref().is_none_or(|r| r[g]);
         let on = d > tol && regulated && !self.is_stop(j) && self.steps[j] < self.k_steps_max;
@@ -416,6 +427,7 @@ impl<'p> Regulator<'p> {
         self.delta_axis.resize(n + 1, [0.0; 3]);
         self.segs.resize(n + 1, Segments::default());
         self.legs.resize(n + 1, Leg::default());
+        self.tree.resize(n + 1);
         self.reads.resize(n + 1, 0);
         self.violator.resize(n + 1, false);
         if added == 0 && old == n && !ended {
@@ -432,13 +444,14 @@ impl<'p> Regulator<'p> {
         };
         // the new blocks and every block whose end speeds changed
         self.renew_segments(lo_v.saturating_sub(1), n);
-        // The old end's flags changed too: everything that could see it is re-estimated.
+        // The old end's flags changed too: every walk that read it, or a renewed leg, is
+        // re-estimated (a walk that stopped short of `lo_v` reads what it read before).
         let first = self.reach_back(lo_v);
         if self.frozen > 0 && first < self.frozen {
             self.overrun = true;
         }
         if self.planner.estimator.is_some() && n > 0 {
-            self.estimate(first.max(self.frozen), n);
+            self.estimate_seeing(first.max(self.frozen), n, Some((lo_v, n)));
         }
     }
 
@@ -550,6 +563,7 @@ impl<'p> Regulator<'p> {
         self.delta_axis.drain(..k);
         self.segs.drain(..k);
         self.legs.drain(..k);
+        self.tree.drain(k);
         self.reads.drain(..k);
         let dropped = self.violator.drain(..k).filter(|&v| v).count();
         self.violators -= dropped;
@@ -679,5 +693,115 @@ mod tests {
             assert_eq!(v.to_bits(), whole.v[g].to_bits(), "speed at {g}");
             assert_eq!(d.to_bits(), whole.delta[g].to_bits(), "δ̂ at {g}");
         }
+    }
+
+    /// Runs of tiny segments (collinear, or chords turning a little), then corners on
+    /// longer segments, with plunges (safety pauses) and a dwell: windows of hundreds of
+    /// junctions, where the walks take runs from the tree.
+    fn dense_program(seed: u64, n: usize) -> String {
+        let mut s = String::from("G21 G90 G94\nG1 F3000\n");
+        let (mut x, mut y, mut h) = (0.0f64, 0.0f64, 0.3f64);
+        let mut seed = seed;
+        let mut uniform = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for i in 0..n {
+            let (len, turn) = match (i / 300) % 4 {
+                0 => (1e-4 + 1e-3 * uniform(), 0.0),
+                1 => (2e-3 + 3e-3 * uniform(), 0.02 * uniform()),
+                2 => (0.5 + 2.0 * uniform(), 0.3 + uniform()),
+                _ => (1e-3 + 1e-2 * uniform(), 0.2 * uniform() - 0.1),
+            };
+            h += turn;
+            x += len * h.cos();
+            y += len * h.sin();
+            s.push_str(&format!("G1 X{x:.7} Y{y:.7}\n"));
+            if i % 700 == 699 {
+                s.push_str("G1 Z0.5\nG1 Z0\n");
+            }
+            if i == n / 2 {
+                s.push_str("G4 P0.1\n");
+            }
+        }
+        s.push_str("M2\n");
+        s
+    }
+
+    fn settled<'p>(planner: &'p Planner, text: &str, dense: bool) -> Regulator<'p> {
+        let m = &planner.machine;
+        let prog = parse(text.as_bytes(), "t.nc", &ParseOptions::default()).unwrap();
+        let pause = planner.shaping.safety_pause_s();
+        let path = build_path(&prog.commands, [0.0; 3], m, pause);
+        let mut reg = Regulator::new(planner);
+        reg.dense = dense;
+        reg.extend(path.blocks, path.junctions, true);
+        reg.settle();
+        reg
+    }
+
+    /// On dense windows the walks that take runs from the tree give every junction the
+    /// speed and the δ̂ₐ of the event-by-event walk (the algorithm before the tree, still
+    /// fast at this size), per-axis and common shapers, within 1e-9 mm (what is measured
+    /// is ~1e-14 mm: the split closed forms against the table's Hermite interpolation),
+    /// and δ̂ equals the reference walk over the event list on the final speeds.
+    #[test]
+    fn dense_walks_agree_with_the_event_walk() {
+        for (seed, common) in [(1, false), (2, true), (3, false)] {
+            let mut m = Machine::paper();
+            m.tolerance_mm2 = 0.02;
+            if common {
+                m.shaper_mode = crate::machine::ShaperMode::Common;
+            }
+            let shaping = AxisShaping::for_machine(&m);
+            let planner = Planner::new(&m, &shaping);
+            let text = dense_program(seed, 2400);
+            let old = settled(&planner, &text, false);
+            let new = settled(&planner, &text, true);
+            assert!(old.max_visits > 200, "not dense: {}", old.max_visits);
+            assert!(new.max_visits < old.max_visits, "{}", new.max_visits);
+            assert!(old.ops > 20, "only {} lowerings", old.ops);
+            assert_eq!(old.nb(), new.nb());
+            let mut buf = Vec::new();
+            for j in 0..=new.nb() {
+                let tol = 1e-9;
+                assert!((old.v[j] - new.v[j]).abs() <= tol, "speed at {j}");
+                for a in 0..3 {
+                    let (o, n) = (old.delta_axis[j][a], new.delta_axis[j][a]);
+                    assert!((o - n).abs() <= tol, "δ̂ₐ at {j}: {o} vs {n}");
+                }
+                let (d, _) = planner.delta(&new.blocks, &new.junctions, &new.v, j, &mut buf);
+                assert!((d - new.delta[j]).abs() <= 1e-9 * d.max(1e-3), "δ̂ at {j}");
+            }
+        }
+    }
+
+    /// The work of a δ̂ estimate does not grow with the junctions in its window: 2 000 and
+    /// 20 000 collinear 1 nm segments (the whole program inside one window) cost at most a
+    /// few hundred junctions and runs visited per estimate, where the event-by-event walk
+    /// visits every junction of the window.
+    #[test]
+    fn estimate_work_is_bounded() {
+        let m = Machine::paper();
+        let shaping = AxisShaping::for_machine(&m);
+        let planner = Planner::new(&m, &shaping);
+        let program = |n: usize| {
+            let mut s = String::from("G21 G90 G94\nG1 F3000\n");
+            for i in 1..=n {
+                s.push_str(&format!("G1 X{:.6}\n", i as f64 * 1e-6));
+            }
+            s + "M2\n"
+        };
+        let small = settled(&planner, &program(2000), true);
+        let large = settled(&planner, &program(20000), true);
+        let per = |r: &Regulator| r.visits as f64 / (r.nb() + 1) as f64;
+        assert!(large.max_visits <= 300, "{}", large.max_visits);
+        assert!(per(&large) <= 300.0, "{}", per(&large));
+        assert!(small.max_visits <= 300, "{}", small.max_visits);
+        // the event-by-event walk on the small one: every junction of the window
+        let old = settled(&planner, &program(2000), false);
+        assert!(old.max_visits >= 2000, "{}", old.max_visits);
     }
 }
