@@ -37,7 +37,8 @@
 //! * A `$` line (grbl) is not G-code: `$H` homes, the rest is skipped with a warning.
 //! * `G80` on the same line as G0–G3 is accepted (as Fanuc-style posts write
 //!   it, e.g. `G00 G80`), with a warning: LinuxCNC would reject it.
-//! * `G69` (cancel coordinate rotation) is accepted and ignored: rotation is never on.
+//! * `G69` (cancel coordinate rotation, Fanuc) is accepted with one warning and ignored:
+//!   rotation is never on. LinuxCNC refuses it.
 //! * Arc start and end radius may differ by up to max(0.005 mm, 0.1 % of the
 //!   radius), and never more than 0.5 mm; in G20 the absolute figures are
 //!   LinuxCNC's inch ones, 0.0005 in and 0.05 in, so 4-decimal inch posts pass.
@@ -821,6 +822,8 @@ struct Interp<'a> {
     ms: Vec<(M, usize)>,
     warned_letter: [bool; 26],
     warned_g80: bool,
+    /// A `$H` was warned about.
+    warned_home: bool,
     warned_dollar: bool,
     /// Some line so far held more than blanks.
     seen_content: bool,
@@ -905,6 +908,7 @@ impl<'a> Interp<'a> {
             warned_letter: [false; 26],
             warned_g80: false,
             warned_dollar: false,
+            warned_home: false,
             seen_content: false,
             percent_open: false,
             params: None,
@@ -1246,6 +1250,18 @@ impl<'a> Interp<'a> {
                 self.push_move(home, true, f64::INFINITY, no, out);
             } else {
                 self.pos = home;
+            }
+            if !self.warned_home {
+                self.warned_home = true;
+                self.warn(
+                    no,
+                    start,
+                    format!(
+                        "grbl $H (homing) is not a LinuxCNC word (LinuxCNC would refuse the program); taken as {} at home, {:?} mm (the machine file's setup.home_mm, else 0,0,0)",
+                        if self.moved { "a rapid to" } else { "starting" },
+                        home
+                    ),
+                );
             }
             return;
         }
@@ -1791,7 +1807,16 @@ impl<'a> Interp<'a> {
                         CodeName('M', code)
                     ),
                 ),
-                M::Stop(_) | M::Coolant | M::Override | M::Output | M::Analog | M::Printer(_) => {}
+                M::Printer(code) => self.warn_code(
+                    no,
+                    w.start,
+                    code,
+                    format!(
+                        "{} is a 3D printer's code (temperature, fan or extruder mode), not a LinuxCNC code (LinuxCNC would refuse the program); it does not move the machine, so it is taken as doing nothing",
+                        CodeName('M', code)
+                    ),
+                ),
+                M::Stop(_) | M::Coolant | M::Override | M::Output | M::Analog => {}
             }
         }
 
@@ -1823,6 +1848,12 @@ impl<'a> Interp<'a> {
             let w = words[k];
             match g {
                 G::Plane(pl) => self.m.plane = pl,
+                G::CancelRotation => self.warn_code(
+                    no,
+                    w.start,
+                    10_000 + 690,
+                    "G69 (cancel coordinate rotation, a Fanuc code) is not a LinuxCNC code (LinuxCNC would refuse the program); rotation is never on here, so it is taken as doing nothing".to_string(),
+                ),
                 G::CutterOn(code) => {
                     let zero = word_at(b'D').is_some_and(|d| d.value == 0.0);
                     if !zero {

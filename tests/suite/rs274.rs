@@ -57,19 +57,10 @@ const RS274_TIMEOUT: Duration = Duration::from_secs(120);
 /// fails and when a listed one passes.
 /// Today (before issue 12's dialect is merged) these are main's failures.
 pub const KNOWN_FAILURES: &[(&str, &str)] = &[
-    // G53, G28, M6/G43 and the drilling cycle (items 3, 4).
-    ("oracle-fusion-post.ngc", "G53"),
-    // grbl `$H` (item 6).
-    ("oracle-grbl-home.nc", "'$'"),
-    // Haas M31 (item 6).
-    ("oracle-haas-m31.ngc", "M31"),
-    // Printer M codes are accepted without the warning item 6 asks for.
-    ("oracle-printer.gcode", "does not warn about M104"),
-    ("asyncgcode-slic3r-3dprint.gcode", "G28"),
-    // rs274 rejects G69 (line 6), cornerplan refuses the G53 of line 8 first.
-    ("gcode-ncviewer-fusion-inch.gcode", "G53"),
-    ("lcnc-51meander-plasma.ngc", "G28"),
-    ("lcnc-cereal-vcarve.ngc", "G53"),
+    // rs274 prints NURBS_FEED without control points for G5/G5.1, so the path of a
+    // spline cannot be checked against it (the spline is checked against its closed form
+    // in src/parse/spline.rs instead).
+    ("state-splines.ngc", "NURBS_FEED"),
 ];
 
 /// Corpus files need these cornerplan flags and axis letters stripped for rs274.
@@ -752,6 +743,17 @@ fn foreign_m_code(message: &str) -> Option<u32> {
 
 /// Blanks `M<m>` words (any leading zeros, outside comments).
 fn strip_m_code(text: &str, m: u32) -> String {
+    strip_code(text, b'M', m)
+}
+
+/// Whether rs274 rejected the line for a G69 (Fanuc's cancel rotation: another
+/// controller's non-motion word, which cornerplan plans with a warning).
+fn rejects_g69(message: &str, line: &str) -> bool {
+    message.contains("Unknown g code used") && strip_code(line, b'G', 69) != line
+}
+
+/// Blanks `<letter><code>` words (any leading zeros, outside comments).
+fn strip_code(text: &str, letter: u8, m: u32) -> String {
     let mut out = String::with_capacity(text.len());
     for line in text.split_inclusive('\n') {
         let code_end = line.find(['(', ';']).unwrap_or(line.len());
@@ -760,7 +762,7 @@ fn strip_m_code(text: &str, m: u32) -> String {
         let mut kept = String::new();
         let mut i = 0;
         while i < b.len() {
-            if b[i].eq_ignore_ascii_case(&b'M') {
+            if b[i].eq_ignore_ascii_case(&letter) {
                 let mut j = i + 1;
                 while j < b.len() && b[j] == b' ' {
                     j += 1;
@@ -885,6 +887,9 @@ pub fn check(rs274: &Rs274, case: &Case) -> Result<String, String> {
                 if let Some(m) = foreign_m_code(&message).filter(|_| foreign.len() < 64) {
                     foreign.push(format!("M{m}"));
                     text = strip_m_code(&text, m);
+                } else if rejects_g69(&message, &line) && !foreign.iter().any(|f| f == "G69") {
+                    foreign.push("G69".to_string());
+                    text = strip_code(&text, b'G', 69);
                 } else if line.starts_with('$') && !foreign.iter().any(|f| f.starts_with('$')) {
                     foreign.push(line.split_whitespace().next().unwrap_or("$").to_string());
                     text = strip_dollar_lines(&text);
