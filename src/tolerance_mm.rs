@@ -329,7 +329,13 @@ pub fn plan(planner: &Planner, path: Path, machine: &Machine, shaping: &AxisShap
                         if passes >= MAX_PASSES {
                             format!(" after {MAX_PASSES} passes")
                         } else if can_pause[j] {
-                            format!(" even at rest with a pause of {MAX_PAUSE_S} s")
+                            // The pause the plan holds here (safety pause and the search's),
+                            // the junction's and the report's `pause_s`.
+                            let pause_s = plan.path.junctions[j].pause_s;
+                            format!(
+                                " even at rest with a pause of {pause_s:.4} s (the longest the \
+                                 search tries within its {MAX_PAUSE_S} s limit)"
+                            )
                         } else {
                             // program start or end, dwell, M0/M1: no corner speed to lower
                             " at a rest point, where no corner speed or pause can help (with \

@@ -16,3 +16,4 @@ pub mod stream_errors;
 pub mod targets;
 pub mod tolerance_mm;
 pub mod vibration;
+pub mod warning_numbers;
