@@ -424,13 +424,41 @@ pub const MAX_COORDINATE_MM: f64 = 1e6;
 
 /// The vibration tolerances for which every EI design of `shapers` is a shaper (positive
 /// amplitudes, taps from 0 on, humps at the tolerance): `shapers`' tests sweep it, with
-/// ζ up to [`EI_MAX_ZETA`]. Beyond (V 0.5 at ζ 0.15, V 0.4 at ζ 0.2, V 0.3 at ζ 0.25) the
+/// ζ up to [`EI_MAX_ZETA`] (the 2- and 3-hump EI within [`EI2_LIMITS`], [`EI3_LIMITS`]). Beyond (V 0.5 at ζ 0.15, V 0.4 at ζ 0.2, V 0.3 at ζ 0.25) the
 /// one-hump EI's solve leaves the shapers.
 pub const EI_TOLERANCE_RANGE: (f64, f64) = (0.001, 0.45);
 
 /// The largest damping ratio the EI designs are solved for over the whole
 /// [`EI_TOLERANCE_RANGE`] (`shapers`' tests sweep up to it).
 pub const EI_MAX_ZETA: f64 = 0.15;
+
+/// Where the 2- and 3-hump EI designs exist on a damped axis: (ζ_max, V_max) rows, a
+/// design (ζ, V) accepted when some row has ζ ≤ ζ_max and V ≤ V_max. Beyond, the
+/// damped solve of `shapers` leaves the shapers (an outer zero or an amplitude is lost);
+/// `shapers`' tests sweep every row's rectangle.
+pub const EI2_LIMITS: [(f64, f64); 4] = [(0.0641, 0.45), (0.081, 0.4), (0.12, 0.3), (0.15, 0.2)];
+/// See [`EI2_LIMITS`].
+pub const EI3_LIMITS: [(f64, f64); 5] = [
+    (0.02, 0.45),
+    (0.081, 0.3),
+    (0.1, 0.25),
+    (0.12, 0.2),
+    (0.15, 0.1),
+];
+
+/// The largest vibration tolerance the EI design `kind` accepts at damping ζ (≤
+/// [`EI_MAX_ZETA`]): the whole [`EI_TOLERANCE_RANGE`] for the one-hump EI.
+pub fn ei_max_tolerance(kind: ShaperKind, zeta: f64) -> f64 {
+    let rows: &[(f64, f64)] = match kind {
+        ShaperKind::Ei2 => &EI2_LIMITS,
+        ShaperKind::Ei3 => &EI3_LIMITS,
+        _ => return EI_TOLERANCE_RANGE.1,
+    };
+    rows.iter()
+        .filter(|r| zeta <= r.0)
+        .map(|r| r.1)
+        .fold(0.0, f64::max)
+}
 
 fn bad(field: &str, value: f64, problem: &str) -> MachineError {
     MachineError {
@@ -930,6 +958,22 @@ impl Machine {
                     ),
                 ));
             }
+            let vmax = ei_max_tolerance(kind, a.zeta);
+            if ei_kinds.contains(&kind) && self.ei_vibration_tolerance > vmax {
+                return Err(bad(
+                    "ei_vibration_tolerance",
+                    self.ei_vibration_tolerance,
+                    &format!(
+                        "the {} shaper exists for axis {} (zeta {}) only up to a vibration \
+                         tolerance of {vmax}; set ei_vibration_tolerance (--ei-tolerance) \
+                         between {} and {vmax}, or choose another shaper for this axis",
+                        kind.name(),
+                        names[i],
+                        a.zeta,
+                        EI_TOLERANCE_RANGE.0
+                    ),
+                ));
+            }
         }
         if let Some(setup) = &self.setup {
             setup.validate()?;
@@ -1320,5 +1364,34 @@ mod tests {
         assert_eq!(m.validate().unwrap_err().field, "axes.x.zeta");
         m.shaper = ShaperKind::Zvd;
         assert_eq!(m.validate(), Ok(()));
+    }
+
+    /// The 2- and 3-hump EI beyond their damped limits (EI2_LIMITS, EI3_LIMITS: the paper
+    /// machine's x at ζ 0.0641, y at 0.081) are refused by name, with the bound that works.
+    #[test]
+    fn multi_hump_ei_beyond_its_damped_limit_is_refused() {
+        for (kind, v, ok, axis, bound) in [
+            (ShaperKind::Ei2, 0.45, 0.4, "y", "0.4"),
+            (ShaperKind::Ei3, 0.4, 0.3, "x", "0.3"),
+        ] {
+            let m = Machine {
+                shaper: kind,
+                ei_vibration_tolerance: v,
+                ..Machine::paper()
+            };
+            let e = m.validate().unwrap_err();
+            assert_eq!(e.field, "ei_vibration_tolerance", "{e}");
+            assert!(e.problem.contains(&format!("axis {axis} ")), "{e}");
+            assert!(
+                e.problem.contains(&format!("between 0.001 and {bound}")),
+                "{e}"
+            );
+            assert!(e.problem.contains("--ei-tolerance"), "{e}");
+            let m = Machine {
+                ei_vibration_tolerance: ok,
+                ..m
+            };
+            assert_eq!(m.validate(), Ok(()));
+        }
     }
 }

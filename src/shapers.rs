@@ -8,12 +8,10 @@
 //! - MZV: three impulses at 0, 3Td/8, 3Td/4 with [1 − 1/√2, (√2 − 1)K', (1 − 1/√2)K'²],
 //!   K' = exp(−0.75ζπ/√(1−ζ²)) (Singhose's modified ZV; zero vibration at f0 for any ζ).
 //! - EI: extra-insensitive (Singhose, Seering & Singer 1994), undamped [(1+V)/4, (1−V)/2,
-//!   (1+V)/4] at 0, Td/2, Td; with damping the K-weighted form, its middle amplitude solved
-//!   so that the residual at f0 is exactly the vibration tolerance V.
-//! - 2-hump and 3-hump EI (Singhose, Seering & Singer 1997, undamped closed forms):
-//!   2-hump: X = (V²(√(1−V²)+1))^{1/3}, A1 = A4 = (3X² + 2X + 3V²)/(16X), A2 = A3 = ½ − A1;
-//!   3-hump: A1 = A5 = (1 + 3V + 2√(2V(V+1)))/16, A2 = A4 = (1 − V)/4, A3 = 1 − 2(A1 + A2);
-//!   K-weighted for damping.
+//!   (1+V)/4] at 0, Td/2, Td; the 2-hump and 3-hump EI (Singhose, Seering & Singer 1997),
+//!   undamped closed forms at half periods. On a damped axis all three are solved
+//!   (`solve_ei`: damped Newton from the undamped form, ζ stepped up): every hump at the
+//!   vibration tolerance V with zero slope, every minimum beside a hump an exact zero.
 //!
 //! Sampling-aware designs (this project's): taps on the sample grid. The residual
 //! vibration of the sampled plant (first-order hold) after a shaped command is the
@@ -102,45 +100,73 @@ fn residual_phasor(a: &[f64], t: &[f64], zeta: f64, w: f64) -> Complex<f64> {
         .sum()
 }
 
-/// One-hump EI (Singhose, Seering & Singer): three impulses with V(f0) = `vtol`, dV/df = 0
-/// at f0 (the hump sits on f0), and V = 0 at two frequencies f_l < f0 < f_h. Undamped it
-/// is the closed form [(1+V)/4, (1−V)/2, (1+V)/4] at 0, T/2, T with zeros where
-/// cos(πf/f0) = −(1−V)/(1+V). With damping the six unknowns (two amplitudes, the last
-/// two times, f_l, f_h) are solved by a damped Newton iteration on the closed forms of
-/// [`log_residual_and_slope`] and [`residual_phasor`], following the solution from ζ = 0
-/// up to the axis's ζ in steps of 0.01. `None` if it does not converge to a shaper
-/// (positive amplitudes, increasing times); [`crate::machine`]'s validation keeps (ζ, V)
-/// where it does (tests below sweep that range).
-pub fn ei(axis: AxisDynamics, vtol: f64) -> Option<Shaper> {
+/// A frequency condition of an EI design, as a ratio r = f/f0.
+#[derive(Clone, Copy, PartialEq)]
+enum Mark {
+    /// V = the tolerance with zero slope (a hump).
+    Hump,
+    /// V = 0 (a zero: real and imaginary part of the residual phasor).
+    Zero,
+}
+
+/// An EI design's conditions in order of frequency: (mark, r, whether r is an unknown).
+type Marks = [(Mark, f64, bool)];
+
+/// Solves an EI design (Singhose, Seering & Singer): n impulses with a1 = 1 − Σ the others,
+/// t1 = 0, and each of `marks` met at the axis's ζ. Unknowns: the n − 1 other amplitudes,
+/// the n − 1 other times (in periods 1/f0), the free frequencies of `marks`; two equations
+/// per mark (a hump: ln V − ln V_tol and ω·d ln V/dω; a zero: the phasor's real and
+/// imaginary parts, in closed form by [`log_residual_and_slope`] and [`residual_phasor`]),
+/// so the system is square when the marks are. Damped Newton from the undamped start
+/// (`a`, `t`, the marks' r), following the solution from ζ = 0 up to the axis's ζ in steps
+/// of 0.01. `None` if it does not converge to a shaper (positive amplitudes, increasing
+/// times, the marks' frequencies positive and in order).
+fn solve_ei(axis: AxisDynamics, vtol: f64, a: &[f64], t: &[f64], marks: &Marks) -> Option<Shaper> {
     let w0 = 2.0 * PI * axis.f0_hz;
-    // p = [a2, a3, t2/T0, t3/T0, f_l/f0, f_h/f0], a1 = 1 − a2 − a3, T0 = 1/f0
-    let build = |p: &[f64; 6]| {
-        let a = [1.0 - p[1] - p[0], p[0], p[1]];
-        let t = [0.0, p[2] / axis.f0_hz, p[3] / axis.f0_hz];
-        (a, t)
+    let n = a.len();
+    let mut p: Vec<f64> = a[1..].iter().chain(&t[1..]).copied().collect();
+    p.extend(marks.iter().filter(|m| m.2).map(|m| m.1));
+    let dim = p.len();
+    let build = |p: &[f64]| {
+        let mut a = vec![1.0 - p[..n - 1].iter().sum::<f64>()];
+        a.extend_from_slice(&p[..n - 1]);
+        let mut t = vec![0.0];
+        t.extend(p[n - 1..2 * n - 2].iter().map(|x| x / axis.f0_hz));
+        let mut free = p[2 * n - 2..].iter();
+        let r: Vec<f64> = marks
+            .iter()
+            .map(|m| if m.2 { *free.next().unwrap() } else { m.1 })
+            .collect();
+        (a, t, r)
     };
-    let residual = |zeta: f64, p: &[f64; 6]| {
-        let (a, t) = build(p);
-        let (ln_v, slope) = log_residual_and_slope(&a, &t, zeta, w0);
-        let lo = residual_phasor(&a, &t, zeta, p[4] * w0);
-        let hi = residual_phasor(&a, &t, zeta, p[5] * w0);
-        [ln_v - vtol.ln(), slope, lo.re, lo.im, hi.re, hi.im]
+    let residual = |zeta: f64, p: &[f64]| {
+        let (a, t, r) = build(p);
+        let mut f = Vec::with_capacity(dim);
+        for (m, r) in marks.iter().zip(r) {
+            if m.0 == Mark::Hump {
+                let (ln_v, slope) = log_residual_and_slope(&a, &t, zeta, r * w0);
+                f.extend([ln_v - vtol.ln(), slope]);
+            } else {
+                let y = residual_phasor(&a, &t, zeta, r * w0);
+                f.extend([y.re, y.im]);
+            }
+        }
+        f
     };
-    let norm = |f: &[f64; 6]| f.iter().map(|x| x * x).sum::<f64>().sqrt();
-    let xl = (-(1.0 - vtol) / (1.0 + vtol)).acos() / PI;
-    let mut p = [
-        (1.0 - vtol) / 2.0,
-        (1.0 + vtol) / 4.0,
-        0.5,
-        1.0,
-        xl,
-        2.0 - xl,
-    ];
-    let steps = (axis.zeta / 0.01).ceil().max(1.0) as usize;
-    let is_shaper = |p: &[f64; 6]| {
-        let (a, t) = build(p);
-        a.iter().all(|&x| x > 0.0) && t[1] > 0.0 && t[2] > t[1] && p[4] > 0.0 && p[5] > p[4]
+    let norm = |f: &[f64]| f.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let is_shaper = |p: &[f64]| {
+        let (a, t, r) = build(p);
+        a.iter().all(|&x| x > 0.0)
+            && t.windows(2).all(|w| w[1] > w[0])
+            && r[0] > 0.0
+            && r.windows(2).all(|w| w[1] > w[0])
     };
+    assert_eq!(
+        residual(0.0, &p).len(),
+        dim,
+        "an EI design is a square system"
+    );
+    let steps = (axis.zeta / 0.002).ceil().max(1.0) as usize;
     for k in 1..=steps {
         let zeta = axis.zeta * k as f64 / steps as f64;
         let mut f = residual(zeta, &p);
@@ -149,23 +175,23 @@ pub fn ei(axis: AxisDynamics, vtol: f64) -> Option<Shaper> {
                 break;
             }
             let h = 1e-7;
-            let mut jac = nalgebra::SMatrix::<f64, 6, 6>::zeros();
-            for j in 0..6 {
-                let (mut hi, mut lo) = (p, p);
+            let mut jac = nalgebra::DMatrix::<f64>::zeros(dim, dim);
+            for j in 0..dim {
+                let (mut hi, mut lo) = (p.clone(), p.clone());
                 hi[j] += h;
                 lo[j] -= h;
                 let (fh, fl) = (residual(zeta, &hi), residual(zeta, &lo));
-                for i in 0..6 {
+                for i in 0..dim {
                     jac[(i, j)] = (fh[i] - fl[i]) / (2.0 * h);
                 }
             }
-            let step = jac.lu().solve(&nalgebra::SVector::<f64, 6>::from(f))?;
+            let step = jac.lu().solve(&nalgebra::DVector::from_vec(f.clone()))?;
             // damped: the step halved until the residual falls (it cannot, once at the
             // rounding level: then the check below decides)
             let mut lambda = 1.0;
             let mut improved = false;
             while lambda > 1e-6 {
-                let q: [f64; 6] = std::array::from_fn(|i| p[i] - lambda * step[i]);
+                let q: Vec<f64> = p.iter().zip(&step).map(|(x, s)| x - lambda * s).collect();
                 let fq = residual(zeta, &q);
                 if is_shaper(&q) && norm(&fq) < norm(&f) {
                     (p, f) = (q, fq);
@@ -182,23 +208,79 @@ pub fn ei(axis: AxisDynamics, vtol: f64) -> Option<Shaper> {
             return None;
         }
     }
-    let (a, t) = build(&p);
+    let (amplitudes, times_s, _) = build(&p);
     Some(Shaper {
-        amplitudes: a.to_vec(),
-        times_s: t.to_vec(),
+        amplitudes,
+        times_s,
     })
 }
 
-fn ei2(axis: AxisDynamics, v: f64) -> Shaper {
-    let x = (v * v * ((1.0 - v * v).sqrt() + 1.0)).cbrt();
-    let a1 = (3.0 * x * x + 2.0 * x + 3.0 * v * v) / (16.0 * x);
-    half_period_train(axis, &[a1, 0.5 - a1, 0.5 - a1, a1])
+/// One-hump EI: three impulses with V(f0) = `vtol`, dV/df = 0 at f0 (the hump sits on
+/// f0), and V = 0 at two frequencies f_l < f0 < f_h. Undamped it is the closed form
+/// [(1+V)/4, (1−V)/2, (1+V)/4] at 0, T/2, T with zeros where cos(πf/f0) = −(1−V)/(1+V);
+/// with damping [`solve_ei`] solves it from there. `None` where that fails;
+/// [`crate::machine`]'s validation keeps (ζ, V) where it does not (tests below sweep
+/// that range).
+pub fn ei(axis: AxisDynamics, vtol: f64) -> Option<Shaper> {
+    let xl = (-(1.0 - vtol) / (1.0 + vtol)).acos() / PI;
+    let a = [(1.0 + vtol) / 4.0, (1.0 - vtol) / 2.0, (1.0 + vtol) / 4.0];
+    let marks = [
+        (Mark::Zero, xl, true),
+        (Mark::Hump, 1.0, false),
+        (Mark::Zero, 2.0 - xl, true),
+    ];
+    solve_ei(axis, vtol, &a, &[0.0, 0.5, 1.0], &marks)
 }
 
-fn ei3(axis: AxisDynamics, v: f64) -> Shaper {
+/// 2-hump EI: four impulses, V = 0 at f0 and at f_l, f_h around it, a hump at the
+/// tolerance (V = `vtol`, zero slope) between each pair. Undamped (Singhose et al. 1997),
+/// at 0, T/2, T, 3T/2: X = (V²(√(1−V²)+1))^{1/3}, A1 = A4 = (3X² + 2X + 3V²)/(16X),
+/// A2 = A3 = ½ − A1, where V(r) = |c·(2A1(4c² − 3) + 2A2)|, c = cos(πr/2): zeros at
+/// c = 0, c² = (3 − A2/A1)/4, humps at c² = (3A1 − A2)/(12A1). With damping [`solve_ei`].
+fn ei2(axis: AxisDynamics, v: f64) -> Option<Shaper> {
+    let x = (v * v * ((1.0 - v * v).sqrt() + 1.0)).cbrt();
+    let a1 = (3.0 * x * x + 2.0 * x + 3.0 * v * v) / (16.0 * x);
+    let a2 = 0.5 - a1;
+    let r = |c2: f64| 2.0 * c2.sqrt().acos() / PI;
+    let (rz, rh) = (r((3.0 - a2 / a1) / 4.0), r((3.0 * a1 - a2) / (12.0 * a1)));
+    let marks = [
+        (Mark::Zero, rz, true),
+        (Mark::Hump, rh, true),
+        (Mark::Zero, 1.0, false),
+        (Mark::Hump, 2.0 - rh, true),
+        (Mark::Zero, 2.0 - rz, true),
+    ];
+    solve_ei(axis, v, &[a1, a2, a2, a1], &[0.0, 0.5, 1.0, 1.5], &marks)
+}
+
+/// 3-hump EI: five impulses, a hump at the tolerance on f0 and one on each side, V = 0
+/// between the humps and beyond them. Undamped (Singhose et al. 1997), at 0, T/2, …, 2T:
+/// A1 = A5 = (1 + 3V + 2√(2V(V+1)))/16, A2 = A4 = (1 − V)/4, A3 = 1 − 2(A1 + A2), where
+/// V(r) = |2A1(2c² − 1) + 2A2·c + A3|, c = cos(πr): the side humps at c = −A2/(4A1), the
+/// zeros at the roots of 4A1c² + 2A2c + A3 − 2A1. With damping [`solve_ei`].
+fn ei3(axis: AxisDynamics, v: f64) -> Option<Shaper> {
     let a1 = (1.0 + 3.0 * v + 2.0 * (2.0 * v * (v + 1.0)).sqrt()) / 16.0;
     let a2 = (1.0 - v) / 4.0;
-    half_period_train(axis, &[a1, a2, 1.0 - 2.0 * (a1 + a2), a2, a1])
+    let a3 = 1.0 - 2.0 * (a1 + a2);
+    let disc = (4.0 * a2 * a2 - 16.0 * a1 * (a3 - 2.0 * a1)).sqrt();
+    let r = |c: f64| c.acos() / PI;
+    // r decreases with c: the zero of the larger root lies lowest
+    let (z_lo, z_in) = (
+        r((-2.0 * a2 + disc) / (8.0 * a1)),
+        r((-2.0 * a2 - disc) / (8.0 * a1)),
+    );
+    let rh = r(-a2 / (4.0 * a1));
+    let marks = [
+        (Mark::Zero, z_lo, true),
+        (Mark::Hump, rh, true),
+        (Mark::Zero, z_in, true),
+        (Mark::Hump, 1.0, false),
+        (Mark::Zero, 2.0 - z_in, true),
+        (Mark::Hump, 2.0 - rh, true),
+        (Mark::Zero, 2.0 - z_lo, true),
+    ];
+    let a = [a1, a2, a3, a2, a1];
+    solve_ei(axis, v, &a, &[0.0, 0.5, 1.0, 1.5, 2.0], &marks)
 }
 
 /// Three nonnegative taps at 0, m, m+1 samples with H(z_p) = 0 for the sampled plant.
@@ -245,8 +327,10 @@ pub fn design(kind: ShaperKind, axis: AxisDynamics, period_s: f64, ei_vtol: f64)
         ShaperKind::Mzv => mzv(axis),
         ShaperKind::Ei => ei(axis, ei_vtol)
             .expect("the machine's validation keeps (ζ, V) where the EI solve converges"),
-        ShaperKind::Ei2 => ei2(axis, ei_vtol),
-        ShaperKind::Ei3 => ei3(axis, ei_vtol),
+        ShaperKind::Ei2 => ei2(axis, ei_vtol)
+            .expect("the machine's validation keeps (ζ, V) where the 2-hump EI solve converges"),
+        ShaperKind::Ei3 => ei3(axis, ei_vtol)
+            .expect("the machine's validation keeps (ζ, V) where the 3-hump EI solve converges"),
         ShaperKind::ZvSampled => grid_zv(axis, period_s),
         ShaperKind::ZvdSampled => {
             let z = grid_zv(axis, period_s);
@@ -640,52 +724,83 @@ mod tests {
 mod multi_hump_tests {
     use super::tests_support::extrema;
     use super::*;
+    use crate::machine::{EI2_LIMITS, EI3_LIMITS, EI_TOLERANCE_RANGE};
     use approx::assert_relative_eq;
 
-    /// 2- and 3-hump EI over the accepted range of V, undamped (where Singhose's closed
-    /// forms are exact): every hump of V(f) inside the band rises exactly to V, the minima
-    /// between them are zeros; the 2-hump EI vanishes at f0, the 3-hump EI's middle hump
-    /// sits on f0 at V. With damping (K-weighted) the humps move off V: printed.
+    const SWEEP_V: [f64; 9] = [0.001, 0.01, 0.05, 0.1, 0.2, 0.25, 0.3, 0.4, 0.45];
+    const SWEEP_ZETA: [f64; 9] = [0.0, 0.02, 0.04, 0.0641, 0.081, 0.1, 0.12, 0.135, 0.15];
+
+    /// 2- and 3-hump EI over every (ζ, V) of the sweep that machine::EI2_LIMITS /
+    /// EI3_LIMITS accept, V(f) scanned numerically over 0.05–2.5·f0: exactly 2 (3) humps
+    /// below 0.8 under 1.8·f0, each at V within 1e-6 relative; the minima beside every hump (between
+    /// them and around them) at most 1e-9; V(f0) = 0 (2-hump) or V (3-hump); positive
+    /// amplitudes summing to 1, increasing taps from 0.
     #[test]
     fn multi_hump_ei_humps_are_at_the_tolerance_over_the_range() {
-        for kind in [ShaperKind::Ei2, ShaperKind::Ei3] {
-            for vtol in [0.001, 0.01, 0.05, 0.1, 0.2, 0.25, 0.3, 0.4, 0.45] {
-                for zeta in [0.0, 0.0641, 0.15] {
-                    let axis = AxisDynamics { f0_hz: 30.0, zeta };
+        let mut solved = 0;
+        for (kind, rows, want) in [
+            (ShaperKind::Ei2, &EI2_LIMITS[..], 2),
+            (ShaperKind::Ei3, &EI3_LIMITS[..], 3),
+        ] {
+            for zeta in SWEEP_ZETA {
+                let vmax = crate::machine::ei_max_tolerance(kind, zeta);
+                assert!(vmax >= 0.1 && vmax <= EI_TOLERANCE_RANGE.1, "{rows:?}");
+                let axis = AxisDynamics { f0_hz: 30.0, zeta };
+                let mut worst: (f64, f64) = (0.0, 0.0);
+                for vtol in SWEEP_V.into_iter().filter(|&v| v <= vmax) {
                     let s = design(kind, axis, 0.001, vtol).unwrap();
                     let what = format!("{kind:?} ζ {zeta} V {vtol}: {s:?}");
+                    assert_eq!(s.amplitudes.len(), want + 2, "{what}");
                     assert!(s.amplitudes.iter().all(|&a| a > 0.0), "{what}");
                     assert_relative_eq!(s.amplitudes.iter().sum::<f64>(), 1.0, epsilon = 1e-12);
-                    let (maxima, minima) = extrema(&s, axis, 0.3, 1.7);
-                    // the humps of the insensitive band: those below 1.5·V
-                    let humps: Vec<_> = maxima.iter().filter(|m| m.1 < 1.5 * vtol).collect();
-                    let want = if kind == ShaperKind::Ei2 { 2 } else { 3 };
-                    let worst = humps
+                    assert_eq!(s.times_s[0], 0.0);
+                    assert!(s.times_s.windows(2).all(|w| w[1] > w[0]), "{what}");
+                    let (maxima, minima) = extrema(&s, axis, 0.05, 2.5);
+                    // the humps of the band (above 1.8·f0 the damped lobes of the second
+                    // harmonic)
+                    let humps: Vec<_> = maxima
                         .iter()
-                        .map(|h| (h.1 / vtol - 1.0).abs())
-                        .fold(0.0, f64::max);
-                    eprintln!(
-                        "{kind:?} ζ {zeta} V {vtol}: {} humps, worst off V {worst:.2e}",
-                        humps.len()
-                    );
-                    if zeta == 0.0 {
-                        assert_eq!(humps.len(), want, "{what}: {maxima:?}");
-                        assert!(worst < 1e-9, "{what}: {humps:?}");
-                        let inner = minima
-                            .iter()
-                            .filter(|m| m.0 > humps[0].0 && m.0 < humps[want - 1].0);
-                        for m in inner {
-                            assert!(m.1 < 1e-9, "{what}: minimum {m:?}");
-                        }
-                        let at_f0 = s.residual_vibration(axis.f0_hz, 0.0);
-                        match kind {
-                            ShaperKind::Ei2 => assert!(at_f0 < 1e-12, "{at_f0}"),
-                            _ => assert_relative_eq!(at_f0, vtol, max_relative = 1e-9),
+                        .filter(|m| m.1 < 0.8 && m.0 < 1.8 * axis.f0_hz)
+                        .collect();
+                    assert_eq!(humps.len(), want, "{what}: {maxima:?}");
+                    for h in &humps {
+                        let off = (h.1 / vtol - 1.0).abs();
+                        assert!(off < 1e-6, "{what}: hump {h:?}");
+                        worst.0 = worst.0.max(off);
+                        let below = minima.iter().rfind(|m| m.0 < h.0);
+                        let above = minima.iter().find(|m| m.0 > h.0);
+                        for m in [below, above] {
+                            let m = m.unwrap_or_else(|| panic!("{what}: no minimum by {h:?}"));
+                            assert!(m.1 <= 1e-9, "{what}: minimum {m:?} by {h:?}");
+                            worst.1 = worst.1.max(m.1);
                         }
                     }
+                    let at_f0 = s.residual_vibration(axis.f0_hz, zeta);
+                    match kind {
+                        ShaperKind::Ei2 => assert!(at_f0 < 1e-12, "{what}: {at_f0}"),
+                        _ => assert_relative_eq!(at_f0, vtol, max_relative = 1e-9),
+                    }
+                    solved += 1;
                 }
+                eprintln!(
+                    "{kind:?} ζ {zeta} V ≤ {vmax}: humps off V ≤ {:.1e} (relative), \
+                     minima ≤ {:.1e}",
+                    worst.0, worst.1
+                );
             }
         }
+        assert!(solved > 100, "{solved}");
+    }
+
+    /// Just beyond the limits the damped solve fails, so the machine's refusal is where
+    /// the designs end (and not sooner than the sweep above shows).
+    #[test]
+    fn multi_hump_ei_limits_are_where_the_solve_ends() {
+        let axis = |zeta| AxisDynamics { f0_hz: 30.0, zeta };
+        assert!(ei2(axis(0.15), 0.25).is_none());
+        assert!(ei2(axis(0.1), 0.45).is_none());
+        assert!(ei3(axis(0.15), 0.2).is_none());
+        assert!(ei3(axis(0.0641), 0.4).is_none());
     }
 }
 
