@@ -439,8 +439,11 @@ pub fn figures(
     ei_vtol: f64,
     custom: Option<&Shaper>,
 ) -> Vec<ShaperFigures> {
+    // the 2- and 3-hump EI where they exist for this axis (the machine refuses them as
+    // the axis's shaper beyond; the table leaves them out)
     let mut list: Vec<(String, Shaper)> = ALL
         .iter()
+        .filter(|&&k| ei_vtol <= crate::machine::ei_max_tolerance(k, axis.zeta))
         .map(|&k| {
             (
                 k.name().to_string(),
