@@ -48,12 +48,21 @@ pub fn add_tolerance_note(out: &mut Output) {
 pub const SHOWN_PER_KIND: usize = 3;
 
 /// A warning's kind: its message with every number replaced by `#` (the same complaint
-/// about different junctions is one kind).
+/// about different junctions is one kind). A number right after a capital letter is a
+/// code word (M104, G69, T4) and stays: two codes are two kinds, each warned about.
 fn kind(message: &str) -> String {
     let mut out = String::with_capacity(message.len());
     let mut in_number = false;
+    let mut in_code = false;
+    let mut prev = ' ';
     for c in message.chars() {
         let digit = c.is_ascii_digit();
+        in_code = digit && (in_code || prev.is_ascii_uppercase()) || (in_code && c == '.');
+        prev = c;
+        if in_code {
+            out.push(c);
+            continue;
+        }
         let continues = in_number && (c == '.' || c == 'e' || c == '-' || c == '+');
         if digit || continues {
             if !in_number {
@@ -162,6 +171,15 @@ mod tests {
             line,
             message: message.to_string(),
         }
+    }
+
+    #[test]
+    fn code_words_are_part_of_the_kind() {
+        assert_ne!(
+            kind("M104 is a printer code"),
+            kind("M107 is a printer code")
+        );
+        assert_eq!(kind("corner 12 at 0.5 mm"), kind("corner 13 at 0.7 mm"));
     }
 
     #[test]

@@ -1450,8 +1450,10 @@ fn grbl_home_and_settings() {
     };
     let p = parse(b"$H\n$X\n$$\nG91 G0 X1\n", "t", &with_setup(setup)).unwrap();
     assert_eq!(ends(&p), vec![[-4.0, -5.0, 0.0]]);
-    assert_eq!(p.warnings.len(), 1);
-    assert!(p.warnings[0].message.contains("$X"));
+    // $H is warned about (LinuxCNC refuses it), then the other `$` lines once.
+    assert_eq!(p.warnings.len(), 2);
+    assert!(p.warnings[0].message.contains("$H"));
+    assert!(p.warnings[1].message.contains("$X"));
 }
 
 #[test]
