@@ -4,7 +4,7 @@
 //! habits (standard input, `--summary -`, negative values, typos, completions, man page).
 
 use super::cli::cornerplan;
-use super::common::{random_path, shipped_path};
+use super::common::{make_fifo, random_path, shipped_path};
 use super::hostile::{describe, tree};
 use cornerplan::machine::Machine;
 use std::io::Read;
@@ -18,6 +18,13 @@ fn bin() -> Command {
 fn write(path: &Path, text: &str) {
     std::fs::create_dir_all(path.parent().unwrap()).unwrap();
     std::fs::write(path, text).unwrap();
+}
+
+/// Runs the binary in `dir`, requires success and gives its standard error.
+fn stderr_of_success(dir: &Path, args: &[&str]) -> String {
+    let out = cornerplan(dir, args);
+    assert!(out.status.success(), "{}", describe(args, &out));
+    text(&out.stderr)
 }
 
 fn text(bytes: &[u8]) -> String {
@@ -299,8 +306,7 @@ fn special_files_in_a_batch_folder_are_reported_not_opened() {
     let dir = tempfile::tempdir().unwrap();
     two_programs(dir.path());
     let p = dir.path().join("progs");
-    let made = Command::new("mkfifo").arg(p.join("pipe.nc")).status();
-    if !made.is_ok_and(|s| s.success()) {
+    if !make_fifo(&p.join("pipe.nc")) {
         eprintln!("no mkfifo: skipped");
         return;
     }
@@ -332,11 +338,7 @@ fn special_files_in_a_batch_folder_are_reported_not_opened() {
 
     // Given explicitly, a FIFO is read (a writer feeds it).
     let fifo = dir.path().join("given.fifo");
-    assert!(Command::new("mkfifo")
-        .arg(&fifo)
-        .status()
-        .unwrap()
-        .success());
+    assert!(make_fifo(&fifo), "mkfifo");
     let mut feeder = Command::new("sh")
         .current_dir(dir.path())
         .args(["-c", "cat progs/a.nc > given.fifo"])
@@ -568,9 +570,7 @@ fn warnings_are_counted_and_say_which_tolerance_wins() {
         "--report",
         "z.json",
     ];
-    let out = cornerplan(dir.path(), &args);
-    assert!(out.status.success(), "{}", describe(&args, &out));
-    let err = text(&out.stderr);
+    let err = stderr_of_success(dir.path(), &args);
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("z.json")).unwrap()).unwrap();
     let listed = report["warnings"].as_array().unwrap().len();
@@ -603,9 +603,7 @@ fn warnings_are_counted_and_say_which_tolerance_wins() {
         "--report",
         "g.json",
     ];
-    let out = cornerplan(dir.path(), &args);
-    assert!(out.status.success(), "{}", describe(&args, &out));
-    let err = text(&out.stderr);
+    let err = stderr_of_success(dir.path(), &args);
     assert!(
         err.contains("G64 P0.05 (a corner tolerance of 0.05 mm) wins over --tolerance 5 mm²"),
         "{err}"

@@ -9,7 +9,7 @@
 //! of `cornerplan::stream` and `cornerplan::write`.
 
 use super::cli::cornerplan;
-use super::common::random_path;
+use super::common::{make_fifo, random_path};
 use super::hostile::describe;
 use std::io::Read;
 use std::path::Path;
@@ -244,12 +244,7 @@ fn output_to_a_fifo_writes_into_it() {
     use std::os::unix::fs::FileTypeExt;
     let dir = tempfile::tempdir().unwrap();
     write(&dir.path().join("in.nc"), &random_path(41, 40, 30.0));
-    let ok = Command::new("mkfifo")
-        .current_dir(dir.path())
-        .arg("out.fifo")
-        .status()
-        .is_ok_and(|s| s.success());
-    if !ok {
+    if !make_fifo(&dir.path().join("out.fifo")) {
         eprintln!("no mkfifo: skipped");
         return;
     }

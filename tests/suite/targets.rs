@@ -4,6 +4,7 @@
 //! first, so exactly one CSV, with the z column, arrives. `--format npy` to such a target
 //! is refused before anything is opened.
 
+use super::common::make_fifo;
 use std::io::Read;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -56,11 +57,7 @@ fn late_z_into_a_fifo_writes_one_csv_and_ends() {
     let prog = dir.path().join("p.nc");
     std::fs::write(&prog, late_z()).unwrap();
     let fifo = dir.path().join("out.fifo");
-    assert!(Command::new("mkfifo")
-        .arg(&fifo)
-        .status()
-        .unwrap()
-        .success());
+    assert!(make_fifo(&fifo), "mkfifo");
     let mut child = Command::new(env!("CARGO_BIN_EXE_cornerplan"))
         .arg(&prog)
         .arg("-o")
@@ -100,11 +97,7 @@ fn npy_into_a_fifo_is_refused_up_front() {
     let prog = dir.path().join("p.nc");
     std::fs::write(&prog, "G1 F3000 X10\nM2\n").unwrap();
     let fifo = dir.path().join("out.fifo");
-    assert!(Command::new("mkfifo")
-        .arg(&fifo)
-        .status()
-        .unwrap()
-        .success());
+    assert!(make_fifo(&fifo), "mkfifo");
     // Nobody reads the FIFO: opening it for writing would block, so a pass means the
     // refusal came before any open.
     let o = Command::new(env!("CARGO_BIN_EXE_cornerplan"))
