@@ -2,6 +2,7 @@
 
 pub mod batch;
 pub mod compensate;
+pub mod geom;
 pub mod identify;
 pub mod machine;
 pub mod parse;

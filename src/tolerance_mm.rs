@@ -19,16 +19,16 @@
 //!
 //! The distance is the nearest point among the segments within a path-length window
 //! around the sample's programmed position p(t − τ) (the local search of
-//! [`crate::simulate::NearSearch`]): a minimum over fewer segments than the whole path,
+//! [`crate::geom::NearSearch`]): a minimum over fewer segments than the whole path,
 //! so an upper bound of the true distance — holding it holds the band.
 
+use crate::compensate::Butterworth;
+use crate::geom::{point_segment_distance, Clock, NearSearch, Polyline};
 use crate::machine::Machine;
-use crate::pipeline::render_plan;
 use crate::plan::{Path, Plan, PlanOptions, PlanWarning, Planner, StopReason};
 use crate::profile::runs;
 use crate::shape::AxisShaping;
-use crate::simulate::{point_segment_distance, Clock, NearSearch, Polyline};
-use crate::trajectory::Trajectory;
+use crate::trajectory::{render, Trajectory};
 
 /// A violating junction's cap becomes this fraction of its speed.
 pub const LOWER_FACTOR: f64 = 0.7;
@@ -194,6 +194,7 @@ pub fn plan(planner: &Planner, path: Path, machine: &Machine, shaping: &AxisShap
         .map(|j| j > 0 && j < n && !path.junctions[j].run_break)
         .collect();
     let group_window_s = shaping.settle_s();
+    let filter = Butterworth::for_machine(machine, shaping);
     let mut state = vec![State::default(); n_j];
     let mut passes = 0;
     loop {
@@ -212,7 +213,7 @@ pub fn plan(planner: &Planner, path: Path, machine: &Machine, shaping: &AxisShap
             *c = st.trial.unwrap_or(f64::INFINITY);
         }
         let mut plan = planner.plan_with(p, &options);
-        let trajectory = render_plan(&plan, machine, shaping);
+        let trajectory = render(&plan, shaping, filter.as_ref(), period);
         let measured = measure(&plan, &trajectory, shaping);
         passes += 1;
         let violating: Vec<usize> = (0..n_j)
