@@ -370,6 +370,30 @@ pub struct SumTree {
     /// Per level, per node from the level's first (see [`SumTree::first`]): its sums and
     /// whether a junction below changed since.
     levels: Vec<Vec<(Sums, bool)>>,
+    /// Per node of level [`BLOCK_LEVEL`] from the level's first: the sums of its buckets
+    /// from its start and to its end (see [`Block`]).
+    blocks: Vec<Block>,
+}
+
+/// The level of the tree whose nodes also hold [`Block`]s: 64 buckets, 256 junctions.
+const BLOCK_LEVEL: usize = 6;
+
+/// Buckets per [`Block`].
+const BLOCK_BUCKETS: usize = 1 << BLOCK_LEVEL;
+
+/// A node of level [`BLOCK_LEVEL`] with the sums of every run of its buckets that starts
+/// at its start (`head[q]`: buckets `0 .. q`) or ends at its end (`tail[q]`: buckets
+/// `q ..`), each a chain of the buckets' sums in order: a walk takes the run from anywhere
+/// in the block to its end, or from its start to anywhere in it, as one run, where the
+/// levels below would take one run per level on each side. A run of `head` or `tail`
+/// holds only its own junctions, so its sums do not depend on the junctions around it
+/// (nor on how the program was cut into windows).
+#[derive(Debug, Clone, Default)]
+struct Block {
+    head: Vec<Sums>,
+    tail: Vec<Sums>,
+    /// A junction of the block changed since the sums were made (or they never were).
+    stale: bool,
 }
 
 impl SumTree {
@@ -399,6 +423,12 @@ impl SumTree {
             }
             level += 1;
         }
+        let blocks = (last >> BLOCK_LEVEL) - self.first(BLOCK_LEVEL) + 1;
+        let stale = Block {
+            stale: true,
+            ..Block::default()
+        };
+        self.blocks.resize(blocks, stale);
         // new nodes are marked with their ancestors (a node is marked only with its
         // parent, so that marking can stop at the first marked one)
         self.touch(old.min(len).saturating_sub(1), len - 1);
@@ -409,6 +439,7 @@ impl SumTree {
         self.base += count;
         self.len -= count;
         self.levels.clear();
+        self.blocks.clear();
     }
 
     /// Junctions `lo ..= hi` of the window changed (marks their buckets and every node
@@ -421,6 +452,14 @@ impl SumTree {
         let hi = hi.min(self.len - 1);
         if lo > hi {
             return;
+        }
+        let first_block = self.first(BLOCK_LEVEL);
+        let blocks = (((self.base + lo) / BUCKET) >> BLOCK_LEVEL)
+            ..=(((self.base + hi) / BUCKET) >> BLOCK_LEVEL);
+        for b in blocks {
+            if let Some(block) = self.blocks.get_mut(b - first_block) {
+                block.stale = true;
+            }
         }
         let firsts: Vec<usize> = (0..self.levels.len()).map(|l| self.first(l)).collect();
         for bucket in (self.base + lo) / BUCKET..=(self.base + hi) / BUCKET {
@@ -483,12 +522,57 @@ impl SumTree {
         Some(at)
     }
 
+    /// Where block `b` (the program's numbering) is held, its sums made first if a junction
+    /// of it changed; None where it is not held. A bucket the tree does not hold counts as
+    /// one no walk crosses.
+    fn block(&mut self, b: usize, est: &Estimator, leg: &impl Fn(usize) -> Sums) -> Option<usize> {
+        let at = b.checked_sub(self.first(BLOCK_LEVEL))?;
+        if !self.blocks.get(at)?.stale {
+            return Some(at);
+        }
+        let mut head = std::mem::take(&mut self.blocks[at].head);
+        let mut tail = std::mem::take(&mut self.blocks[at].tail);
+        let blocked = Sums {
+            blocked: true,
+            ..Sums::default()
+        };
+        tail.clear();
+        for q in 0..BLOCK_BUCKETS {
+            let s = match self.node(0, b * BLOCK_BUCKETS + q, est, leg) {
+                Some(k) => self.levels[0][k].0,
+                None => blocked,
+            };
+            tail.push(s);
+        }
+        tail.push(Sums::default());
+        head.clear();
+        head.push(Sums::default());
+        let mut acc = Sums::default();
+        for s in &tail[..BLOCK_BUCKETS] {
+            est.append(&mut acc, s);
+            head.push(acc);
+        }
+        for q in (0..BLOCK_BUCKETS).rev() {
+            let mut acc = tail[q];
+            est.append(&mut acc, &tail[q + 1]);
+            tail[q] = acc;
+        }
+        self.blocks[at] = Block {
+            head,
+            tail,
+            stale: false,
+        };
+        Some(at)
+    }
+
     /// The longest run starting at junction `j` of the window (a multiple of the bucket in
     /// the program's numbering) that the tree holds whole, that no walk stops inside, and
     /// that ends before `limit` when started at `tau`: its sums and its number of
-    /// junctions. `level` is the level of the walk's last run (one above is tried first:
-    /// runs grow a level at a time, so a walk tries few nodes that do not fit); `tries`
-    /// counts the nodes looked at.
+    /// junctions. Inside a block, the run to the block's end is tried first; at a block's
+    /// start, the nodes of the block's level and above, then the longest run of the
+    /// block's first buckets; below, the tree's nodes. `level` is the level of the walk's
+    /// last run (one above is tried first: runs grow a level at a time, so a walk tries
+    /// few nodes that do not fit); `tries` counts the runs looked at.
     #[allow(clippy::too_many_arguments)]
     pub fn run_at(
         &mut self,
@@ -499,7 +583,7 @@ impl SumTree {
         leg: &impl Fn(usize) -> Sums,
         level: &mut usize,
         tries: &mut usize,
-    ) -> Option<(&Sums, usize)> {
+    ) -> Option<(Sums, usize)> {
         let g = self.base + j;
         if g % BUCKET != 0 || j >= self.len {
             return None;
@@ -508,10 +592,54 @@ impl SumTree {
             self.build();
         }
         let bucket = g / BUCKET;
+        let (b, q) = (bucket / BLOCK_BUCKETS, bucket % BLOCK_BUCKETS);
+        let fits = |s: &Sums| !s.blocked && tau + s.dur < limit;
+        if q != 0 {
+            *tries += 1;
+            if let Some(at) = self.block(b, est, leg) {
+                let s = &self.blocks[at].tail[q];
+                if fits(s) {
+                    *level = BLOCK_LEVEL - 1;
+                    return Some((*s, (BLOCK_BUCKETS - q) * BUCKET));
+                }
+            }
+        } else {
+            if let Some(run) =
+                self.node_run(bucket, tau, limit, BLOCK_LEVEL, est, leg, level, tries)
+            {
+                return Some(run);
+            }
+            *tries += 1;
+            if let Some(at) = self.block(b, est, leg) {
+                let head = &self.blocks[at].head;
+                // head[q] fits for q up to some count (durations grow, blocks stay)
+                let count = head[1..].partition_point(fits);
+                if count > 0 {
+                    *level = 0;
+                    return Some((head[count], count * BUCKET));
+                }
+            }
+        }
+        self.node_run(bucket, tau, limit, 0, est, leg, level, tries)
+    }
+
+    /// [`SumTree::run_at`] from the tree's nodes of `min_level` and above.
+    #[allow(clippy::too_many_arguments)]
+    fn node_run(
+        &mut self,
+        bucket: usize,
+        tau: f64,
+        limit: f64,
+        min_level: usize,
+        est: &Estimator,
+        leg: &impl Fn(usize) -> Sums,
+        level: &mut usize,
+        tries: &mut usize,
+    ) -> Option<(Sums, usize)> {
         let top = (bucket.trailing_zeros() as usize)
             .min(self.levels.len() - 1)
-            .min(*level + 1);
-        for l in (0..=top).rev() {
+            .min(level.saturating_add(1));
+        for l in (min_level..=top).rev() {
             *tries += 1;
             let Some(at) = self.node(l, bucket >> l, est, leg) else {
                 continue;
@@ -519,7 +647,7 @@ impl SumTree {
             let s = &self.levels[l][at].0;
             if !s.blocked && tau + s.dur < limit {
                 *level = l;
-                return Some((&self.levels[l][at].0, BUCKET << l));
+                return Some((*s, BUCKET << l));
             }
         }
         None

@@ -783,7 +783,7 @@ impl Planner {
                 if let Some((run, count)) =
                     tree.run_at(jj, tau, limit, est, &leg_sums, &mut level, &mut visits)
                 {
-                    est.gather(&mut gathered, upper, tau, run, &mut d);
+                    est.gather(&mut gathered, upper, tau, &run, &mut d);
                     tau += run.duration();
                     jj += count;
                     continue;

@@ -804,4 +804,47 @@ mod tests {
         let old = settled(&planner, &program(2000), false);
         assert!(old.max_visits >= 2000, "{}", old.max_visits);
     }
+
+    /// A 2 mm circle cut into chords of sagitta 1e-9 mm (70 250 blocks, ~8 000 junctions in
+    /// one estimate window) and of 1e-7 mm (7 026): every 97th kept δ̂ₐ equals the brute-force
+    /// sum over the window's event list (the reference walk) to 1e-9 relative, and the
+    /// junctions and runs one estimate visits stay below 150 at either density, where the
+    /// event list holds over ten times as many events.
+    #[test]
+    fn fine_circle_estimates_equal_the_brute_force_sum() {
+        let m = Machine::paper();
+        let shaping = AxisShaping::for_machine(&m);
+        let planner = Planner::new(&m, &shaping);
+        let text = "G21 G90 G94\nG0 X0 Y0\nG1 F3000 X1\nG2 X1 Y0 I-1 J0\nM2\n";
+        for sagitta in [1e-7, 1e-9] {
+            let opts = ParseOptions {
+                arc_tolerance_mm: sagitta,
+                ..ParseOptions::default()
+            };
+            let prog = parse(text.as_bytes(), "t.nc", &opts).unwrap();
+            let path = build_path(&prog.commands, [0.0; 3], &m, shaping.safety_pause_s());
+            let mut reg = Regulator::new(&planner);
+            reg.extend(path.blocks, path.junctions, true);
+            reg.settle();
+            // the lead-in line and the chords of a sagitta at most this one
+            let chords = (2.0 * std::f64::consts::PI / (2.0 * (1.0 - sagitta).acos())).ceil();
+            assert_eq!(reg.nb(), 1 + chords as usize);
+            assert!(reg.max_visits < 150, "{sagitta}: {}", reg.max_visits);
+            let mut buf = Vec::new();
+            let mut longest = 0;
+            for j in (0..=reg.nb()).step_by(97) {
+                let (_, want) = planner.delta(&reg.blocks, &reg.junctions, &reg.v, j, &mut buf);
+                longest = longest.max(buf.len());
+                for a in 0..3 {
+                    let (got, want) = (reg.delta_axis[j][a], want[a]);
+                    let scale = want.abs().max(1e-6);
+                    assert!(
+                        (got - want).abs() <= 1e-9 * scale,
+                        "δ̂ₐ at {j}: {got} vs {want}"
+                    );
+                }
+            }
+            assert!(longest > 10 * reg.max_visits, "{longest} events");
+        }
+    }
 }
