@@ -1,8 +1,11 @@
 //! Distortion compensation (section 4.2): p_out = p̃ + LP(p(t − τ) − p̃(t)), with LP a
 //! Butterworth low-pass applied forward then backward (zero phase) on the zero-padded
-//! distortion (DESIGN.md, "Distortion compensation").
+//! distortion (DESIGN.md, "Distortion compensation"); and its rest-exact form (the
+//! default, docs/rests.md): p_out = S * (p + d), d(t) = w(t)·y(t + τ), y = LP(e), with w
+//! zero at every rest of the run, so that the command starts, stops and settles with the
+//! shaped one.
 
-use crate::machine::Machine;
+use crate::machine::{CompensationMethod, Machine};
 use crate::shape::AxisShaping;
 use std::f64::consts::PI;
 
@@ -17,6 +20,39 @@ pub struct Butterworth {
     /// Cutoff and sample rate it was designed for, Hz.
     pub cutoff_hz: f64,
     pub sample_rate_hz: f64,
+    /// The rest-exact form, or `None` for the paper's p̃ + LP(e).
+    pub rests: Option<RestExact>,
+}
+
+/// The rest-exact compensation's settings (machine file `compensation.ramp_s`,
+/// `compensation.iterations`; docs/rests.md).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RestExact {
+    /// Time over which w rises from 0 at a rest to 1, s.
+    pub ramp_s: f64,
+    /// Fixed-point steps d ← d + w·(y − S * d)(· + τ).
+    pub iterations: usize,
+}
+
+/// The window w of the rest-exact compensation at a time `r_s` from the nearest rest: 0
+/// at the rest, 1 from `ramp_s` on, a smootherstep (6x⁵ − 15x⁴ + 10x³) between, whose
+/// first two derivatives vanish at both ends.
+pub fn rest_window(r_s: f64, ramp_s: f64) -> f64 {
+    let x = (r_s / ramp_s).clamp(0.0, 1.0);
+    x * x * x * (x * (6.0 * x - 15.0) + 10.0)
+}
+
+/// Catmull-Rom weights of the samples k − 1, k, k + 1, k + 2 for the value at k + f
+/// (0 ≤ f < 1): the cubic through p1, p2 with slopes (p2 − p0)/2 and (p3 − p1)/2.
+pub fn catmull_rom(f: f64) -> [f64; 4] {
+    let f2 = f * f;
+    let f3 = f2 * f;
+    [
+        0.5 * (-f + 2.0 * f2 - f3),
+        1.0 + 0.5 * (-5.0 * f2 + 3.0 * f3),
+        0.5 * (f + 4.0 * f2 - 3.0 * f3),
+        0.5 * (f3 - f2),
+    ]
 }
 
 type C = (f64, f64);
@@ -37,11 +73,15 @@ impl Butterworth {
             return None;
         }
         let fc = machine.compensation_cutoff_hz()?;
-        Some(Butterworth::lowpass(
-            machine.compensation.order,
-            fc,
-            1.0 / machine.sample_period_s,
-        ))
+        let c = &machine.compensation;
+        let mut f = Butterworth::lowpass(c.order, fc, 1.0 / machine.sample_period_s);
+        if c.method == CompensationMethod::Rests {
+            f.rests = Some(RestExact {
+                ramp_s: c.ramp_s,
+                iterations: c.iterations,
+            });
+        }
+        Some(f)
     }
 
     /// Low-pass of `order` at `cutoff_hz` for sample rate `fs_hz`: analog prototype poles,
@@ -99,6 +139,7 @@ impl Butterworth {
             sections,
             cutoff_hz,
             sample_rate_hz: fs_hz,
+            rests: None,
         }
     }
 
@@ -417,6 +458,35 @@ mod tests {
                 0.0
             };
             assert!((got - w).abs() < 1e-12, "sample {i}: {got} vs {w}");
+        }
+    }
+
+    /// The window's ends and midpoint (smootherstep: 0, 1/2, 1) and its flatness at both
+    /// ends (first derivative 30x²(1 − x)², zero there).
+    #[test]
+    fn rest_window_shape() {
+        assert_eq!(rest_window(0.0, 0.1), 0.0);
+        assert_eq!(rest_window(-1.0, 0.1), 0.0);
+        assert_eq!(rest_window(0.1, 0.1), 1.0);
+        assert_eq!(rest_window(5.0, 0.1), 1.0);
+        assert_relative_eq!(rest_window(0.05, 0.1), 0.5, max_relative = 1e-15);
+        let h = 1e-6;
+        assert!(rest_window(h, 0.1) < 1e-15);
+        assert!(1.0 - rest_window(0.1 - h, 0.1) < 1e-15);
+    }
+
+    /// Catmull-Rom reproduces cubics' neighbours exactly where it must: the weights sum to
+    /// 1, f = 0 gives the sample itself, and a quadratic is interpolated exactly (the
+    /// scheme is exact to second order).
+    #[test]
+    fn catmull_rom_weights() {
+        assert_eq!(catmull_rom(0.0), [0.0, 1.0, 0.0, 0.0]);
+        for f in [0.1, 0.37, 0.5, 0.99] {
+            let w = catmull_rom(f);
+            assert_relative_eq!(w.iter().sum::<f64>(), 1.0, max_relative = 1e-15);
+            let q = |x: f64| 3.0 - 2.0 * x + 0.7 * x * x;
+            let got: f64 = (0..4).map(|j| w[j] * q(j as f64 - 1.0)).sum();
+            assert_relative_eq!(got, q(f), max_relative = 1e-14);
         }
     }
 

@@ -191,6 +191,36 @@ pub struct Compensation {
     /// Cutoff in Hz; `None` means the lowest shaped f0 divided by 5 (the paper's fifth).
     #[serde(default)]
     pub cutoff_hz: Option<f64>,
+    /// How the low-passed distortion enters the command (docs/rests.md).
+    #[serde(default)]
+    pub method: CompensationMethod,
+    /// `rests`: time over which the correction rises from 0 at a rest to its full value, s.
+    #[serde(default = "default_ramp_s")]
+    pub ramp_s: f64,
+    /// `rests`: fixed-point steps that bring the shaped correction onto the low-passed
+    /// distortion.
+    #[serde(default = "default_iterations")]
+    pub iterations: usize,
+}
+
+/// How the compensation is applied.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CompensationMethod {
+    /// p_out = S * (p + d), d = w·LP(e)(t + τ), w = 0 at every rest: the command starts,
+    /// stops and settles with the shaped one and never passes a rest (default).
+    #[default]
+    Rests,
+    /// The paper's p_out = p̃ + LP(e) (section 4.2): lead-in before t = 0, a tail after
+    /// the shaped command settles, ringing past rests.
+    Paper,
+}
+
+fn default_ramp_s() -> f64 {
+    0.1
+}
+fn default_iterations() -> usize {
+    3
 }
 
 fn default_true() -> bool {
@@ -206,6 +236,9 @@ impl Default for Compensation {
             enabled: true,
             order: 4,
             cutoff_hz: None,
+            method: CompensationMethod::Rests,
+            ramp_s: default_ramp_s(),
+            iterations: default_iterations(),
         }
     }
 }
@@ -813,6 +846,21 @@ impl Machine {
         }
         if let Some(fc) = c.cutoff_hz {
             positive("compensation.cutoff_hz", fc)?;
+        }
+        positive("compensation.ramp_s", c.ramp_s)?;
+        if c.ramp_s > 10.0 {
+            return Err(bad(
+                "compensation.ramp_s",
+                c.ramp_s,
+                "must be at most 10 s (the correction would never reach a short block)",
+            ));
+        }
+        if c.iterations > 20 {
+            return Err(bad(
+                "compensation.iterations",
+                c.iterations as f64,
+                "must be at most 20 (3 bring the correction within microns)",
+            ));
         }
         let compensated = c.enabled && self.shaper != ShaperKind::None;
         if let (true, Some(fc)) = (compensated, self.compensation_cutoff_hz()) {

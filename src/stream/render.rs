@@ -10,8 +10,15 @@
 //! runs backward from the run's true end (the forward pass run on into zero padding until
 //! settled), so tails and the run's length are those of the whole-run zero-phase filter; the first chunk's lead-in lies at least a chunk plus
 //! M samples from its restart point.
+//!
+//! The rest-exact form (docs/rests.md) takes the chunks of y = LP(e) as they become final
+//! into a few delay lines instead: d₀(m) = w(m)·y(m + τ), then per fixed-point step
+//! r = y − S * d and d ← d + w·r(· + τ), and writes S * d added to the shaped rows. Each
+//! stage needs only a few samples past the one before (τ and the Catmull-Rom stencil for
+//! the look-ups at t + τ, the shaper's span for S * d), so the rows trail the last final
+//! y by a few hundred samples and no stage holds more than a chunk.
 
-use crate::compensate::{Butterworth, CUT_MM, SETTLED_MM};
+use crate::compensate::{catmull_rom, rest_window, Butterworth, RestExact, CUT_MM, SETTLED_MM};
 use crate::plan::Block;
 use crate::profile::Phases;
 use crate::shape::AxisShaping;
@@ -127,6 +134,246 @@ pub struct RunRender<'s> {
     /// Local index of the first written row (lead-in), once known.
     pub first: Option<i64>,
     pub done: bool,
+    /// The rest-exact compensation's stages, when the filter asks for it.
+    rest: Option<RestState>,
+}
+
+/// Values of a sequence on the run's sample grid for indices `base .. base + buf.len()`;
+/// outside 0 ..= n_end the sequence is 0.
+#[derive(Default)]
+struct Line {
+    base: usize,
+    buf: VecDeque<f64>,
+}
+
+impl Line {
+    fn end(&self) -> usize {
+        self.base + self.buf.len()
+    }
+
+    /// Whether every index up to `idx` that can be nonzero is here.
+    #[inline]
+    fn ready(&self, idx: i64, n_end: usize) -> bool {
+        idx < 0 || (idx as usize).min(n_end) < self.end()
+    }
+
+    #[inline]
+    fn at(&self, idx: i64, n_end: usize) -> f64 {
+        if idx < 0 || idx as usize > n_end {
+            0.0
+        } else {
+            self.buf[idx as usize - self.base]
+        }
+    }
+
+    /// Σ c·v[n + o] over the taps (o, c).
+    #[inline]
+    fn fir(&self, n: usize, taps: &[(i64, f64)], n_end: usize) -> f64 {
+        taps.iter()
+            .map(|&(o, c)| c * self.at(n as i64 + o, n_end))
+            .sum()
+    }
+
+    /// Forgets the values below `idx`.
+    fn drop_below(&mut self, idx: i64) {
+        let k = (idx.max(0) as usize)
+            .saturating_sub(self.base)
+            .min(self.buf.len());
+        self.buf.drain(..k);
+        self.base += k;
+    }
+}
+
+/// One compensated axis of the rest-exact form: y, the corrections d₀ … d_K and the
+/// residuals r₁ … r_K.
+struct RestAxis {
+    y: Line,
+    d: Vec<Line>,
+    r: Vec<Line>,
+    /// S * d as taps on d: value at n is Σ c·d[n + o] (the shaper's impulses at
+    /// t − tᵢ − Δₐ, each through the Catmull-Rom stencil).
+    shape: Vec<(i64, f64)>,
+    /// The largest and smallest offsets of `shape`.
+    shape_hi: i64,
+    shape_lo: i64,
+}
+
+/// The rest-exact compensation of one run (docs/rests.md).
+struct RestState {
+    ramp_s: f64,
+    /// y(m + τ) as taps on y: Σ c·y[m + o].
+    ahead: [(i64, f64); 4],
+    ahead_hi: i64,
+    ahead_lo: i64,
+    /// The window w(mT).
+    w: Line,
+    /// The rest intervals of the run not yet behind the window (local time, in order):
+    /// the start (−∞, 0], stops, pauses, and once the run has ended [end, ∞).
+    rests: VecDeque<(f64, f64)>,
+    axes: [Option<RestAxis>; 3],
+    /// First index of y not yet computed (the base of the forward outputs).
+    y_from: usize,
+    /// y has been computed up to the run's end.
+    y_done: bool,
+}
+
+impl RestState {
+    fn new(r: RestExact, shaping: &AxisShaping, compensated: [bool; 3], period_s: f64) -> Self {
+        let stencil = |u: f64| -> [(i64, f64); 4] {
+            let k = u.floor();
+            let w = catmull_rom(u - k);
+            let k = k as i64;
+            std::array::from_fn(|j| (k - 1 + j as i64, w[j]))
+        };
+        let ahead = stencil(shaping.tau_s / period_s);
+        let axes = std::array::from_fn(|a| {
+            compensated[a].then(|| {
+                let sh = &shaping.shapers[a];
+                let mut shape: Vec<(i64, f64)> = Vec::new();
+                for (amp, ti) in sh.amplitudes.iter().zip(&sh.times_s) {
+                    for (o, c) in stencil(-(ti + shaping.delays_s[a]) / period_s) {
+                        match shape.iter_mut().find(|t| t.0 == o) {
+                            Some(t) => t.1 += amp * c,
+                            None => shape.push((o, amp * c)),
+                        }
+                    }
+                }
+                shape.sort_by_key(|t| t.0);
+                RestAxis {
+                    y: Line::default(),
+                    d: (0..=r.iterations).map(|_| Line::default()).collect(),
+                    r: (0..r.iterations).map(|_| Line::default()).collect(),
+                    shape_hi: shape.last().unwrap().0,
+                    shape_lo: shape[0].0,
+                    shape,
+                }
+            })
+        });
+        RestState {
+            ramp_s: r.ramp_s,
+            ahead,
+            ahead_hi: ahead[3].0,
+            ahead_lo: ahead[0].0,
+            w: Line::default(),
+            rests: VecDeque::from([(f64::NEG_INFINITY, 0.0)]),
+            axes,
+            y_from: 0,
+            y_done: false,
+        }
+    }
+
+    /// Adds a rest interval of the run's profile (in time order).
+    fn rest(&mut self, from_s: f64, to_s: f64) {
+        self.rests.push_back((from_s, to_s));
+    }
+
+    /// w at t (nondecreasing from call to call): the smootherstep of the distance to the
+    /// nearest rest.
+    fn window(&mut self, t: f64) -> f64 {
+        // A rest that has started by t is nearer than any before it.
+        while self.rests.len() >= 2 && self.rests[1].0 <= t {
+            self.rests.pop_front();
+        }
+        let dist = |&(a, b): &(f64, f64)| {
+            if t < a {
+                a - t
+            } else if t > b {
+                t - b
+            } else {
+                0.0
+            }
+        };
+        let r = self
+            .rests
+            .iter()
+            .take(2)
+            .map(dist)
+            .fold(f64::INFINITY, f64::min);
+        rest_window(r, self.ramp_s)
+    }
+
+    /// Runs every stage as far as its inputs allow: the window up to `w_to` (exclusive),
+    /// all up to `n_end`.
+    fn advance(&mut self, w_to: usize, n_end: usize, period_s: f64) {
+        while self.w.end() < w_to && self.w.end() <= n_end {
+            let m = self.w.end();
+            let w = self.window(m as f64 * period_s);
+            self.w.buf.push_back(w);
+        }
+        let (ahead, hi, lo) = (self.ahead, self.ahead_hi, self.ahead_lo);
+        let w = &self.w;
+        for ax in self.axes.iter_mut().flatten() {
+            // d₀(m) = w(m)·y(m + τ)
+            let d0 = &mut ax.d[0];
+            while d0.end() <= n_end && d0.end() < w.end() && ax.y.ready(d0.end() as i64 + hi, n_end)
+            {
+                let m = d0.end();
+                let v = w.at(m as i64, n_end) * ax.y.fir(m, &ahead, n_end);
+                d0.buf.push_back(v);
+            }
+            for k in 0..ax.r.len() {
+                // r(n) = y(n) − (S * d_k)(n)
+                let (dk, rest) = ax.d.split_at_mut(k + 1);
+                let (dk, dn) = (&dk[k], &mut rest[0]);
+                let r = &mut ax.r[k];
+                while r.end() <= n_end
+                    && ax.y.ready(r.end() as i64, n_end)
+                    && dk.ready(r.end() as i64 + ax.shape_hi, n_end)
+                {
+                    let n = r.end();
+                    let v = ax.y.at(n as i64, n_end) - dk.fir(n, &ax.shape, n_end);
+                    r.buf.push_back(v);
+                }
+                // d_{k+1}(m) = d_k(m) + w(m)·r(m + τ)
+                while dn.end() <= n_end
+                    && dn.end() < dk.end()
+                    && r.ready(dn.end() as i64 + hi, n_end)
+                {
+                    let m = dn.end();
+                    let v =
+                        dk.at(m as i64, n_end) + w.at(m as i64, n_end) * r.fir(m, &ahead, n_end);
+                    dn.buf.push_back(v);
+                }
+            }
+        }
+        // What the stages still need.
+        let mut w_need = i64::MAX;
+        for ax in self.axes.iter_mut().flatten() {
+            let mut y_need = ax.d[0].end() as i64 + lo;
+            for k in 0..ax.r.len() {
+                y_need = y_need.min(ax.r[k].end() as i64);
+                let need = (ax.d[k + 1].end() as i64).min(ax.r[k].end() as i64 + ax.shape_lo);
+                ax.d[k].drop_below(need);
+                let next = ax.d[k + 1].end() as i64 + lo;
+                ax.r[k].drop_below(next);
+            }
+            ax.y.drop_below(y_need);
+            for d in &ax.d {
+                w_need = w_need.min(d.end() as i64);
+            }
+        }
+        self.w.drop_below(w_need);
+    }
+
+    /// Whether the correction at row n is ready on every axis.
+    fn row_ready(&self, n: usize, n_end: usize) -> bool {
+        self.axes
+            .iter()
+            .flatten()
+            .all(|ax| ax.d.last().unwrap().ready(n as i64 + ax.shape_hi, n_end))
+    }
+
+    /// Adds the shaped correction S * d_K at row n to `row`, and forgets what no later row
+    /// needs.
+    fn correct(&mut self, n: usize, row: &mut [f64; 3], n_end: usize) {
+        for (a, ax) in self.axes.iter_mut().enumerate() {
+            if let Some(ax) = ax {
+                let d = ax.d.last_mut().unwrap();
+                row[a] += d.fir(n, &ax.shape, n_end);
+                d.drop_below(n as i64 + 1 + ax.shape_lo);
+            }
+        }
+    }
 }
 
 impl<'s> RunRender<'s> {
@@ -212,12 +459,17 @@ impl<'s> RunRender<'s> {
             kept: [Vec::new(), Vec::new()],
             first: None,
             done: false,
+            rest: filter.and_then(|f| f.rests).map(|r| {
+                let compensated = std::array::from_fn(|a| shaping.compensated[a]);
+                RestState::new(r, shaping, compensated, period_s)
+            }),
         }
     }
 
     /// Adds the run's next block with its profile; `pause_s` is held before it (0 for the
     /// run's first block).
     pub fn push(&mut self, block: Block, phases: Phases, pause_s: f64) {
+        let arrived_s = self.t;
         if self.count == 0 {
             self.start_mm = block.start_mm;
         } else {
@@ -225,6 +477,16 @@ impl<'s> RunRender<'s> {
         }
         let start_s = self.t;
         self.t += phases.duration();
+        if let Some(rs) = self.rest.as_mut() {
+            // The rests of the profile: a pause or a start from standstill inside the run,
+            // a block that ends at standstill (a stop, a reversal, a G61 corner).
+            if self.count > 0 && (pause_s > 0.0 || phases.v_in == 0.0) {
+                rs.rest(arrived_s, start_s);
+            }
+            if phases.v_out == 0.0 {
+                rs.rest(self.t, self.t);
+            }
+        }
         self.end_mm = block.end_mm;
         self.pieces
             .push(Piece::new(&block, &phases, start_s, self.t));
@@ -235,6 +497,9 @@ impl<'s> RunRender<'s> {
     pub fn end(&mut self) {
         self.ended = true;
         self.end_s = self.t;
+        if let Some(rs) = self.rest.as_mut() {
+            rs.rest(self.end_s, f64::INFINITY);
+        }
         // One sample past the ceiling, so rounding of n·T cannot leave an axis short of
         // the end.
         self.n_end = ((self.end_s + self.shaping.settle_s()) / self.period_s).ceil() as usize + 1;
@@ -575,6 +840,76 @@ impl<'s> RunRender<'s> {
         capped
     }
 
+    /// [`RunRender::write`] for the rest-exact form: the chunks of y that are final go
+    /// into the stages, and the rows whose correction is ready come out, from local
+    /// index 0 to n_end like the shaped command's.
+    fn write_rests(&mut self, f: &Butterworth, out: &mut Vec<[f64; 3]>) {
+        let mut rs = self.rest.take().expect("rest-exact form");
+        self.first.get_or_insert(0);
+        let finished = self.ended && self.comp.iter().flatten().all(|c| c.total.is_some());
+        while !rs.y_done {
+            let (keep_to, last) = if finished {
+                (usize::MAX, true)
+            } else if self.n_next >= rs.y_from + CHUNK + self.overlap {
+                (rs.y_from + CHUNK, false)
+            } else {
+                break;
+            };
+            for (c, ax) in self.comp.iter_mut().zip(rs.axes.iter_mut()) {
+                let (Some(c), Some(ax)) = (c.as_mut(), ax.as_mut()) else {
+                    continue;
+                };
+                c.fwd.make_contiguous();
+                let (stop, keep) = if last {
+                    let total = c.total.expect("finished");
+                    (total, total)
+                } else {
+                    (keep_to + self.overlap, keep_to)
+                };
+                let (kept, _) = Self::backward(f, c, rs.y_from, rs.y_from, keep, stop, false);
+                debug_assert_eq!(ax.y.end(), rs.y_from);
+                // Past n_end the stages take y as 0.
+                let take = kept
+                    .len()
+                    .min(self.n_end.saturating_add(1).saturating_sub(rs.y_from));
+                ax.y.buf.extend(&kept[..take]);
+                if !last {
+                    c.fwd.drain(..keep_to - rs.y_from);
+                }
+            }
+            if last {
+                rs.y_done = true;
+            } else {
+                rs.y_from = keep_to;
+            }
+        }
+        let w_to = if self.ended {
+            usize::MAX
+        } else {
+            // w(mT) needs every rest within ramp_s after mT: the blocks known reach t.
+            ((self.t - rs.ramp_s) / self.period_s).floor().max(0.0) as usize
+        };
+        rs.advance(w_to, self.n_end, self.period_s);
+        while self.from < self.n_next
+            && self.from <= self.n_end
+            && rs.row_ready(self.from, self.n_end)
+        {
+            let n = self.from;
+            let mut row = self.shaped.pop_front().expect("a shaped row per index");
+            rs.correct(n, &mut row, self.n_end);
+            if n == 0 {
+                row = self.start_mm;
+            }
+            if n == self.n_end {
+                row = self.end_mm;
+            }
+            out.push(row);
+            self.from += 1;
+        }
+        self.done = self.ended && self.from > self.n_end;
+        self.rest = Some(rs);
+    }
+
     /// Writes the rows that are final among those computed.
     fn write(&mut self, out: &mut Vec<[f64; 3]>) {
         let Some(f) = self.filter else {
@@ -585,6 +920,9 @@ impl<'s> RunRender<'s> {
             self.done = self.ended && self.n_next > self.n_end;
             return;
         };
+        if self.rest.is_some() {
+            return self.write_rests(f, out);
+        }
         let finished = self.ended && self.comp.iter().flatten().all(|c| c.total.is_some());
         loop {
             let available = self.n_next;

@@ -4,8 +4,12 @@
 //! the whole run at once (no chunks, no overlap), and the runs laid end to end on the
 //! global grid with the rests between them. src/ has one renderer
 //! (cornerplan::stream::assemble); this is the independent second one, kept only here.
+//!
+//! The rest-exact form (docs/rests.md) is evaluated the slow way too: each sequence over
+//! the whole run as a vector, the window from the distance to every rest of the run, and
+//! every look-up between samples a Catmull-Rom cubic written out per impulse.
 
-use cornerplan::compensate::{Butterworth, CUT_MM};
+use cornerplan::compensate::{Butterworth, RestExact, CUT_MM};
 use cornerplan::plan::{Block, Plan};
 use cornerplan::profile::{runs, Cursor, Run};
 use cornerplan::shape::AxisShaping;
@@ -38,6 +42,27 @@ fn sample_run(run: &Run, blocks: &[Block], shaping: &AxisShaping, period_s: f64)
     rows
 }
 
+/// LP(p(t − τ) − p̃(t)) of axis `a` over the whole run, zero phase: (lead, y) as
+/// [`Butterworth::zero_phase`] gives them.
+fn filtered_distortion(
+    run: &Run,
+    blocks: &[Block],
+    shaping: &AxisShaping,
+    filter: &Butterworth,
+    shaped: &[[f64; 3]],
+    a: usize,
+    period_s: f64,
+) -> (usize, Vec<f64>) {
+    let mut cur = Cursor::default();
+    let e: Vec<f64> = (0..shaped.len())
+        .map(|n| {
+            let t = n as f64 * period_s - shaping.tau_s;
+            run.coordinate(blocks, a, t, &mut cur) - shaped[n][a]
+        })
+        .collect();
+    filter.zero_phase(&e)
+}
+
 /// p_out = p̃ + LP(d), d(t) = p(t − τ) − p̃(t), zero phase over the whole run: (first
 /// local index, rows); the first and last rows are the run's exact rest points.
 fn compensate_run(
@@ -52,14 +77,7 @@ fn compensate_run(
     let (mut lo, mut hi) = (0i64, n_end as i64);
     let mut filtered: [Option<(usize, Vec<f64>)>; 3] = [None, None, None];
     for a in (0..3).filter(|&a| shaping.compensated[a]) {
-        let mut cur = Cursor::default();
-        let d: Vec<f64> = (0..=n_end)
-            .map(|n| {
-                let t = n as f64 * period_s - shaping.tau_s;
-                run.coordinate(blocks, a, t, &mut cur) - shaped[n][a]
-            })
-            .collect();
-        let (lead, y) = filter.zero_phase(&d);
+        let (lead, y) = filtered_distortion(run, blocks, shaping, filter, shaped, a, period_s);
         if let Some(first) = y.iter().position(|v| v.abs() >= CUT_MM) {
             let last = y.iter().rposition(|v| v.abs() >= CUT_MM).unwrap();
             lo = lo.min(first as i64 - lead as i64);
@@ -90,6 +108,101 @@ fn compensate_run(
     (first, rows)
 }
 
+/// The rest intervals of a run's profile (local time): before its start, each junction
+/// at standstill or pause, after its end.
+fn rest_intervals(run: &Run) -> Vec<(f64, f64)> {
+    let mut rests = vec![(f64::NEG_INFINITY, 0.0)];
+    for (i, ph) in run.phases.iter().enumerate() {
+        let start = run.block_start_s[i];
+        let end = start + ph.duration();
+        if i > 0 {
+            let prev_end = run.block_start_s[i - 1] + run.phases[i - 1].duration();
+            if ph.v_in == 0.0 || start > prev_end {
+                rests.push((prev_end, start));
+            }
+        }
+        if ph.v_out == 0.0 {
+            rests.push((end, end));
+        }
+    }
+    rests.push((run.end_s, f64::INFINITY));
+    rests
+}
+
+/// The value at fractional sample `u` of `v` (0 outside it) through the Catmull-Rom cubic
+/// of its four neighbours.
+fn cubic(v: &[f64], u: f64) -> f64 {
+    let k = u.floor();
+    let f = u - k;
+    let get = |i: f64| -> f64 {
+        if i >= 0.0 && (i as usize) < v.len() {
+            v[i as usize]
+        } else {
+            0.0
+        }
+    };
+    let (p0, p1, p2, p3) = (get(k - 1.0), get(k), get(k + 1.0), get(k + 2.0));
+    p1 + 0.5
+        * f
+        * (p2 - p0 + f * (2.0 * p0 - 5.0 * p1 + 4.0 * p2 - p3 + f * (3.0 * (p1 - p2) + p3 - p0)))
+}
+
+/// p_out = S * (p + d), d(t) = w(t)·y(t + τ), y = LP(p(t − τ) − p̃(t)) zero phase over the
+/// whole run, then d ← d + w·(y − S * d)(· + τ) `iterations` times; every sequence taken on
+/// samples 0..=n_end and 0 outside. The rows have the shaped command's support.
+fn compensate_run_rests(
+    run: &Run,
+    blocks: &[Block],
+    shaping: &AxisShaping,
+    filter: &Butterworth,
+    rest: RestExact,
+    shaped: &[[f64; 3]],
+    period_s: f64,
+) -> Vec<[f64; 3]> {
+    let n_end = shaped.len() - 1;
+    let rests = rest_intervals(run);
+    let window: Vec<f64> = (0..=n_end)
+        .map(|m| {
+            let t = m as f64 * period_s;
+            let r = rests
+                .iter()
+                .map(|&(a, b)| (a - t).max(t - b).max(0.0))
+                .fold(f64::INFINITY, f64::min);
+            let x = (r / rest.ramp_s).clamp(0.0, 1.0);
+            x * x * x * (x * (6.0 * x - 15.0) + 10.0)
+        })
+        .collect();
+    let mut rows = shaped.to_vec();
+    let tau = shaping.tau_s / period_s;
+    for a in (0..3).filter(|&a| shaping.compensated[a]) {
+        let (lead, y) = filtered_distortion(run, blocks, shaping, filter, shaped, a, period_s);
+        let y = &y[lead..lead + n_end + 1];
+        let sh = &shaping.shapers[a];
+        let shape = |d: &[f64], n: usize| -> f64 {
+            sh.amplitudes
+                .iter()
+                .zip(&sh.times_s)
+                .map(|(amp, ti)| amp * cubic(d, n as f64 - (ti + shaping.delays_s[a]) / period_s))
+                .sum()
+        };
+        let mut d: Vec<f64> = (0..=n_end)
+            .map(|m| window[m] * cubic(y, m as f64 + tau))
+            .collect();
+        for _ in 0..rest.iterations {
+            let r: Vec<f64> = (0..=n_end).map(|n| y[n] - shape(&d, n)).collect();
+            for m in 0..=n_end {
+                d[m] += window[m] * cubic(&r, m as f64 + tau);
+            }
+        }
+        for (n, row) in rows.iter_mut().enumerate() {
+            row[a] += shape(&d, n);
+        }
+    }
+    rows[0] = run.start_mm;
+    rows[n_end] = run.end_mm;
+    rows
+}
+
 /// Samples held at a rest of `seconds`.
 fn hold_samples(seconds: f64, period_s: f64) -> i64 {
     if seconds <= 0.0 {
@@ -114,6 +227,10 @@ pub fn render(
     for (k, run) in all.iter().enumerate() {
         let shaped = sample_run(run, blocks, shaping, period_s);
         let (first, local) = match filter {
+            Some(f) if shaping.is_shaped() && f.rests.is_some() => (
+                0,
+                compensate_run_rests(run, blocks, shaping, f, f.rests.unwrap(), &shaped, period_s),
+            ),
             Some(f) if shaping.is_shaped() => {
                 compensate_run(run, blocks, shaping, f, &shaped, period_s)
             }

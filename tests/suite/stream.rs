@@ -5,7 +5,7 @@
 use super::common::{paper_with, plan_text, random_path, Rng};
 use super::oracle;
 use cornerplan::compensate::Butterworth;
-use cornerplan::machine::{Machine, ShaperKind, ShaperMode};
+use cornerplan::machine::{CompensationMethod, Machine, ShaperKind, ShaperMode};
 use cornerplan::parse::ParseOptions;
 use cornerplan::stream::{self, Collect};
 
@@ -153,6 +153,18 @@ fn stream_equals_memory_unshaped_and_uncompensated() {
     let mut m = Machine::paper();
     m.compensation.enabled = false;
     compare(&text, &m);
+}
+
+/// The paper's compensation (`compensation.method` "paper"): lead-in and tail, chunked
+/// backward pass, against the oracle's whole-run zero-phase filter.
+#[test]
+fn stream_equals_memory_with_the_papers_compensation() {
+    let mut m = paper_with(ShaperMode::PerAxis, 3.0);
+    m.compensation.method = CompensationMethod::Paper;
+    compare(&random_path(71, 2000, 60.0), &m);
+    compare(&mixed_path(72, 800), &m);
+    m.shaper_mode = ShaperMode::Common;
+    compare(&regulated_path(73, 300), &m);
 }
 
 /// Long straight stretches at full speed with a tight tolerance: long runs with many
