@@ -7,13 +7,25 @@
 //!
 //!     cargo run --release --example tolerance_compare [D] [FILES…]
 //!
+//! With `--search` first, it compares instead the windowed mm search with the
+//! whole-program one it replaced (every pass renders everything): passes, samples rendered
+//! over all passes, wall time, the largest measured deviation of each, and the largest
+//! difference of a junction speed between them in units of the search's bracket there
+//! (max(1 % of the speed, 0.5 mm/s)):
+//!
+//!     cargo run --release --example tolerance_compare -- --search [D] [FILES…]
+//!
 //! Without files: data/paths/{star,pi,mu}.nc and, when ../shared/corpus is there, the
 //! corpus programs that plan.
 
 use cornerplan::machine::Machine;
+use cornerplan::parse::parse;
 use cornerplan::parse::ParseOptions;
 use cornerplan::pipeline::{self, Output};
-use cornerplan::tolerance_mm;
+use cornerplan::plan::{build_path, Planner};
+use cornerplan::shape::AxisShaping;
+use cornerplan::tolerance_mm::{self, Rendering, MIN_SPEED_MM_S, SPEED_RESOLUTION};
+use std::time::Instant;
 
 fn plan(text: &[u8], machine: &Machine) -> Output {
     pipeline::run(text, "program", machine, &ParseOptions::default()).expect("plans")
@@ -34,7 +46,8 @@ fn max_deviation(out: &Output) -> f64 {
 }
 
 fn main() {
-    let mut args = std::env::args().skip(1);
+    let mut args = std::env::args().skip(1).peekable();
+    let search = args.next_if(|a| a == "--search").is_some();
     let d: f64 = args.next().map_or(0.05, |s| s.parse().expect("D in mm"));
     let mut files: Vec<String> = args.collect();
     if files.is_empty() {
@@ -55,6 +68,9 @@ fn main() {
                 files.push(corpus.join(f).display().to_string());
             }
         }
+    }
+    if search {
+        return compare_search(d, &files);
     }
     println!("D = {d} mm; cycle time = programmed motion, s; deviation = largest measured, mm");
     println!(
@@ -135,4 +151,61 @@ fn strip_g64_p(src: &str) -> String {
         })
         .collect::<Vec<_>>()
         .join("\n")
+}
+
+/// The windowed search against the whole-program one on every file.
+fn compare_search(d: f64, files: &[String]) {
+    let mut machine = Machine::paper();
+    machine.tolerance_mm = Some(d);
+    println!("D = {d} mm; windowed search against the whole-program one");
+    println!(
+        "| file | junctions | whole: passes | samples | s | windowed: passes | samples | s | max dev whole | windowed | worst speed diff / bracket |"
+    );
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    for file in files {
+        let text = std::fs::read(file).expect("reads the program");
+        let opts = ParseOptions::default();
+        let program = parse(&text, file, &opts).expect("parses");
+        let shaping = AxisShaping::for_machine(&machine);
+        let path = build_path(
+            &program.commands,
+            opts.start_mm,
+            &machine,
+            shaping.safety_pause_s(),
+        );
+        let planner = Planner::new(&machine, &shaping);
+        let mut outs = Vec::new();
+        for rendering in [Rendering::Whole, Rendering::Windowed] {
+            let t0 = Instant::now();
+            let out =
+                tolerance_mm::plan_rendering(&planner, path.clone(), &machine, &shaping, rendering);
+            outs.push((out, t0.elapsed().as_secs_f64()));
+        }
+        let (whole, windowed) = (&outs[0].0, &outs[1].0);
+        let worst = whole
+            .plan
+            .speeds
+            .iter()
+            .zip(&windowed.plan.speeds)
+            .map(|(&a, &b)| (a - b).abs() / (SPEED_RESOLUTION * a.max(b)).max(MIN_SPEED_MM_S))
+            .fold(0.0, f64::max);
+        let dev = |o: &tolerance_mm::Outcome| o.measured_mm.iter().copied().fold(0.0, f64::max);
+        println!(
+            "| {} | {} | {} | {} | {:.2} | {} | {} | {:.2} | {:.4} | {:.4} | {:.2} |",
+            std::path::Path::new(file)
+                .file_name()
+                .unwrap()
+                .to_string_lossy(),
+            whole.plan.speeds.len(),
+            whole.passes,
+            whole.rendered_samples,
+            outs[0].1,
+            windowed.passes,
+            windowed.rendered_samples,
+            outs[1].1,
+            dev(whole),
+            dev(windowed),
+            worst
+        );
+    }
 }

@@ -3,7 +3,7 @@
 //! a sample's programmed position p(t − delay) and path length. Used by the measured
 //! corner deviation ([`crate::tolerance_mm`]) and by [`crate::simulate`].
 
-use crate::plan::Plan;
+use crate::plan::{Path, Plan};
 use crate::profile::{Cursor, Run};
 use crate::trajectory::Trajectory;
 use nalgebra::Vector3;
@@ -65,8 +65,13 @@ impl Polyline {
 
     /// The plan's programmed path.
     pub fn of_plan(plan: &Plan) -> Self {
-        let mut points = vec![plan.path.start_mm];
-        points.extend(plan.path.blocks.iter().map(|b| b.end_mm));
+        Polyline::of_plan_path(&plan.path)
+    }
+
+    /// A path's programmed polyline.
+    pub fn of_plan_path(path: &Path) -> Self {
+        let mut points = vec![path.start_mm];
+        points.extend(path.blocks.iter().map(|b| b.end_mm));
         Polyline::new(points)
     }
 

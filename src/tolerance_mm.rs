@@ -25,7 +25,7 @@
 use crate::compensate::Butterworth;
 use crate::geom::{point_segment_distance, Clock, NearSearch, Polyline};
 use crate::machine::Machine;
-use crate::plan::{Path, Plan, PlanOptions, PlanWarning, Planner, StopReason};
+use crate::plan::{Block, Path, Plan, PlanOptions, PlanWarning, Planner, StopReason};
 use crate::profile::runs;
 use crate::shape::AxisShaping;
 use crate::trajectory::{render, Trajectory};
@@ -51,6 +51,19 @@ const FLOOR_MM: f64 = 1e-4;
 /// from a sample attributed to junction j (nearest along the path) to the programmed
 /// polyline, mm. Local search, an upper bound of the true distance.
 pub fn measure(plan: &Plan, traj: &Trajectory, shaping: &AxisShaping) -> Vec<f64> {
+    measure_in(plan, traj, shaping, half_window_mm(&plan.path, shaping))
+}
+
+/// Half-width of the path-length window searched for the nearest segment, mm: the
+/// command lags p(t − τ) by at most about a shaper's span (and the compensation filter's
+/// smoothing): two spans at the fastest feed, and at least 1 mm.
+fn half_window_mm(path: &Path, shaping: &AxisShaping) -> f64 {
+    let fastest = path.blocks.iter().map(|b| b.feed_mm_s).fold(0.0, f64::max);
+    1.0 + 2.0 * fastest * shaping.settle_s()
+}
+
+/// [`measure`] with the nearest-segment search over ±`half_window` mm of path.
+fn measure_in(plan: &Plan, traj: &Trajectory, shaping: &AxisShaping, half_window: f64) -> Vec<f64> {
     let n_j = plan.path.junctions.len();
     let mut out = vec![0.0; n_j];
     if plan.path.blocks.is_empty() || traj.rows.is_empty() {
@@ -64,15 +77,6 @@ pub fn measure(plan: &Plan, traj: &Trajectory, shaping: &AxisShaping) -> Vec<f64
         0.0
     };
     let mut clock = Clock::new(plan, &all_runs, &line, traj, delay);
-    let fastest = plan
-        .path
-        .blocks
-        .iter()
-        .map(|b| b.feed_mm_s)
-        .fold(0.0, f64::max);
-    // The command lags p(t − τ) by at most about a shaper's span (and the compensation
-    // filter's smoothing): two spans at the fastest feed, and at least 1 mm.
-    let half_window = 1.0 + 2.0 * fastest * shaping.settle_s();
     let mut search = NearSearch::new(&line, half_window);
     let s = &line.s_mm;
     let n_seg = line.segments();
@@ -116,6 +120,8 @@ pub struct Outcome {
     pub passes: usize,
     /// Junctions given a stop and a pause to hold their tolerance.
     pub pauses: usize,
+    /// Samples rendered over all passes (whole passes and windows).
+    pub rendered_samples: u64,
     /// The extra cap the search settled on at every junction, mm/s (infinite where it
     /// lowered nothing); with `plan.path` and [`Outcome::options`] it re-plans the same.
     pub caps_mm_s: Vec<f64>,
@@ -160,26 +166,250 @@ impl State {
     }
 }
 
-/// Times at which the programmed motion passes every junction (arrival), on the global
-/// clock of `traj`.
-fn passage_times(plan: &Plan, traj: &Trajectory) -> Vec<f64> {
-    let mut t = vec![0.0; plan.path.junctions.len()];
-    for (run, info) in runs(plan).iter().zip(&traj.runs) {
-        let t0 = traj.time(info.offset);
-        for (i, b) in (run.first_block..run.end_block).enumerate() {
-            if i == 0 {
-                t[b] = t0;
+/// The programmed motion's clock, from the plan alone: every run's blocks at their
+/// run-local times, the runs one after another with `gap_s` between them (wider than any
+/// margin used here, so no two runs are ever near in time).
+struct Timeline {
+    /// Arrival at every junction (a run's first junction: the start of its run).
+    junction_s: Vec<f64>,
+    /// Start and end of every block.
+    block_s: Vec<(f64, f64)>,
+    /// Start of every block on its run's own clock.
+    local_start_s: Vec<f64>,
+}
+
+impl Timeline {
+    fn new(plan: &Plan, gap_s: f64) -> Self {
+        let n_b = plan.path.blocks.len();
+        let mut tl = Timeline {
+            junction_s: vec![0.0; n_b + 1],
+            block_s: vec![(0.0, 0.0); n_b],
+            local_start_s: vec![0.0; n_b],
+        };
+        let mut base = 0.0;
+        for run in runs(plan) {
+            for (i, b) in (run.first_block..run.end_block).enumerate() {
+                let start = run.block_start_s[i];
+                let end = start + run.phases[i].duration();
+                if i == 0 {
+                    tl.junction_s[b] = base;
+                }
+                tl.junction_s[b + 1] = base + end;
+                tl.block_s[b] = (base + start, base + end);
+                tl.local_start_s[b] = start;
             }
-            t[b + 1] = t0 + run.block_start_s[i] + run.phases[i].duration();
+            base += run.end_s + gap_s;
         }
+        tl
     }
-    t
+
+    /// The blocks that touch junction j (j − 1 and j), as a time span: the programmed
+    /// motion whose samples are attributed to j.
+    fn core(&self, j: usize) -> (f64, f64) {
+        let n_b = self.block_s.len();
+        let before = if j > 0 { j - 1 } else { 0 };
+        (self.block_s[before].0, self.block_s[j.min(n_b - 1)].1)
+    }
+
+    /// The blocks `[first, last)` that overlap the time span `[lo, hi]`.
+    fn blocks_in(&self, lo: f64, hi: f64) -> (usize, usize) {
+        (
+            self.block_s.partition_point(|&(_, e)| e < lo),
+            self.block_s.partition_point(|&(s, _)| s <= hi),
+        )
+    }
+}
+
+/// What a windowed re-measure needs besides the plan: the written command at a sample
+/// depends only on the programmed motion within `margin_s` of it (the shapers' span and
+/// delays, and the compensation filter's decay to 1e-12 mm,
+/// [`crate::stream::assemble::overlap`]), and its distance only on the path within
+/// `half_window_mm` of its programmed position.
+struct Windowing<'a> {
+    shaping: &'a AxisShaping,
+    filter: Option<&'a Butterworth>,
+    period_s: f64,
+    margin_s: f64,
+    half_window_mm: f64,
+    /// Path length at every junction, mm.
+    s_mm: Vec<f64>,
+}
+
+impl Windowing<'_> {
+    /// Re-measures, in `measured`, the junctions whose measurement the changes from
+    /// `prev` to `plan` (speeds, pauses, stops) can reach, by rendering only the windows
+    /// of blocks around them; returns the samples rendered.
+    fn remeasure(&self, prev: &Plan, plan: &Plan, tl: &Timeline, measured: &mut [f64]) -> usize {
+        let jn = &plan.path.junctions;
+        let pj = &prev.path.junctions;
+        let n_b = plan.path.blocks.len();
+        let moved: Vec<bool> = (0..=n_b)
+            .map(|j| {
+                plan.speeds[j] != prev.speeds[j]
+                    || jn[j].pause_s != pj[j].pause_s
+                    || jn[j].stop != pj[j].stop
+            })
+            .collect();
+        let mut changed = vec![0usize; n_b + 1];
+        for b in 0..n_b {
+            changed[b + 1] = changed[b] + usize::from(moved[b] || moved[b + 1]);
+        }
+        let dirty: Vec<bool> = (0..=n_b)
+            .map(|j| {
+                let (lo, hi) = tl.core(j);
+                let (f, l) = tl.blocks_in(lo - self.margin_s, hi + self.margin_s);
+                l > f && changed[l] > changed[f]
+            })
+            .collect();
+        let mut samples = 0;
+        let mut j = 0;
+        let mut window: Option<(usize, usize, usize, usize)> = None;
+        while j <= n_b {
+            if !dirty[j] {
+                j += 1;
+                continue;
+            }
+            let ja = j;
+            while j <= n_b && dirty[j] {
+                j += 1;
+            }
+            let jb = j - 1;
+            let (first, last) = self.blocks_for(tl, ja, jb);
+            window = match window {
+                Some((f, l, a, _)) if first <= l => Some((f, l.max(last), a, jb)),
+                Some(w) => {
+                    samples += self.measure_window(plan, tl, w, measured);
+                    Some((first, last, ja, jb))
+                }
+                None => Some((first, last, ja, jb)),
+            };
+        }
+        if let Some(w) = window {
+            samples += self.measure_window(plan, tl, w, measured);
+        }
+        samples
+    }
+
+    /// The blocks whose motion the samples of junctions `ja..=jb` depend on.
+    fn blocks_for(&self, tl: &Timeline, ja: usize, jb: usize) -> (usize, usize) {
+        let n_b = tl.block_s.len();
+        let (lo, hi) = (tl.core(ja).0, tl.core(jb).1);
+        let (mut first, mut last) = tl.blocks_in(lo - self.margin_s, hi + self.margin_s);
+        let (s_lo, s_hi) = (
+            self.s_mm[ja.saturating_sub(1)],
+            self.s_mm[(jb + 1).min(n_b)],
+        );
+        while first > 0 && s_lo - self.s_mm[first] < self.half_window_mm {
+            first -= 1;
+        }
+        while last < n_b && self.s_mm[last] - s_hi < self.half_window_mm {
+            last += 1;
+        }
+        (first, last)
+    }
+
+    /// Renders blocks `[first, last)` alone and measures junctions `ja..=jb` on it.
+    fn measure_window(
+        &self,
+        plan: &Plan,
+        tl: &Timeline,
+        (first, last, ja, jb): (usize, usize, usize, usize),
+        measured: &mut [f64],
+    ) -> usize {
+        let (sub, shift) = window_plan(plan, tl.local_start_s[first], first, last, self.period_s);
+        let traj = render(&sub, self.shaping, self.filter, self.period_s);
+        let m = measure_in(&sub, &traj, self.shaping, self.half_window_mm);
+        for (j, out) in measured.iter_mut().enumerate().take(jb + 1).skip(ja) {
+            *out = m[j + shift - first];
+        }
+        traj.rows.len()
+    }
+}
+
+/// Blocks `[first, last)` of `plan` as a plan of their own, whose samples fall where the
+/// whole plan's do: a block starting inside a run is preceded by a block of no length
+/// (at the block's start, at its entry speed) and a pause that puts the block's start at
+/// its run-local time `local_start_s` modulo the sample period. Returns the plan and the
+/// number of junctions put in front (sub-plan junction k is junction `first − shift + k`).
+fn window_plan(
+    plan: &Plan,
+    local_start_s: f64,
+    first: usize,
+    last: usize,
+    period_s: f64,
+) -> (Plan, usize) {
+    let path = &plan.path;
+    let starts_run = first == 0 || path.junctions[first].run_break;
+    let mut blocks = Vec::with_capacity(last - first + 1);
+    let mut junctions = Vec::with_capacity(last - first + 2);
+    let mut speeds = Vec::with_capacity(last - first + 2);
+    let mut reports = Vec::with_capacity(last - first + 2);
+    let shift = usize::from(!starts_run);
+    if starts_run {
+        junctions.push(path.junctions[first].clone());
+    } else {
+        let b = &path.blocks[first];
+        blocks.push(Block {
+            end_mm: b.start_mm,
+            length_mm: 0.0,
+            ..b.clone()
+        });
+        let mut j = path.junctions[first].clone();
+        (j.stop, j.dwell_s, j.pause_s) = (None, 0.0, 0.0);
+        junctions.push(j.clone());
+        j.pause_s = local_start_s - (local_start_s / period_s).floor() * period_s;
+        junctions.push(j);
+        speeds.push(plan.speeds[first]);
+        reports.push(plan.junctions[first]);
+    }
+    blocks.extend_from_slice(&path.blocks[first..last]);
+    junctions.extend_from_slice(&path.junctions[first + 1..=last]);
+    speeds.extend_from_slice(&plan.speeds[first..=last]);
+    reports.extend_from_slice(&plan.junctions[first..=last]);
+    let sub = Plan {
+        path: Path {
+            blocks,
+            junctions,
+            start_mm: path.blocks[first].start_mm,
+            moves_z: path.moves_z,
+            warnings: Vec::new(),
+        },
+        speeds,
+        junctions: reports,
+        accel_mm_s2: plan.accel_mm_s2,
+        tolerance_mm2: plan.tolerance_mm2,
+        passes: plan.passes,
+        warnings: Vec::new(),
+    };
+    (sub, shift)
 }
 
 /// Plans a path whose junctions carry a tolerance in mm (the others follow the Eq. 17
 /// regulation), rendering and measuring the written command until every such junction
 /// holds its tolerance at the largest speed that does.
 pub fn plan(planner: &Planner, path: Path, machine: &Machine, shaping: &AxisShaping) -> Outcome {
+    plan_rendering(planner, path, machine, shaping, Rendering::Windowed)
+}
+
+/// How the search renders the command on its passes after the first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rendering {
+    /// Only the windows of blocks around the junctions whose measurement the last pass's
+    /// changes can reach, the whole command again once the search has converged.
+    Windowed,
+    /// The whole command on every pass (the search before windows: the reference the
+    /// windowed search is tested and benchmarked against).
+    Whole,
+}
+
+/// [`plan`] with the given rendering of the passes.
+pub fn plan_rendering(
+    planner: &Planner,
+    path: Path,
+    machine: &Machine,
+    shaping: &AxisShaping,
+    rendering: Rendering,
+) -> Outcome {
     let n_j = path.junctions.len();
     let n = n_j.saturating_sub(1);
     let period = machine.sample_period_s;
@@ -195,8 +425,25 @@ pub fn plan(planner: &Planner, path: Path, machine: &Machine, shaping: &AxisShap
         .collect();
     let group_window_s = shaping.settle_s();
     let filter = Butterworth::for_machine(machine, shaping);
+    let half_window = half_window_mm(&path, shaping);
+    let fastest = path.blocks.iter().map(|b| b.feed_mm_s).fold(0.0, f64::max);
+    let overlap = crate::stream::assemble::overlap(filter.as_ref(), shaping, fastest);
+    let margin_s = shaping.settle_s() + shaping.tau_s + (overlap + 4) as f64 * period;
+    let windowing = Windowing {
+        shaping,
+        filter: filter.as_ref(),
+        period_s: period,
+        margin_s,
+        half_window_mm: half_window,
+        s_mm: Polyline::of_plan_path(&path).s_mm,
+    };
+    let gap_s = 2.0 * margin_s + group_window_s + 1.0;
     let mut state = vec![State::default(); n_j];
     let mut passes = 0;
+    let mut rendered = 0u64;
+    // The last pass's plan and measurement; whether the next pass renders everything.
+    let mut prev: Option<(Plan, Vec<f64>)> = None;
+    let mut need_full = true;
     loop {
         let mut p = path.clone();
         for (j, st) in state.iter().enumerate() {
@@ -213,8 +460,25 @@ pub fn plan(planner: &Planner, path: Path, machine: &Machine, shaping: &AxisShap
             *c = st.trial.unwrap_or(f64::INFINITY);
         }
         let mut plan = planner.plan_with(p, &options);
-        let trajectory = render(&plan, shaping, filter.as_ref(), period);
-        let measured = measure(&plan, &trajectory, shaping);
+        let timeline = Timeline::new(&plan, gap_s);
+        // The whole command on the first pass, to confirm a converged search (the
+        // samples of junctions a window did not reach fall at other phases of the grid
+        // once earlier speeds moved) and on the last; between, only the windows around
+        // the junctions the last pass's changes can reach.
+        let full = need_full || passes + 1 >= MAX_PASSES || rendering == Rendering::Whole;
+        let (trajectory, measured) = match prev.take() {
+            Some((before, mut measured)) if !full => {
+                let n = windowing.remeasure(&before, &plan, &timeline, &mut measured);
+                rendered += n as u64;
+                (None, measured)
+            }
+            _ => {
+                let traj = render(&plan, shaping, filter.as_ref(), period);
+                let measured = measure_in(&plan, &traj, shaping, half_window);
+                rendered += traj.rows.len() as u64;
+                (Some(traj), measured)
+            }
+        };
         passes += 1;
         let violating: Vec<usize> = (0..n_j)
             .filter(|&j| tolerance[j].is_some_and(|d| measured[j] > d))
@@ -222,7 +486,7 @@ pub fn plan(planner: &Planner, path: Path, machine: &Machine, shaping: &AxisShap
         let done = passes >= MAX_PASSES;
         let mut changed = false;
         if !done {
-            let times = passage_times(&plan, &trajectory);
+            let times = &timeline.junction_s;
             let mut is_violating = vec![false; n_j];
             // Every junction whose cap must fall: the violators and their neighbours
             // within one shaper window.
@@ -318,7 +582,13 @@ pub fn plan(planner: &Planner, path: Path, machine: &Machine, shaping: &AxisShap
                 }
             }
         }
-        if !changed {
+        let Some(trajectory) = trajectory.filter(|_| !changed) else {
+            // A converged windowed pass is confirmed on the whole command next.
+            need_full = !changed;
+            prev = Some((plan, measured));
+            continue;
+        };
+        {
             for &j in &violating {
                 plan.warnings.push(PlanWarning {
                     line: plan.path.junctions[j].line,
@@ -355,9 +625,98 @@ pub fn plan(planner: &Planner, path: Path, machine: &Machine, shaping: &AxisShap
                 measured_mm: measured,
                 passes,
                 pauses,
+                rendered_samples: rendered,
                 caps_mm_s: options.extra_caps.take().unwrap(),
                 extra_pause_s: state.iter().map(|s| s.pause.unwrap_or(0.0)).collect(),
             };
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::parse::{parse, ParseOptions};
+    use crate::plan::build_path;
+
+    /// A zigzag of `n` 1 mm segments turning ±40° at F1200 (20 mm/s, 50 ms a segment).
+    fn zigzag(n: usize) -> String {
+        let mut g = String::from("G21 G90 G94\nG0 X0 Y0\nG1 F1200\n");
+        let (mut x, mut y, mut h) = (0.0f64, 0.0f64, 0.0f64);
+        for i in 0..n {
+            h += if i % 2 == 0 { 40f64 } else { -40.0 }.to_radians();
+            x += h.cos();
+            y += h.sin();
+            g.push_str(&format!("G1 X{x:.4} Y{y:.4}\n"));
+        }
+        g
+    }
+
+    /// A window's own render measures the junctions it was made for as the whole
+    /// command does (to 1e-9 mm): the margin covers the shapers and the compensation's
+    /// decay, and the window's samples fall on the whole command's grid.
+    #[test]
+    fn a_window_measures_as_the_whole_command() {
+        let mut machine = Machine::paper();
+        machine.tolerance_mm = Some(0.05);
+        let program = parse(zigzag(400).as_bytes(), "z.nc", &ParseOptions::default()).unwrap();
+        let shaping = AxisShaping::for_machine(&machine);
+        let path = build_path(
+            &program.commands,
+            [0.0; 3],
+            &machine,
+            shaping.safety_pause_s(),
+        );
+        let planner = Planner::new(&machine, &shaping);
+        let plan = planner.plan(path);
+        let filter = Butterworth::for_machine(&machine, &shaping);
+        let period = machine.sample_period_s;
+        let hw = half_window_mm(&plan.path, &shaping);
+        let whole = measure_in(
+            &plan,
+            &render(&plan, &shaping, filter.as_ref(), period),
+            &shaping,
+            hw,
+        );
+        let fastest = plan
+            .path
+            .blocks
+            .iter()
+            .map(|b| b.feed_mm_s)
+            .fold(0.0, f64::max);
+        let overlap = crate::stream::assemble::overlap(filter.as_ref(), &shaping, fastest);
+        let margin_s = shaping.settle_s() + shaping.tau_s + (overlap + 4) as f64 * period;
+        let w = Windowing {
+            shaping: &shaping,
+            filter: filter.as_ref(),
+            period_s: period,
+            margin_s,
+            half_window_mm: hw,
+            s_mm: Polyline::of_plan(&plan).s_mm,
+        };
+        let tl = Timeline::new(&plan, 1e3);
+        for (ja, jb) in [(0, 3), (150, 160), (251, 251), (395, 400)] {
+            let (first, last) = w.blocks_for(&tl, ja, jb);
+            assert!(
+                ja == 0 || first > 0,
+                "window ({first}, {last}) is the whole program"
+            );
+            assert!(
+                jb == 400 || last < 400,
+                "window ({first}, {last}) is the whole program"
+            );
+            let mut measured = vec![f64::NAN; 401];
+            let samples = w.measure_window(&plan, &tl, (first, last, ja, jb), &mut measured);
+            assert!(samples > 0);
+            for j in ja..=jb {
+                assert!(
+                    (measured[j] - whole[j]).abs() < 1e-9,
+                    "junction {j}: window {} whole {}",
+                    measured[j],
+                    whole[j]
+                );
+            }
+            assert!(measured.iter().filter(|m| !m.is_nan()).count() == jb - ja + 1);
         }
     }
 }

@@ -120,6 +120,28 @@ fn run(text: &str, machine: &Machine) -> (Output, Vec<[f64; 3]>) {
     (out, pts)
 }
 
+/// The program, the machine's shaping and the planner's path of a program's text.
+fn parsed_path(
+    text: &str,
+    name: &str,
+    m: &Machine,
+) -> (
+    cornerplan::parse::Program,
+    AxisShaping,
+    cornerplan::plan::Path,
+) {
+    let opts = ParseOptions::default();
+    let program = parse(text.as_bytes(), name, &opts).unwrap();
+    let shaping = AxisShaping::for_machine(m);
+    let path = build_path(
+        &program.commands,
+        opts.start_mm,
+        m,
+        shaping.safety_pause_s(),
+    );
+    (program, shaping, path)
+}
+
 fn machine_mm(d: f64) -> Machine {
     let mut m = Machine::paper();
     m.tolerance_mm = Some(d);
@@ -183,14 +205,7 @@ fn lowered_speeds_are_the_largest_that_hold() {
     let m = machine_mm(d);
     let text = read(&shipped_path("star.nc"));
     let opts = ParseOptions::default();
-    let program = parse(text.as_bytes(), "star.nc", &opts).unwrap();
-    let shaping = AxisShaping::for_machine(&m);
-    let path = build_path(
-        &program.commands,
-        opts.start_mm,
-        &m,
-        shaping.safety_pause_s(),
-    );
+    let (program, shaping, path) = parsed_path(&text, "star.nc", &m);
     let planner = Planner::new(&m, &shaping);
     let out = tolerance_mm::plan(&planner, path, &m, &shaping);
     let band = Band::new(programmed(&program.commands, opts.start_mm), d);
@@ -467,4 +482,53 @@ fn cli_flag_and_report() {
     assert_eq!(both.status.code(), Some(2));
     let bad = super::cli::cornerplan(dir.path(), &[star, "--tolerance-mm", "0", "-o", "u.csv"]);
     assert_eq!(bad.status.code(), Some(2));
+}
+
+/// The windowed search (only the neighbourhoods of the junctions a pass's changes reach
+/// re-rendered) against the whole-program search it replaced (every pass renders
+/// everything, `Rendering::Whole`): on star, π and μ at D = 0.05 and 0.02 on the paper's
+/// machine the junction speeds agree within the search's bracket (max(1 % of the speed,
+/// 0.5 mm/s)), and the windowed plan's written command stays in the band, checked by the
+/// bucket grid on the whole output.
+#[test]
+fn windowed_search_matches_the_whole_program_search() {
+    for name in ["star.nc", "pi.nc", "mu.nc"] {
+        let text = read(&shipped_path(name));
+        for d in [0.05, 0.02] {
+            let mut machine = Machine::paper();
+            machine.tolerance_mm = Some(d);
+            let opts = ParseOptions::default();
+            let (program, shaping, path) = parsed_path(&text, name, &machine);
+            let planner = Planner::new(&machine, &shaping);
+            let [whole, windowed] = [
+                tolerance_mm::Rendering::Whole,
+                tolerance_mm::Rendering::Windowed,
+            ]
+            .map(|r| tolerance_mm::plan_rendering(&planner, path.clone(), &machine, &shaping, r));
+            for (j, (&a, &b)) in whole
+                .plan
+                .speeds
+                .iter()
+                .zip(&windowed.plan.speeds)
+                .enumerate()
+            {
+                let bracket =
+                    (tolerance_mm::SPEED_RESOLUTION * a.max(b)).max(tolerance_mm::MIN_SPEED_MM_S);
+                assert!(
+                    (a - b).abs() <= bracket,
+                    "{name} D={d} junction {j}: whole {a} mm/s, windowed {b} mm/s"
+                );
+            }
+            let band = Band::new(programmed(&program.commands, opts.start_mm), d);
+            let (worst, i) = band.worst(&windowed.trajectory);
+            assert!(
+                worst <= d + SLACK_MM,
+                "{name} D={d}: sample {i} is {worst} mm out"
+            );
+            eprintln!(
+                "{name} D={d}: passes whole {} windowed {}, samples rendered {} / {}",
+                whole.passes, windowed.passes, whole.rendered_samples, windowed.rendered_samples
+            );
+        }
+    }
 }
