@@ -4,7 +4,7 @@
 use super::{Exit, PlanningArgs};
 use anyhow::{Context, Result};
 use clap::Args;
-use cornerplan::machine::ShaperSpec;
+use cornerplan::machine::{ei_max_tolerance, ShaperKind, ShaperSpec, EI_MAX_ZETA};
 use cornerplan::shape::Shaper;
 use cornerplan::shapers::{figures, ShaperFigures};
 use serde::Serialize;
@@ -29,6 +29,45 @@ struct AxisTable {
     f0_hz: f64,
     zeta: f64,
     shapers: Vec<ShaperFigures>,
+    /// The designs that do not exist on this axis at the configured tolerance, and why.
+    unavailable: Vec<Unavailable>,
+}
+
+#[derive(Serialize)]
+struct Unavailable {
+    shaper: &'static str,
+    reason: String,
+}
+
+/// The 2- and 3-hump EI designs that do not exist for damping `zeta` at vibration tolerance
+/// `v` (the rows of `EI2_LIMITS` / `EI3_LIMITS`, which the README's `--ei-tolerance` lists),
+/// with the reason and the tolerance that would work.
+fn unavailable(zeta: f64, v: f64) -> Vec<Unavailable> {
+    cornerplan::shapers::ALL
+        .iter()
+        .filter_map(|&k| {
+            let max = ei_max_tolerance(k, zeta);
+            if v <= max {
+                return None;
+            }
+            let limits = match k {
+                ShaperKind::Ei3 => "EI3_LIMITS",
+                _ => "EI2_LIMITS",
+            };
+            let fix = if max > 0.0 {
+                format!("it exists up to --ei-tolerance {max} at this ζ")
+            } else {
+                format!("it is designed for ζ ≤ {EI_MAX_ZETA} only")
+            };
+            Some(Unavailable {
+                shaper: k.name(),
+                reason: format!(
+                    "none for ζ = {zeta} at --ei-tolerance {v}: {fix}; see {limits} \
+                     (README, --ei-tolerance)"
+                ),
+            })
+        })
+        .collect()
 }
 
 fn pct(v: f64) -> String {
@@ -67,6 +106,7 @@ pub fn run(args: ShapersArgs) -> Result<Exit> {
                 machine.ei_vibration_tolerance,
                 custom.as_ref(),
             ),
+            unavailable: unavailable(d.zeta, machine.ei_vibration_tolerance),
         });
     }
     if let Some(dir) = &args.plot {
@@ -146,6 +186,9 @@ pub fn run(args: ShapersArgs) -> Result<Exit> {
                 band,
                 20.0 * s.sampled_residual.max(1e-300).log10()
             )?;
+        }
+        for u in &t.unavailable {
+            crate::outln!("{:<13} {}", u.shaper, u.reason)?;
         }
         crate::outln!("  V in % of the unshaped residual (continuous time); sampled dB: worst residual of the")?;
         crate::outln!(

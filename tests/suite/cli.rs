@@ -245,6 +245,62 @@ fn check_runs_the_regression_set() {
     assert_eq!(text.lines().filter(|l| l.starts_with("ok ")).count(), 11);
 }
 
+/// `cornerplan shapers` names the 2- and 3-hump EI designs that do not exist on an axis at
+/// the configured tolerance, with the tolerance that would work (the README's
+/// `--ei-tolerance` limits: at V 0.45, ei2 exists up to ζ 0.0641 and then V ≤ 0.4 up to ζ
+/// 0.081; ei3 V ≤ 0.3 up to ζ 0.081), instead of leaving them out silently.
+#[test]
+fn shapers_lists_the_ei_designs_that_do_not_exist() {
+    let dir = tempfile::tempdir().unwrap();
+    let args = ["shapers", "--ei-tolerance", "0.45"];
+    let out = cornerplan(dir.path(), &args);
+    assert!(out.status.success(), "{}", describe(&args, &out));
+    let text = String::from_utf8_lossy(&out.stdout).into_owned();
+    let lines = |name: &str| -> Vec<&str> {
+        text.lines()
+            .filter(|l| l.starts_with(&format!("{name} ")))
+            .collect()
+    };
+    // x (ζ 0.0641): ei2 designed, ei3 not; y (ζ 0.081): neither
+    let ei2 = lines("ei2");
+    assert_eq!(ei2.len(), 2, "{text}");
+    assert!(!ei2[0].contains("none"), "{text}");
+    assert!(
+        ei2[1].contains("none for ζ = 0.081 at --ei-tolerance 0.45: it exists up to --ei-tolerance 0.4 at this ζ; see EI2_LIMITS"),
+        "{text}"
+    );
+    let ei3 = lines("ei3");
+    assert_eq!(ei3.len(), 2, "{text}");
+    for (line, zeta) in ei3.iter().zip(["0.0641", "0.081"]) {
+        assert!(
+            line.contains(&format!("none for ζ = {zeta} at --ei-tolerance 0.45: it exists up to --ei-tolerance 0.3 at this ζ; see EI3_LIMITS")),
+            "{text}"
+        );
+    }
+    let args = ["shapers", "--ei-tolerance", "0.45", "--json"];
+    let out = cornerplan(dir.path(), &args);
+    assert!(out.status.success(), "{}", describe(&args, &out));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let names = |axis: usize, key: &str| -> Vec<String> {
+        v["axes"][axis][key]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|s| s["shaper"].as_str().unwrap().to_string())
+            .collect()
+    };
+    assert_eq!(names(0, "unavailable"), ["ei3"]);
+    assert_eq!(names(1, "unavailable"), ["ei2", "ei3"]);
+    assert!(names(0, "shapers").contains(&"ei2".to_string()));
+    assert!(!names(1, "shapers").contains(&"ei2".to_string()));
+    // at the default tolerance every design exists on the paper's axes
+    let out = cornerplan(dir.path(), &["shapers", "--json"]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for axis in 0..2 {
+        assert_eq!(v["axes"][axis]["unavailable"].as_array().unwrap().len(), 0);
+    }
+}
+
 /// `cornerplan shapers` lists every shaper for both axes; `--shaper` accepts each name and
 /// refuses an unknown one with the list of names.
 #[test]
