@@ -35,8 +35,17 @@
 //!   the spindle's spin-up time or 0 s); M codes LinuxCNC does not know are accepted with a
 //!   warning per code (they do not move the machine); M98/M99 are refused.
 //! * A `$` line (grbl) is not G-code: `$H` homes, the rest is skipped with a warning.
-//! * `G80` on the same line as G0–G3 is accepted (as Fanuc-style posts write
-//!   it, e.g. `G00 G80`), with a warning: LinuxCNC would reject it.
+//! * `G80` on the same line as G0–G3 (as Fanuc-style posts write it, e.g. `G00 G80`) is
+//!   taken as G80 then the motion, as LinuxCNC's interpreter does (checked with rs274),
+//!   with one warning, since the two codes share modal group 1.
+//! * Axes cornerplan does not plan (A B C U V W, a printer's E) are refused, dropped
+//!   (`ignore_extra_axes`) or carried (`carry_extra_axes`, [`Command::Carry`]): linear in
+//!   path length along the moves of their line, stepping on a line without a move.
+//! * Other dialects' habits, each behind an option: G70/G71 as inch/mm
+//!   (`g70_g71_units`), a feed before the first F (`default_feed_mm_min`).
+//! * M73 inside a call saves the modal state, which comes back at the call's
+//!   `endsub`/`return` (LinuxCNC). A warning raised by a line of a subroutine file names
+//!   that file's line and column and is filed at the main program's line of the call.
 //! * `G69` (cancel coordinate rotation, Fanuc) is accepted with one warning and ignored:
 //!   rotation is never on. LinuxCNC refuses it.
 //! * Arc start and end radius may differ by up to max(0.005 mm, 0.1 % of the
@@ -44,6 +53,7 @@
 //!   LinuxCNC's inch ones, 0.0005 in and 0.05 in, so 4-decimal inch posts pass.
 
 mod arc;
+mod carry;
 mod cycles;
 mod error;
 mod expr;
@@ -57,6 +67,7 @@ mod spline;
 #[cfg(test)]
 mod tests;
 
+pub use carry::CARRIED;
 pub use error::ParseError;
 
 use crate::machine::{Setup, WORK_SYSTEMS};
@@ -74,6 +85,15 @@ pub struct ParseOptions {
     pub arc_tolerance_mm: f64,
     /// Ignore words for axes the machine lacks (A B C U V W, and E of 3D printers) instead of failing.
     pub ignore_extra_axes: bool,
+    /// Carry the extra axes (A B C U V W, E) along the moves as values, unshaped
+    /// (`--extra-axes carry`): see [`Command::Carry`].
+    pub carry_extra_axes: bool,
+    /// Read G70 as G20 (inch) and G71 as G21 (mm), as Heidenhain, Fagor and old Fanuc
+    /// controls do (`--g70-g71-units`); LinuxCNC refuses them (lathe cycles there).
+    pub g70_g71_units: bool,
+    /// The feed of G1/G2/G3 before the program's first F, mm/min (`--default-feed`), as
+    /// if the program began with `F` that value in G21; None: such a move is refused.
+    pub default_feed_mm_min: Option<f64>,
     /// Folders searched in order for `name.ngc` when `o<name> call` names a subroutine
     /// the program does not define (LinuxCNC's SUBROUTINE_PATH).
     pub subroutine_path: Vec<std::path::PathBuf>,
@@ -91,6 +111,9 @@ impl Default for ParseOptions {
             start_mm: [0.0; 3],
             arc_tolerance_mm: 0.001,
             ignore_extra_axes: false,
+            carry_extra_axes: false,
+            g70_g71_units: false,
+            default_feed_mm_min: None,
             subroutine_path: Vec::new(),
             max_loop_iterations: DEFAULT_MAX_LOOP_ITERATIONS,
             setup: None,
@@ -122,6 +145,17 @@ pub enum Command {
     },
     /// M0/M1/M60 (pause), M2/M30 (program end; the rest of the file is ignored, as LinuxCNC does).
     Stop { kind: StopKind, line: usize },
+    /// With [`ParseOptions::carry_extra_axes`]: the values the carried axes
+    /// ([`CARRIED`], bit i of `axes` for `CARRIED[i]`, the axes the program named so far)
+    /// reach at the end of the next [`Command::Move`], linearly along it; with `step`
+    /// (a line that moves only carried axes), the values step to `end` where the
+    /// machine is.
+    Carry {
+        end: [f64; 7],
+        axes: u8,
+        step: bool,
+        line: usize,
+    },
     /// G61/G61.1 (exact stop at every junction, `on` = true) or G64 (blending
     /// again, `on` = false). `tolerance_mm` is G64's P value in mm, if given.
     ExactStop {
@@ -236,8 +270,8 @@ impl<'a, R: std::io::BufRead> Reader<'a, R> {
     pub fn read_into(&mut self, out: &mut Vec<Command>, min: usize) -> Result<bool, ReadError> {
         // Lines are read in place from the reader's buffer (no copy of each line); only
         // a line that the buffer's end cuts is gathered in `carry`. A piece of text up to
-        // and including a `\n` always ends on a line end, so such pieces are cut exactly
-        // as `parse` cuts the whole file.
+        // and including a `\n`, or a `\r` followed by another byte, always ends on a line
+        // end, so such pieces are cut exactly as `parse` cuts the whole file.
         while !self.done && out.len() < min {
             if self.interp.has_kept() {
                 if self.interp.resume(out, min)? == Flow::End {
@@ -281,8 +315,20 @@ impl<'a, R: std::io::BufRead> Reader<'a, R> {
                         pos += k + 1;
                     }
                     _ => {
+                        // The first line end from `stop` that is sure to be one: a `\n`, or
+                        // a `\r` followed by another byte than `\n` (a `\r` at the end of
+                        // the buffer may be the start of a `\r\n`), so that CR-only text
+                        // is cut line by line too.
                         let nl = stop.and_then(|k| {
-                            rest[k..].iter().position(|&b| b == b'\n').map(|j| k + j)
+                            rest[k..]
+                                .iter()
+                                .enumerate()
+                                .position(|(i, &b)| {
+                                    b == b'\n'
+                                        || (b == b'\r'
+                                            && rest.get(k + i + 1).is_some_and(|&c| c != b'\n'))
+                                })
+                                .map(|j| k + j)
                         });
                         let Some(j) = nl else {
                             self.carry.extend_from_slice(rest);
@@ -384,6 +430,14 @@ fn check_options(file: &str, opts: &ParseOptions) -> Result<(), ParseError> {
         return Err(bad_option(format!(
             "arc tolerance must be a positive number of mm, got {}",
             opts.arc_tolerance_mm
+        )));
+    }
+    if let Some(f) = opts
+        .default_feed_mm_min
+        .filter(|f| !(f.is_finite() && *f > 0.0))
+    {
+        return Err(bad_option(format!(
+            "the default feed must be a positive number of mm/min, got {f}"
         )));
     }
     if opts.start_mm.iter().any(|v| !v.is_finite()) {
@@ -679,10 +733,10 @@ fn classify_g(code: u32) -> Result<G, String> {
             "unsupported word {name} (back boring / manual-retract boring cycle): it needs the spindle orientation and a manual retract; expand it into G0/G1 moves"
         )),
         710 => return Err(
-            "unsupported word G71: in LinuxCNC G71 is a lathe roughing cycle; some other dialects use G71 to mean metric units - if so, replace it with G21".to_string()
+            "unsupported word G71: in LinuxCNC G71 is a lathe roughing cycle; some other dialects (Heidenhain, Fagor, old Fanuc) use G71 to mean metric units - if so, read it as G21 with cornerplan --g70-g71-units, or replace it with G21".to_string()
         ),
         700 | 720 => return Err(format!(
-            "unsupported word {name} (lathe cycle in LinuxCNC; metric/inch units in some other dialects): replace it with G21 or G20 if units were meant"
+            "unsupported word {name} (lathe cycle in LinuxCNC; metric/inch units in some other dialects): if units were meant, read G70 as G20 and G71 as G21 with cornerplan --g70-g71-units, or replace it with G20 or G21"
         )),
         52 | 53 => return Err(format!(
             "unsupported word {name} (NURBS motion): post-process the path as G1/G2/G3 or G5 splines"
@@ -811,6 +865,9 @@ struct Interp<'a> {
     warned_m: Vec<u32>,
     warned_arc_tol: bool,
     saved: Option<(Modes, usize)>,
+    /// M73 inside a call: the state it saved and the call's depth, restored when that
+    /// call returns (LinuxCNC's automatic restore at endsub/return).
+    auto_restore: Vec<(usize, (Modes, usize))>,
     cycle: CycleWords,
     /// The second control point offset (P, Q) of the last G5, mm, for the next G5.
     last_g5: Option<[f64; 2]>,
@@ -835,6 +892,8 @@ struct Interp<'a> {
     ctl: Option<Box<flow::Control>>,
     /// An M2/M30 (or closing `%`) ended the program.
     ended: bool,
+    /// The carried axes (`--extra-axes carry`).
+    carry: Option<Box<carry::Carry>>,
 }
 
 impl<'a> Interp<'a> {
@@ -878,7 +937,7 @@ impl<'a> Interp<'a> {
                 incremental: false,
                 arc_incremental: true,
                 feed_mode: FeedMode::PerMinute,
-                feed_mm_s: None,
+                feed_mm_s: opts.default_feed_mm_min.map(|f| f / 60.0),
                 feed_per_rev_mm: None,
                 spindle_rpm: None,
                 spindle: Spindle::Off,
@@ -897,6 +956,7 @@ impl<'a> Interp<'a> {
             warned_m: Vec::new(),
             warned_arc_tol: false,
             saved: None,
+            auto_restore: Vec::new(),
             cycle: CycleWords::default(),
             last_g5: None,
             moved: false,
@@ -914,6 +974,7 @@ impl<'a> Interp<'a> {
             params: None,
             ctl: None,
             ended: false,
+            carry: opts.carry_extra_axes.then(Box::default),
         }
     }
 
@@ -1089,6 +1150,21 @@ impl<'a> Interp<'a> {
                 params.leave();
                 params.set_named("_value", value.unwrap_or(0.0));
                 params.set_named("_value_returned", f64::from(u8::from(value.is_some())));
+                // The call just left saved its state with M73: it comes back now.
+                let depth = self.ctl.as_ref().map_or(0, |c| c.depth());
+                let mut state = None;
+                while let Some(&(d, s)) = self.auto_restore.last() {
+                    if d <= depth {
+                        break;
+                    }
+                    self.auto_restore.pop();
+                    if d == depth + 1 {
+                        state = Some(s);
+                    }
+                }
+                if let Some(s) = state {
+                    self.restore(s, no, out);
+                }
                 Flow::Continue
             }
         };
@@ -1183,6 +1259,17 @@ impl<'a> Interp<'a> {
             for w in &mut self.warnings[warned..] {
                 if w.line == no {
                     w.column = error::char_column(line, w.column - 1);
+                }
+            }
+        }
+        // A warning raised in a subroutine file names that file's line and column, and
+        // sits at the main program's line that called it.
+        if let Some(ctl) = self.ctl.as_ref().filter(|_| self.warnings.len() > warned) {
+            if let Some(file) = ctl.current_file() {
+                let at = ctl.main_call_line();
+                for w in &mut self.warnings[warned..] {
+                    w.message = format!("in {file}:{}:{}: {}", w.line, w.column, w.message);
+                    w.line = at;
                 }
             }
         }
@@ -1399,7 +1486,25 @@ impl<'a> Interp<'a> {
         let mut ms = std::mem::take(&mut self.ms);
         gs.clear();
         ms.clear();
+        let (start, before) = (self.pos, out.len());
         let r = self.block_inner(line, no, words, &mut gs, &mut ms, out);
+        if let (Ok(_), Some(c)) = (&r, self.carry.as_mut()) {
+            let modes = carry::LineModes {
+                incremental: self.m.incremental,
+                inch: self.m.inch,
+                distance_word: gs.iter().any(|(g, _)| matches!(g, G::Distance { .. })),
+                e_mode: ms.iter().rev().find_map(|(m, _)| match m {
+                    M::Printer(820) => Some(false),
+                    M::Printer(830) => Some(true),
+                    _ => None,
+                }),
+                g92: gs.iter().any(|(g, _)| matches!(g, G::Offset92)),
+                g92_off: gs.iter().any(|(g, _)| matches!(g, G::Offset92Off { .. })),
+            };
+            c.finish_line(&modes, start, no, before, out);
+        } else if let Some(c) = self.carry.as_mut() {
+            c.words = [None; 7];
+        }
         self.gs = gs;
         self.ms = ms;
         r
@@ -1429,7 +1534,10 @@ impl<'a> Interp<'a> {
                             ),
                         )
                     })?;
-                    let g = classify_g(code).map_err(|m| self.error_word(line, no, w, m))?;
+                    let g = match code {
+                        700 | 710 if self.opts.g70_g71_units => G::Units { inch: code == 700 },
+                        _ => classify_g(code).map_err(|m| self.error_word(line, no, w, m))?,
+                    };
                     gs.push((g, k));
                 }
                 b'M' => {
@@ -1484,6 +1592,12 @@ impl<'a> Interp<'a> {
             } else {
                 "rotary or extra axis"
             };
+            if let Some(c) = self.carry.as_mut() {
+                c.words[carry::index(letter).expect("a carried axis")] = Some(w.value);
+                slot[s] = NONE;
+                dropped_extra = true;
+                continue;
+            }
             if !self.opts.ignore_extra_axes {
                 // `X1e309` lexes as X1 E309: say so, since an exponent was likely meant.
                 let k = slot[s];
@@ -1506,7 +1620,7 @@ impl<'a> Interp<'a> {
                     no,
                     &w,
                     format!(
-                        "unsupported word {} ({what}): cornerplan plans X Y Z only; turn on the option to ignore extra axes (cornerplan --ignore-extra-axes) to drop these words{hint}",
+                        "unsupported word {} ({what}): cornerplan plans X Y Z only; carry the extra axes along as output columns (cornerplan --extra-axes carry) or drop these words (cornerplan --ignore-extra-axes){hint}",
                         lex::compact(&line[w.start..w.end])
                     ),
                 ));
@@ -1770,7 +1884,16 @@ impl<'a> Interp<'a> {
                     seconds: 0.0,
                     line: no,
                 }),
-                M::Modal(700) | M::Modal(730) => self.saved = Some((self.m, self.off.active)),
+                M::Modal(700) => self.saved = Some((self.m, self.off.active)),
+                M::Modal(730) => {
+                    let state = (self.m, self.off.active);
+                    self.saved = Some(state);
+                    let depth = self.ctl.as_ref().map_or(0, |c| c.depth());
+                    if depth > 0 {
+                        self.auto_restore.retain(|(d, _)| *d < depth);
+                        self.auto_restore.push((depth, state));
+                    }
+                }
                 M::Modal(710) => self.saved = None,
                 M::Modal(_) => {
                     let Some(s) = self.saved else {
@@ -2035,7 +2158,7 @@ impl<'a> Interp<'a> {
                     no,
                     w.start,
                     format!(
-                        "G80 and {} on one line: LinuxCNC rejects this (both are modal group 1); taken as G80 (cancel canned cycle) then {}",
+                        "G80 and {} on one line, both of modal group 1: taken as G80 (cancel canned cycle) then {}, as LinuxCNC does; write them on separate lines to make the order plain",
                         lex::compact(&line[w.start..w.end]),
                         lex::compact(&line[w.start..w.end])
                     ),
@@ -2289,7 +2412,7 @@ impl<'a> Interp<'a> {
     fn feed(&self, name: &str, length_mm: f64, f_word: Option<f64>) -> Result<f64, String> {
         match self.m.feed_mode {
             FeedMode::PerMinute => match self.m.feed_mm_s {
-                None => Err(format!("{name} move without a feed rate: add an F word (units per minute, e.g. F600) on this line or before it")),
+                None => Err(format!("{name} move without a feed rate: add an F word (units per minute, e.g. F600) on this line or before it, or give the feed of moves before any F with cornerplan --default-feed MM_PER_MIN")),
                 Some(f) if f <= 0.0 => Err(format!("{name} move at feed rate F0: set a positive F (units per minute) on this line or before it")),
                 Some(f) => Ok(f),
             },

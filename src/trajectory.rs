@@ -18,6 +18,10 @@ pub struct Trajectory {
     pub period_s: f64,
     pub runs: Vec<RunInfo>,
     pub stops: Vec<StopInfo>,
+    /// The carried axes (`--extra-axes carry`, bit i for [`crate::parse::CARRIED`]\[i\])
+    /// and their values, `carried_axes.count_ones()` a row.
+    pub carried_axes: u8,
+    pub carried: Vec<f64>,
 }
 
 /// The sink that keeps everything: a [`Trajectory`].
@@ -27,6 +31,15 @@ impl RowSink for Trajectory {
             self.first_index = first_index;
         }
         self.rows.extend_from_slice(rows);
+        Ok(())
+    }
+
+    fn carried_axes(&self) -> u8 {
+        self.carried_axes
+    }
+
+    fn carried(&mut self, _first_index: i64, values: &[f64]) -> io::Result<()> {
+        self.carried.extend_from_slice(values);
         Ok(())
     }
 
@@ -60,6 +73,11 @@ pub fn render(
         period_s,
         runs: Vec::new(),
         stops: Vec::new(),
+        carried_axes: blocks
+            .iter()
+            .filter_map(|b| b.carry.as_ref())
+            .fold(0, |m, c| m | c.axes),
+        carried: Vec::new(),
     };
     let mut renderer = Renderer::new(&mut traj, shaping, filter, period_s, overlap);
     let feed = (|| -> io::Result<()> {

@@ -244,7 +244,8 @@ pub fn write_csv<W: Write>(
     with_z: bool,
     precision: usize,
 ) -> io::Result<()> {
-    let layout = Layout::new(Format::Csv, with_z, precision, traj.period_s);
+    let layout =
+        Layout::new(Format::Csv, with_z, precision, traj.period_s).with_carried(traj.carried_axes);
     write_trajectory(out, traj, layout)
 }
 
@@ -252,9 +253,13 @@ pub fn write_csv<W: Write>(
 pub fn write_trajectory<W: Write>(mut out: W, traj: &Trajectory, layout: Layout) -> io::Result<()> {
     out.write_all(&layout.header(traj.rows.len() as u64))?;
     let mut buf = Vec::new();
+    let width = layout.carried.count_ones() as usize;
     for (i, rows) in traj.rows.chunks(1 << 14).enumerate() {
         buf.clear();
-        layout.encode(&mut buf, traj.first_index + (i << 14) as i64, rows);
+        let first = traj.first_index + (i << 14) as i64;
+        let at = (i << 14) * width;
+        let carried = traj.carried.get(at..at + rows.len() * width).unwrap_or(&[]);
+        layout.encode_carried(&mut buf, first, rows, carried);
         out.write_all(&buf)?;
     }
     out.flush()
@@ -268,7 +273,8 @@ pub enum Format {
     /// `x y [z]`, space separated, no header, no time: one line a servo period, as
     /// LinuxCNC's halstreamer reads it (`loadrt streamer depth=… cfg=ff[f]`).
     Halstreamer,
-    /// NumPy `.npy`, little-endian float64, shape (samples, 3 or 4): `t, x, y[, z]`.
+    /// NumPy `.npy`, little-endian float64, shape (samples, 3 or 4): `t, x, y[, z]`
+    /// (and the carried axes after them).
     Npy,
 }
 
@@ -282,6 +288,9 @@ pub struct Layout {
     /// Decimals of times (CSV).
     pub time_decimals: usize,
     pub period_s: f64,
+    /// The carried axes written after the positions (`--extra-axes carry`), bit i for
+    /// [`crate::parse::CARRIED`]\[i\], in that order.
+    pub carried: u8,
 }
 
 impl Layout {
@@ -293,6 +302,15 @@ impl Layout {
             precision,
             time_decimals: time_decimals(period_s, precision),
             period_s,
+            carried: 0,
+        }
+    }
+
+    /// This layout with the carried axes of `mask` as extra columns.
+    pub fn with_carried(self, mask: u8) -> Self {
+        Layout {
+            carried: mask,
+            ..self
         }
     }
 
@@ -304,33 +322,69 @@ impl Layout {
         }
     }
 
+    /// Columns of a row, the time included (the `.npy` shape's second figure).
+    pub fn columns(&self) -> usize {
+        1 + self.cols() + self.carried.count_ones() as usize
+    }
+
     /// What comes before the rows: the CSV header, or an `.npy` header for `rows` samples
     /// (always [`NPY_HEADER_LEN`] bytes, so it can be rewritten once the count is known).
     pub fn header(&self, rows: u64) -> Vec<u8> {
         match self.format {
             Format::Csv => {
-                if self.with_z {
-                    b"t,x,y,z\n".to_vec()
+                let mut h = if self.with_z {
+                    b"t,x,y,z".to_vec()
                 } else {
-                    b"t,x,y\n".to_vec()
+                    b"t,x,y".to_vec()
+                };
+                for (a, &letter) in crate::parse::CARRIED.iter().enumerate() {
+                    if self.carried & (1 << a) != 0 {
+                        h.push(b',');
+                        h.push(letter.to_ascii_lowercase());
+                    }
                 }
+                h.push(b'\n');
+                h
             }
             Format::Halstreamer => Vec::new(),
-            Format::Npy => npy_header(rows, self.cols() + 1),
+            Format::Npy => npy_header(rows, self.columns()),
         }
     }
 
     /// Appends the encoding of `rows`, the first being global sample `first_index`.
     pub fn encode(&self, buf: &mut Vec<u8>, first_index: i64, rows: &[[f64; 3]]) {
+        self.encode_carried(buf, first_index, rows, &[]);
+    }
+
+    /// [`Layout::encode`] with the carried axes' values of the rows (`carried.count_ones()`
+    /// a row, as [`crate::stream::RowSink::carried`] gives them) written after each row's
+    /// positions; none are written when `carried` is empty.
+    pub fn encode_carried(
+        &self,
+        buf: &mut Vec<u8>,
+        first_index: i64,
+        rows: &[[f64; 3]],
+        carried: &[f64],
+    ) {
         let cols = self.cols();
+        let width = if carried.is_empty() {
+            0
+        } else {
+            self.carried.count_ones() as usize
+        };
         match self.format {
-            Format::Csv | Format::Halstreamer => self.encode_text(buf, first_index, rows),
+            Format::Csv | Format::Halstreamer => {
+                self.encode_text(buf, first_index, rows, carried, width)
+            }
             Format::Npy => {
-                buf.reserve(rows.len() * 8 * (cols + 1));
+                buf.reserve(rows.len() * 8 * (cols + 1 + width));
                 for (i, row) in rows.iter().enumerate() {
                     let t = (first_index + i as i64) as f64 * self.period_s;
                     buf.extend_from_slice(&t.to_le_bytes());
                     for v in &row[..cols] {
+                        buf.extend_from_slice(&v.to_le_bytes());
+                    }
+                    for v in &carried[i * width..(i + 1) * width] {
                         buf.extend_from_slice(&v.to_le_bytes());
                     }
                 }
@@ -342,9 +396,17 @@ impl Layout {
 impl Layout {
     /// CSV or halstreamer lines, built a block of rows at a time on the stack and appended
     /// with one copy per block.
-    fn encode_text(&self, buf: &mut Vec<u8>, first_index: i64, rows: &[[f64; 3]]) {
+    fn encode_text(
+        &self,
+        buf: &mut Vec<u8>,
+        first_index: i64,
+        rows: &[[f64; 3]],
+        carried: &[f64],
+        width: usize,
+    ) {
         const ROWS: usize = 64;
-        const ROW_BYTES: usize = 4 * (MAX_FIXED + 1);
+        // t, x, y, z and the seven carried axes.
+        const ROW_BYTES: usize = 11 * (MAX_FIXED + 1);
         let cols = self.cols();
         let csv = self.format == Format::Csv;
         let sep = if csv { b',' } else { b' ' };
@@ -376,6 +438,12 @@ impl Layout {
                         block[pos] = sep;
                         pos += 1;
                     }
+                    pos = put_or_format(buf, &mut block, pos, *v, self.precision);
+                }
+                let r = c * ROWS + i;
+                for v in &carried[r * width..(r + 1) * width] {
+                    block[pos] = sep;
+                    pos += 1;
                     pos = put_or_format(buf, &mut block, pos, *v, self.precision);
                 }
                 block[pos] = b'\n';
@@ -503,7 +571,8 @@ const PIECE_ROWS: usize = 1 << 14;
 
 /// A piece of rows on its way to an encoder: its place in the output, the global index
 /// of its first row, the rows.
-type Piece = (u64, i64, Vec<[f64; 3]>);
+/// of its first row, the rows, the carried axes' values of the rows.
+type Piece = (u64, i64, Vec<[f64; 3]>, Vec<f64>);
 
 /// A row sink whose rows are encoded on `threads` encoder threads while a writer thread
 /// writes the encoded pieces in order, so planning, encoding and writing all overlap.
@@ -520,6 +589,10 @@ pub struct ChannelSink {
     /// Set by the writer when a write failed: stop producing.
     failed: std::sync::Arc<std::sync::atomic::AtomicBool>,
     pub rows: u64,
+    /// The layout's carried axes, and the values [`crate::stream::RowSink::carried`] gave
+    /// for the next rows.
+    carried_axes: u8,
+    carried: Vec<f64>,
 }
 
 impl ChannelSink {
@@ -540,7 +613,18 @@ fn stopped() -> io::Error {
 }
 
 impl crate::stream::RowSink for ChannelSink {
+    fn carried_axes(&self) -> u8 {
+        self.carried_axes
+    }
+
+    fn carried(&mut self, _first_index: i64, values: &[f64]) -> io::Result<()> {
+        self.carried.clear();
+        self.carried.extend_from_slice(values);
+        Ok(())
+    }
+
     fn rows(&mut self, first_index: i64, rows: &[[f64; 3]]) -> io::Result<()> {
+        let width = self.carried_axes.count_ones() as usize;
         for (k, piece) in rows.chunks(PIECE_ROWS).enumerate() {
             if self.failed.load(std::sync::atomic::Ordering::Relaxed) {
                 return Err(stopped());
@@ -549,8 +633,14 @@ impl crate::stream::RowSink for ChannelSink {
             v.clear();
             v.extend_from_slice(piece);
             let first = first_index + (k * PIECE_ROWS) as i64;
+            let at = k * PIECE_ROWS * width;
+            let carried = self
+                .carried
+                .get(at..at + piece.len() * width)
+                .map_or_else(Vec::new, <[f64]>::to_vec);
             let tx = self.tx.as_ref().expect("open");
-            tx.send((self.next, first, v)).map_err(|_| stopped())?;
+            tx.send((self.next, first, v, carried))
+                .map_err(|_| stopped())?;
             self.next += 1;
             self.rows += piece.len() as u64;
         }
@@ -586,7 +676,7 @@ pub fn with_parallel_writer<W: Write + Send, T>(
             let (work_rx, spare_bytes) = (&work_rx, &spare_bytes);
             scope.spawn(move || loop {
                 let piece = work_rx.lock().expect("encoder queue").recv();
-                let Ok((seq, first, rows)) = piece else {
+                let Ok((seq, first, rows, carried)) = piece else {
                     return;
                 };
                 let mut bytes = spare_bytes
@@ -595,7 +685,7 @@ pub fn with_parallel_writer<W: Write + Send, T>(
                     .pop()
                     .unwrap_or_default();
                 bytes.clear();
-                layout.encode(&mut bytes, first, &rows);
+                layout.encode_carried(&mut bytes, first, &rows, &carried);
                 if done_tx.send((seq, bytes, rows)).is_err() {
                     return;
                 }
@@ -641,6 +731,8 @@ pub fn with_parallel_writer<W: Write + Send, T>(
             next: 0,
             failed,
             rows: 0,
+            carried_axes: layout.carried,
+            carried: Vec::new(),
         };
         let result = produce(&mut sink);
         let rows = sink.rows;

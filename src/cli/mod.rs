@@ -75,8 +75,24 @@ pub struct PlanningArgs {
 
     /// Drop the words of axes the machine lacks (A B C U V W, a 3D printer's E), with one
     /// warning per letter, instead of rejecting the file.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "extra_axes")]
     pub ignore_extra_axes: bool,
+
+    /// What to do with the words of axes the machine does not plan (A B C U V W, a 3D
+    /// printer's E): `carry` writes them as extra output columns (a b c u v w e, those the
+    /// program names), linear along each block and unshaped; `ignore` is --ignore-extra-axes.
+    #[arg(long, value_enum, value_name = "HOW")]
+    pub extra_axes: Option<ExtraAxes>,
+
+    /// Read G70 as inch (G20) and G71 as mm (G21), as Heidenhain, Fagor and old Fanuc
+    /// controls do; LinuxCNC (and cornerplan without this flag) refuses them.
+    #[arg(long)]
+    pub g70_g71_units: bool,
+
+    /// The feed of G1/G2/G3 moves before the program's first F word, mm/min (as if the
+    /// program began with that F in G21); without it such a move is refused.
+    #[arg(long, value_name = "MM_PER_MIN", value_parser = parse_positive)]
+    pub default_feed: Option<f64>,
 
     /// A folder searched for NAME.ngc when the program calls a subroutine o<NAME> it does
     /// not define (LinuxCNC's convention); repeat the flag for more folders, searched in order.
@@ -87,6 +103,15 @@ pub struct PlanningArgs {
     /// refused as endless.
     #[arg(long, value_name = "N", default_value_t = cornerplan::parse::DEFAULT_MAX_LOOP_ITERATIONS)]
     pub max_loop_iterations: u64,
+}
+
+/// `--extra-axes`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum ExtraAxes {
+    /// Extra output columns, linear along each block, unshaped.
+    Carry,
+    /// Dropped, with one warning per letter (as --ignore-extra-axes).
+    Ignore,
 }
 
 /// A shaper name as the machine JSON spells it.
@@ -225,7 +250,10 @@ impl PlanningArgs {
         ParseOptions {
             start_mm: self.start.unwrap_or([0.0; 3]),
             arc_tolerance_mm: self.arc_tolerance,
-            ignore_extra_axes: self.ignore_extra_axes,
+            ignore_extra_axes: self.ignore_extra_axes || self.extra_axes == Some(ExtraAxes::Ignore),
+            carry_extra_axes: self.extra_axes == Some(ExtraAxes::Carry),
+            g70_g71_units: self.g70_g71_units,
+            default_feed_mm_min: self.default_feed,
             subroutine_path: self.subroutine_path.clone(),
             max_loop_iterations: self.max_loop_iterations,
             setup: machine.setup.clone(),

@@ -97,7 +97,8 @@ fn write_samples(
         out.plan.path.moves_z,
         precision,
         out.trajectory.period_s,
-    );
+    )
+    .with_carried(out.trajectory.carried_axes);
     write_trajectory(w, &out.trajectory, layout)
 }
 
@@ -173,14 +174,21 @@ pub fn rewindable(output: &Path) -> bool {
 /// enough: if Z or a G64 P shows up later, the run stops and starts again knowing.
 fn stream_file(input: &Path, file: &str, output: &Path, s: &Settings) -> Result<Streamed> {
     let rewind = rewindable(output);
-    let look = if rewind { FIRST_LOOK } else { usize::MAX };
-    let mut with_z = match super::stream_out::prescan(input, file, &s.machine, &s.opts, look) {
-        Ok(p) if p.mm_tolerance => return Ok(Streamed::InMemory),
-        Ok(p) => p.moves_z,
-        Err(e) => return Ok(Streamed::Failed(e.into())),
+    // The carried axes' columns come from the whole program.
+    let look = if rewind && !s.opts.carry_extra_axes {
+        FIRST_LOOK
+    } else {
+        usize::MAX
     };
+    let (mut with_z, carried) =
+        match super::stream_out::prescan(input, file, &s.machine, &s.opts, look) {
+            Ok(p) if p.mm_tolerance => return Ok(Streamed::InMemory),
+            Ok(p) => (p.moves_z, p.carried_axes),
+            Err(e) => return Ok(Streamed::Failed(e.into())),
+        };
     loop {
-        let layout = Layout::new(s.format, with_z, s.precision, s.machine.sample_period_s);
+        let layout = Layout::new(s.format, with_z, s.precision, s.machine.sample_period_s)
+            .with_carried(carried);
         let assume = Assume {
             z_still: !with_z,
             no_mm_tolerance: true,

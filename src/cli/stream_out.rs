@@ -20,6 +20,8 @@ pub struct Prescan {
     /// Some junction has a corner tolerance in mm (G64 P, or the machine's): that mode
     /// renders the command in its search, so it runs in memory, not streamed.
     pub mm_tolerance: bool,
+    /// The carried axes the program names (`--extra-axes carry`), bit i for `CARRIED[i]`.
+    pub carried_axes: u8,
 }
 
 /// The parser and block cutter alone over the first `max_commands` commands of the
@@ -52,6 +54,7 @@ pub fn prescan(
                 return Ok(Prescan {
                     moves_z: builder.moves_z(),
                     mm_tolerance,
+                    carried_axes: builder.carried_axes(),
                 });
             }
         }
@@ -59,6 +62,7 @@ pub fn prescan(
             return Ok(Prescan {
                 moves_z: builder.moves_z(),
                 mm_tolerance,
+                carried_axes: builder.carried_axes(),
             });
         }
         let _ = builder.take();
@@ -133,7 +137,7 @@ pub fn run(
         if layout.format == Format::Npy {
             f.seek(SeekFrom::Start(0))
                 .with_context(|| format!("cannot write the .npy header of {}", output.display()))?;
-            f.write_all(&npy_header(rows, if layout.with_z { 4 } else { 3 }))?;
+            f.write_all(&npy_header(rows, layout.columns()))?;
         }
         Ok(Ok(summary))
     })();

@@ -256,6 +256,8 @@ struct Level {
     /// the tape's end, level 0 reads the file).
     pc: usize,
     blocks: Vec<Block>,
+    /// The line of the call that made this level (0 for the main program).
+    call_line: usize,
 }
 
 /// Where lines are going while they are not run.
@@ -335,6 +337,7 @@ impl Control {
                 name: String::new(),
                 pc: 0,
                 blocks: Vec::new(),
+                call_line: 0,
             }],
             tape: Vec::new(),
             mode: Mode::Run,
@@ -354,6 +357,16 @@ impl Control {
             && matches!(self.mode, Mode::Run)
             && self.ahead.is_none()
             && self.tape.is_empty()
+    }
+
+    /// How deep in calls the line running now is (0: the main program).
+    pub(crate) fn depth(&self) -> usize {
+        self.levels.len() - 1
+    }
+
+    /// The line of the main program whose call is running now (0 outside any call).
+    pub(crate) fn main_call_line(&self) -> usize {
+        self.levels.get(1).map_or(0, |l| l.call_line)
     }
 
     /// The file of the line running now, when it is not the main program's.
@@ -542,16 +555,17 @@ impl Control {
             ahead: true,
         });
         self.subs.insert(ahead.name.clone(), sub.clone());
-        self.push_call(ahead.name, sub);
+        self.push_call(ahead.name, sub, ahead.line);
         Step::Enter(ahead.args)
     }
 
-    fn push_call(&mut self, name: String, sub: Arc<Sub>) {
+    fn push_call(&mut self, name: String, sub: Arc<Sub>, call_line: usize) {
         self.levels.push(Level {
             sub: Some(sub),
             name,
             pc: 0,
             blocks: Vec::new(),
+            call_line,
         });
     }
 
@@ -668,7 +682,7 @@ impl Control {
                 };
                 match sub {
                     Some(sub) => {
-                        self.push_call(o.name.clone(), sub);
+                        self.push_call(o.name.clone(), sub, no);
                         Ok(Step::Enter(values))
                     }
                     None => {

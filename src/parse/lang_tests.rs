@@ -212,6 +212,37 @@ fn subroutine_files_on_the_path() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// A warning raised by a line of a subroutine file names that file, its line and column,
+/// and is filed under the main program's line of the call.
+#[test]
+fn warnings_in_subroutine_files_name_the_file() {
+    let dir = std::env::temp_dir().join(format!("cornerplan-subwarn-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(
+        dir.join("heat.ngc"),
+        "o<heat> sub\nG0 Z1\n  M104 S200\no<heat> endsub\n",
+    )
+    .unwrap();
+    let opts = ParseOptions {
+        subroutine_path: vec![dir.clone()],
+        ..ParseOptions::default()
+    };
+    let p = parse(b"G0 X1\n\no<heat> call\nM2\n", "main.ngc", &opts).unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
+    let w = p
+        .warnings
+        .iter()
+        .find(|w| w.message.contains("M104"))
+        .expect("the M104 warning");
+    let shown = dir.join("heat.ngc").display().to_string();
+    assert!(
+        w.message.starts_with(&format!("in {shown}:3:3: ")),
+        "{}",
+        w.message
+    );
+    assert_eq!(w.line, 3, "the call's line in main.ngc");
+}
+
 #[test]
 fn loop_bodies_are_kept_not_the_file() {
     // A loop of 20 000 iterations over two lines: the reader hands out the moves in

@@ -203,6 +203,47 @@ fn line_endings_count_like_an_editor() {
     assert_eq!((e.line, e.column), (5, 4));
 }
 
+/// A CR-only file streamed through a small buffer is cut line by line: the reader never
+/// gathers more than a buffer's worth of text (its `carry` stays within a line and a
+/// buffer), and gives the same commands, line numbers and line count as `parse`. With
+/// CRLF cut between the CR and the LF by the buffer's end, the line is still one line.
+#[test]
+fn cr_only_files_stream_in_bounded_memory() {
+    let mut src = String::new();
+    for i in 0..20_000 {
+        src.push_str(&format!("G1 X{} Y{} F600\r", i % 97, i % 13));
+        if i % 1000 == 0 {
+            src.push_str("(a blank line follows)\r\r");
+        }
+    }
+    for text in [src.clone(), src.replace('\r', "\r\n")] {
+        let whole = ok(&text);
+        let o = opts();
+        for cap in [64usize, 4096, 4097] {
+            let mut r = Reader::new(
+                std::io::BufReader::with_capacity(cap, text.as_bytes()),
+                "p",
+                &o,
+            )
+            .unwrap();
+            let mut out = Vec::new();
+            let mut most = 0;
+            loop {
+                let need = out.len() + 64;
+                if !r.read_into(&mut out, need).unwrap() {
+                    break;
+                }
+                most = most.max(r.carry.capacity());
+            }
+            most = most.max(r.carry.capacity());
+            assert_eq!(out, whole.commands, "cap {cap}");
+            assert_eq!(r.lines(), whole.lines);
+            // 256 reserved at the start; a cut line is at most a buffer plus a line.
+            assert!(most <= 256.max(2 * cap), "cap {cap}: carry grew to {most}");
+        }
+    }
+}
+
 #[test]
 fn columns_count_characters() {
     // "(ü€😀)" is 5 characters and 11 bytes: the Y is character 10 (byte 16).
@@ -419,8 +460,8 @@ fn unsupported_codes_name_the_fix() {
         ("G1.5", "G1.5", "cornerplan reads"),
         ("M98 P100", "M98", "subprogram"),
         ("M99", "M99", "subprogram"),
-        ("G1 X1 A5 F60", "A5", "ignore extra axes"),
-        ("G1 X1 E5 F60", "E5", "3D printer"),
+        ("G1 X1 A5 F60", "A5", "(cornerplan --ignore-extra-axes)"),
+        ("G1 X1 E5 F60", "E5", "(cornerplan --extra-axes carry)"),
         ("G0 X1 I1", "I1", "G2 or G3"),
         ("G0 X1 P1", "P1", "G4"),
         ("G0 L1", "L1", "G10"),

@@ -41,6 +41,18 @@ pub struct Block {
     pub rapid: bool,
     /// G-code line that programmed the block.
     pub line: usize,
+    /// The carried axes (`--extra-axes carry`) at the block's start and end, linear in
+    /// the distance along it; None when the program carries none.
+    pub carry: Option<Box<Carried>>,
+}
+
+/// The values of the carried axes ([`crate::parse::CARRIED`]) along a block.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Carried {
+    pub from: [f64; 7],
+    pub to: [f64; 7],
+    /// The axes the program named up to the block (bit i for `CARRIED[i]`).
+    pub axes: u8,
 }
 
 impl Block {
@@ -416,6 +428,11 @@ pub struct PathBuilder {
     moves_z: bool,
     ended: bool,
     last_block: Option<Block>,
+    /// The carried axes where the machine is, the values the next move takes them to, and
+    /// the axes named so far.
+    carry: [f64; 7],
+    carry_next: Option<[f64; 7]>,
+    carry_axes: u8,
 }
 
 impl PathBuilder {
@@ -439,6 +456,9 @@ impl PathBuilder {
             moves_z: false,
             ended: false,
             last_block: None,
+            carry: [0.0; 7],
+            carry_next: None,
+            carry_axes: 0,
         }
     }
 
@@ -460,6 +480,11 @@ impl PathBuilder {
     /// Whether any block so far moves Z.
     pub fn moves_z(&self) -> bool {
         self.moves_z
+    }
+
+    /// The carried axes the program named so far (bit i for `CARRIED[i]`).
+    pub fn carried_axes(&self) -> u8 {
+        self.carry_axes
     }
 
     /// Takes the blocks pushed since the last call and the junctions that are complete:
@@ -502,9 +527,23 @@ impl PathBuilder {
             } => {
                 let delta = sub(end_mm, self.pos);
                 let length = norm(delta);
+                let carry_to = self.carry_next.take();
                 if length < MIN_LENGTH_MM {
+                    // Too short to plan: the carried values step here.
+                    if let Some(to) = carry_to {
+                        self.carry = to;
+                    }
                     return true;
                 }
+                let carry = (self.carry_axes != 0).then(|| {
+                    let from = self.carry;
+                    self.carry = carry_to.unwrap_or(from);
+                    Box::new(Carried {
+                        from,
+                        to: self.carry,
+                        axes: self.carry_axes,
+                    })
+                });
                 let feed = if rapid {
                     self.rapid_speed
                 } else {
@@ -539,6 +578,7 @@ impl PathBuilder {
                         .min(along(dir, limits.map(|l| l.max_accel_mm_s2))),
                     rapid,
                     line,
+                    carry,
                 };
                 let first = self.is_empty();
                 let j = self.junctions.last_mut().unwrap();
@@ -582,6 +622,16 @@ impl PathBuilder {
                         .unwrap()
                         .add_stop(StopReason::ExactStop);
                 }
+            }
+            Command::Carry {
+                end, axes, step, ..
+            } => {
+                if step {
+                    self.carry = end;
+                } else {
+                    self.carry_next = Some(end);
+                }
+                self.carry_axes |= axes;
             }
             Command::Dwell { seconds, line } => {
                 let first = self.is_empty();

@@ -9,6 +9,7 @@
 //! point for the dwell (G4: its full time once the motion before has settled; M0/M1: no
 //! time, but the command is exactly at rest there).
 
+use super::carry::{self, Track};
 use super::render::RunRender;
 use super::RowSink;
 use crate::compensate::Butterworth;
@@ -132,11 +133,20 @@ struct Assembler<'s, S: RowSink> {
     samples: u64,
     period_s: f64,
     last_row: [f64; 3],
+    /// The carried axes the sink writes (bit i for `CARRIED[i]`), their values for the
+    /// rows in `out`, and the last row's.
+    carried: u8,
+    carry_out: Vec<f64>,
+    carry_last: [f64; 7],
 }
 
 impl<S: RowSink> Assembler<'_, S> {
     fn flush(&mut self, force: bool) -> io::Result<()> {
         if self.out.len() >= BATCH_ROWS || (force && !self.out.is_empty()) {
+            if self.carried != 0 {
+                self.sink.carried(self.out_first, &self.carry_out)?;
+                self.carry_out.clear();
+            }
             self.sink.rows(self.out_first, &self.out)?;
             self.out_first += self.out.len() as i64;
             self.samples += self.out.len() as u64;
@@ -147,7 +157,12 @@ impl<S: RowSink> Assembler<'_, S> {
 
     /// Takes the rows a run has ready, a bounded batch at a time; returns how many of the
     /// run's own rows were taken (the shared rest row included).
-    fn take(&mut self, run: &mut RunRender, buf: &mut Vec<[f64; 3]>) -> io::Result<usize> {
+    fn take(
+        &mut self,
+        run: &mut RunRender,
+        track: &mut Track,
+        buf: &mut Vec<[f64; 3]>,
+    ) -> io::Result<usize> {
         let mut taken = 0;
         loop {
             buf.clear();
@@ -158,9 +173,23 @@ impl<S: RowSink> Assembler<'_, S> {
                     self.started = true;
                     let first = run.first.expect("first rows set it");
                     self.out_first = first - self.lead_hold;
-                    self.hold(run.start_mm, self.lead_hold as usize)?;
+                    self.hold(run.start_mm, track.start, self.lead_hold as usize)?;
                 }
                 let skip = self.skip.min(buf.len());
+                if self.carried != 0 {
+                    let mut n = *track
+                        .next
+                        .get_or_insert(run.first.expect("first rows set it"));
+                    for k in 0..buf.len() {
+                        let v = track.at(n);
+                        if k >= skip {
+                            carry::put(&mut self.carry_out, self.carried, &v);
+                        }
+                        self.carry_last = v;
+                        n += 1;
+                    }
+                    track.next = Some(n);
+                }
                 self.skip -= skip;
                 self.out.extend_from_slice(&buf[skip..]);
                 self.last_row = *buf.last().unwrap();
@@ -174,23 +203,29 @@ impl<S: RowSink> Assembler<'_, S> {
 
     /// Starts a later run: `dwell_s` held at its start. Returns the global index its
     /// first row takes (h samples after the previous run's last row, or that same row).
-    fn next_run(&mut self, start_mm: [f64; 3], dwell_s: f64) -> io::Result<i64> {
+    fn next_run(&mut self, start_mm: [f64; 3], carry: [f64; 7], dwell_s: f64) -> io::Result<i64> {
         let h = hold_samples(dwell_s, self.period_s);
         let base = self.out_first + self.out.len() as i64 - 1 + h;
         if h == 0 {
             self.skip = 1;
         } else {
-            self.hold(start_mm, h as usize - 1)?;
+            self.hold(start_mm, carry, h as usize - 1)?;
         }
         Ok(base)
     }
 
     /// `count` rows of `row` (a dwell), handed on in batches like any rows, so that a
     /// long dwell takes no more memory than a short one.
-    fn hold(&mut self, row: [f64; 3], mut count: usize) -> io::Result<()> {
+    fn hold(&mut self, row: [f64; 3], carry: [f64; 7], mut count: usize) -> io::Result<()> {
         while count > 0 {
             let k = count.min(BATCH_ROWS.saturating_sub(self.out.len()).max(1));
             self.out.extend(std::iter::repeat_n(row, k));
+            if self.carried != 0 {
+                for _ in 0..k {
+                    carry::put(&mut self.carry_out, self.carried, &carry);
+                }
+                self.carry_last = carry;
+            }
             count -= k;
             self.flush(false)?;
         }
@@ -201,6 +236,8 @@ impl<S: RowSink> Assembler<'_, S> {
 /// The run being rendered, with what its events need.
 struct Open<'s> {
     render: RunRender<'s>,
+    /// Its carried axes' values (`--extra-axes carry`).
+    track: Track,
     /// Global index its first row takes (None: the first run, whose local sample 0 is
     /// global sample 0).
     base: Option<i64>,
@@ -233,6 +270,7 @@ impl<'s, S: RowSink> Renderer<'s, S> {
         period_s: f64,
         overlap: usize,
     ) -> Self {
+        let carried = sink.carried_axes();
         Renderer {
             asm: Assembler {
                 sink,
@@ -244,6 +282,9 @@ impl<'s, S: RowSink> Renderer<'s, S> {
                 samples: 0,
                 period_s,
                 last_row: [0.0; 3],
+                carried,
+                carry_out: Vec::new(),
+                carry_last: [0.0; 7],
             },
             shaping,
             filter,
@@ -261,7 +302,8 @@ impl<'s, S: RowSink> Renderer<'s, S> {
             let base = match self.open.take() {
                 Some(open) => {
                     self.close(open)?;
-                    Some(self.asm.next_run(f.block.start_mm, f.dwell_s)?)
+                    let carry = carry::ends(&f.block).0;
+                    Some(self.asm.next_run(f.block.start_mm, carry, f.dwell_s)?)
                 }
                 None => {
                     self.asm.lead_hold = hold_samples(f.dwell_s, period);
@@ -270,6 +312,7 @@ impl<'s, S: RowSink> Renderer<'s, S> {
             };
             self.open = Some(Open {
                 render: RunRender::new(self.shaping, self.filter, period, self.overlap),
+                track: Track::new(period, self.shaping.tau_s),
                 base,
                 rows: 0,
                 blocks: 0,
@@ -277,6 +320,9 @@ impl<'s, S: RowSink> Renderer<'s, S> {
             });
         }
         let open = self.open.as_mut().expect("a run is open");
+        if self.asm.carried != 0 {
+            open.track.push(&f.block, &f.phases, f.pause_s);
+        }
         open.render.push(f.block, f.phases, f.pause_s);
         open.blocks += 1;
         if let Some(stop) = f.stop {
@@ -292,7 +338,9 @@ impl<'s, S: RowSink> Renderer<'s, S> {
     /// Hands on the rows that are final now.
     pub fn ready(&mut self) -> io::Result<()> {
         if let Some(open) = self.open.as_mut() {
-            open.rows += self.asm.take(&mut open.render, &mut self.buf)?;
+            open.rows += self
+                .asm
+                .take(&mut open.render, &mut open.track, &mut self.buf)?;
         }
         Ok(())
     }
@@ -300,7 +348,9 @@ impl<'s, S: RowSink> Renderer<'s, S> {
     /// Ends the open run: its last rows, then its events.
     fn close(&mut self, mut open: Open<'s>) -> io::Result<f64> {
         open.render.end();
-        open.rows += self.asm.take(&mut open.render, &mut self.buf)?;
+        open.rows += self
+            .asm
+            .take(&mut open.render, &mut open.track, &mut self.buf)?;
         debug_assert!(open.render.done);
         let period = self.asm.period_s;
         let first = open.render.first.expect("rows taken");
@@ -336,7 +386,7 @@ impl<'s, S: RowSink> Renderer<'s, S> {
         let programmed_s = self.close(open)?;
         let last = self.asm.last_row;
         let hold = hold_samples(dwell_s, self.asm.period_s);
-        self.asm.hold(last, hold as usize)?;
+        self.asm.hold(last, self.asm.carry_last, hold as usize)?;
         self.asm.flush(true)?;
         Ok(Rendered {
             samples: self.asm.samples,

@@ -18,6 +18,7 @@
 //! checks both uses of the renderer against it (1e-9 mm, same count) on random paths.
 
 pub mod assemble;
+pub mod carry;
 pub mod render;
 
 use crate::compensate::Butterworth;
@@ -36,6 +37,19 @@ pub trait RowSink {
 
     /// A run laid on the grid or a stop in it ([`Event`]); most sinks need none.
     fn event(&mut self, _event: &Event) -> io::Result<()> {
+        Ok(())
+    }
+
+    /// The carried axes (`--extra-axes carry`) the sink writes, bit i for
+    /// [`crate::parse::CARRIED`]\[i\]; 0 (the default): none, and [`RowSink::carried`] is
+    /// never called.
+    fn carried_axes(&self) -> u8 {
+        0
+    }
+
+    /// The carried axes' values of the rows of the next [`RowSink::rows`] call (which
+    /// starts at `first_index`): per row, the axes of [`RowSink::carried_axes`] in order.
+    fn carried(&mut self, _first_index: i64, _values: &[f64]) -> io::Result<()> {
         Ok(())
     }
 }

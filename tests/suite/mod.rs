@@ -1,4 +1,5 @@
 pub mod batch;
+pub mod carry;
 pub mod cli;
 pub mod common;
 pub mod config;

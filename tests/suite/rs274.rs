@@ -63,12 +63,44 @@ pub const KNOWN_FAILURES: &[(&str, &str)] = &[
     ("state-splines.ngc", "NURBS_FEED"),
 ];
 
-/// Corpus files need these cornerplan flags and axis letters stripped for rs274.
-const CORPUS_SETUP: &[(&str, &[&str], &[char])] = &[(
-    "asyncgcode-slic3r-3dprint.gcode",
-    &["--ignore-extra-axes"],
-    &['E'],
-)];
+/// Corpus files need these cornerplan flags, and for rs274 these axis letters stripped,
+/// these G codes replaced (another dialect's word by LinuxCNC's equivalent) and these
+/// lines put before the program (as `(oracle-…)` directives do for tests/data/ngc).
+const CORPUS_SETUP: &[CorpusSetup] = &[
+    CorpusSetup {
+        name: "asyncgcode-slic3r-3dprint.gcode",
+        args: &["--ignore-extra-axes"],
+        strip: &['E'],
+        replace: &[],
+        prepend: "",
+    },
+    // Heidenhain/Fagor/old Fanuc G71 = metric: LinuxCNC's G21.
+    CorpusSetup {
+        name: "gcoders-tweakie-nospace.gcode",
+        args: &["--g70-g71-units"],
+        strip: &[],
+        replace: &[(71, "G21")],
+        prepend: "",
+    },
+    // Moves before any F: the default feed is an F at the start.
+    CorpusSetup {
+        name: "grblplotter-abs-rel-g91.nc",
+        args: &["--default-feed", "600"],
+        strip: &[],
+        replace: &[],
+        prepend: "F600\n",
+    },
+];
+
+/// What a corpus file needs (see [`CORPUS_SETUP`]).
+struct CorpusSetup {
+    name: &'static str,
+    args: &'static [&'static str],
+    strip: &'static [char],
+    /// G code numbers and what rs274 reads instead.
+    replace: &'static [(u32, &'static str)],
+    prepend: &'static str,
+}
 
 // ---------------------------------------------------------------------------------------
 // Finding and running rs274
@@ -566,6 +598,11 @@ pub struct Case {
     pub args: Vec<String>,
     pub tools: Vec<String>,
     pub strip: Vec<char>,
+    /// `(oracle-rs274-replace: G71 G21)`: G codes rs274 reads as another word (the
+    /// equivalent of a cornerplan dialect flag).
+    pub replace: Vec<(u32, String)>,
+    /// `(oracle-rs274-prepend: F600)`: lines rs274 reads before the program.
+    pub prepend: String,
     pub subroutine_dir: Option<PathBuf>,
     /// `(oracle-expect: refused WORD)`: a construct LinuxCNC runs that cornerplan refuses
     /// by design (issue 12 item 7: cutter compensation, threading, lathe modes).
@@ -574,15 +611,19 @@ pub struct Case {
 
 impl Case {
     /// Reads the `(oracle-…: …)` directives of a program of tests/data/ngc.
-    fn from_file(path: &Path, extra_args: &[&str], strip: &[char]) -> Case {
+    fn from_file(path: &Path, setup: Option<&CorpusSetup>) -> Case {
         let text = String::from_utf8_lossy(&std::fs::read(path).unwrap()).into_owned();
         let dir = path.parent().unwrap();
         let mut case = Case {
             name: path.file_name().unwrap().to_string_lossy().into_owned(),
             path: path.to_path_buf(),
-            args: extra_args.iter().map(|s| s.to_string()).collect(),
+            args: setup.map_or_else(Vec::new, |s| s.args.iter().map(|a| a.to_string()).collect()),
             tools: Vec::new(),
-            strip: strip.to_vec(),
+            strip: setup.map_or_else(Vec::new, |s| s.strip.to_vec()),
+            replace: setup.map_or_else(Vec::new, |s| {
+                s.replace.iter().map(|(g, w)| (*g, w.to_string())).collect()
+            }),
+            prepend: setup.map_or_else(String::new, |s| s.prepend.to_string()),
             subroutine_dir: None,
             refused_word: None,
         };
@@ -627,6 +668,19 @@ impl Case {
                 "strip" => case
                     .strip
                     .extend(value.chars().filter(char::is_ascii_alphabetic)),
+                "rs274-replace" => {
+                    let (from, to) = value
+                        .split_once(' ')
+                        .and_then(|(f, t)| Some((f.strip_prefix(['G', 'g'])?.parse().ok()?, t)))
+                        .unwrap_or_else(|| {
+                            panic!("{}: write (oracle-rs274-replace: G71 G21)", case.name)
+                        });
+                    case.replace.push((from, to.trim().to_string()));
+                }
+                "rs274-prepend" => {
+                    case.prepend.push_str(value);
+                    case.prepend.push('\n');
+                }
                 other => panic!("{}: unknown directive (oracle-{other}:", case.name),
             }
         }
@@ -663,12 +717,8 @@ pub fn cases() -> Vec<Case> {
         files.sort();
         for f in files {
             let name = f.file_name().unwrap().to_string_lossy().into_owned();
-            let (args, strip) = CORPUS_SETUP
-                .iter()
-                .find(|(n, _, _)| corpus && *n == name)
-                .map(|(_, a, s)| (*a, *s))
-                .unwrap_or((&[], &[]));
-            out.push(Case::from_file(&f, args, strip));
+            let setup = CORPUS_SETUP.iter().find(|s| corpus && s.name == name);
+            out.push(Case::from_file(&f, setup));
         }
     };
     add_dir(&root().join("tests/data/ngc"), false);
@@ -754,6 +804,11 @@ fn rejects_g69(message: &str, line: &str) -> bool {
 
 /// Blanks `<letter><code>` words (any leading zeros, outside comments).
 fn strip_code(text: &str, letter: u8, m: u32) -> String {
+    replace_code(text, letter, m, "")
+}
+
+/// Writes `with` for every `<letter><code>` word (any leading zeros, outside comments).
+fn replace_code(text: &str, letter: u8, m: u32, with: &str) -> String {
     let mut out = String::with_capacity(text.len());
     for line in text.split_inclusive('\n') {
         let code_end = line.find(['(', ';']).unwrap_or(line.len());
@@ -772,6 +827,7 @@ fn strip_code(text: &str, letter: u8, m: u32) -> String {
                     j += 1;
                 }
                 if j > k0 && (j == b.len() || b[j] != b'.') && code[k0..j].parse::<u32>() == Ok(m) {
+                    kept.push_str(with);
                     i = j;
                     continue;
                 }
@@ -877,6 +933,10 @@ pub fn check(rs274: &Rs274, case: &Case) -> Result<String, String> {
     if !case.strip.is_empty() {
         text = strip_words(&text, &case.strip);
     }
+    for (g, with) in &case.replace {
+        text = replace_code(&text, b'G', *g, with);
+    }
+    text.insert_str(0, &case.prepend);
     // rs274 until it accepts, removing other controllers' non-motion words on the way.
     let mut foreign: Vec<String> = Vec::new();
     let mut ended = false;
