@@ -460,10 +460,21 @@ pub fn ei_max_tolerance(kind: ShaperKind, zeta: f64) -> f64 {
         .fold(0.0, f64::max)
 }
 
+/// A number as an error message shows it: as written for the usual magnitudes, in
+/// exponent form where the plain form would run to dozens of digits (`1e300`, `1e-300`).
+pub fn compact(value: f64) -> String {
+    let a = value.abs();
+    if a >= 1e15 || (a > 0.0 && a < 1e-12) {
+        format!("{value:e}")
+    } else {
+        format!("{value}")
+    }
+}
+
 fn bad(field: &str, value: f64, problem: &str) -> MachineError {
     MachineError {
         field: field.into(),
-        value: format!("{value}"),
+        value: compact(value),
         problem: problem.into(),
         line_column: None,
     }
@@ -529,7 +540,7 @@ impl Rule {
         let side = if blamed.below { "below" } else { "at least" };
         Err(MachineError {
             field: blamed.field.clone(),
-            value: format!("{}", blamed.value),
+            value: compact(blamed.value),
             problem: format!("must be {side} {shown}: {}", self.why),
             line_column: None,
         })
@@ -554,14 +565,15 @@ fn sig3(x: f64, up: bool) -> String {
     };
     let r = m / scale;
     if !(-4..6).contains(&e) {
-        format!("{r:e}")
+        // the three digits as a mantissa (m / scale would show 1.4999999999999998e7)
+        format!("{}e{e}", m / 100.0)
     } else {
         format!("{:.*}", (2 - e).max(0) as usize, r)
     }
 }
 
 fn fmt_t(t: f64) -> String {
-    format!("{t} s")
+    format!("{} s", compact(t))
 }
 fn seconds(s: f64, up: bool) -> String {
     if s >= 1.0 {
@@ -751,8 +763,10 @@ impl Machine {
         // The ramp from rest to full speed within the budget: Vmax/(A·T) ≤ budget.
         let ramp = |field: &str, a: f64, v: f64| Rule {
             why: format!(
-                "the ramp from rest to {v} mm/s at {field} = {a} must take at most \
+                "the ramp from rest to {} mm/s at {field} = {} must take at most \
                  {SAMPLE_BUDGET:e} samples of T = {}",
+                compact(v),
+                compact(a),
                 fmt_t(t)
             ),
             terms: vec![

@@ -119,11 +119,29 @@ pub fn mistyped_subcommand(argv: &[OsString], names: &[String]) -> Option<String
     })
 }
 
+/// The most `--max-loop-iterations` accepts: an endless loop runs that many iterations
+/// before it is refused, a few µs each (the default, 1e7, takes some tens of seconds), so
+/// a larger limit would let a mistyped loop run for hours.
+pub const MAX_LOOP_ITERATIONS_LIMIT: u64 = 100_000_000;
+
+/// `--max-loop-iterations` within 1 ..= [`MAX_LOOP_ITERATIONS_LIMIT`].
+pub fn check_loop_limit(n: u64) -> Result<()> {
+    if n == 0 || n > MAX_LOOP_ITERATIONS_LIMIT {
+        return usage(format!(
+            "--max-loop-iterations {n}: must be 1 to {MAX_LOOP_ITERATIONS_LIMIT}: an endless \
+             loop runs that many iterations before it is refused (a few µs each, so the \
+             largest takes some minutes); give the iterations the program's longest loop needs"
+        ));
+    }
+    Ok(())
+}
+
 /// The checks of a planning run before anything is read or written: standard input at
 /// most once and alone, standard output taken by one output at most and open, no output
 /// that is an input or another output (also through links).
 pub fn preflight(args: &PlanArgs) -> Result<()> {
     super::warnings::note_tolerance_flag(args.planning.tolerance);
+    check_loop_limit(args.planning.max_loop_iterations)?;
     let stdin_inputs = args.inputs.iter().filter(|p| is_std(p)).count();
     if stdin_inputs > 0 && args.inputs.len() > 1 {
         return usage(

@@ -149,7 +149,7 @@ pub(crate) fn linearize(
     let n = (sweep / (2.0 * half_step)).ceil();
     if n.is_nan() || n > MAX_CHORDS {
         return Err(format!(
-            "arc of radius {r_max:.4} mm would need more than {MAX_CHORDS:e} chords at tolerance {tol_mm} mm: raise the arc tolerance"
+            "arc of radius {r_max:.4} mm would need more than {MAX_CHORDS:e} chords at tolerance {} mm: raise --arc-tolerance", crate::machine::compact(tol_mm)
         ));
     }
     let coarse = tol_mm >= r_max;

@@ -31,7 +31,7 @@ pub(crate) fn linearize(
     let n = (m / (8.0 * tol_mm)).sqrt().ceil();
     if n.is_nan() || n > MAX_CHORDS {
         return Err(format!(
-            "spline would need more than {MAX_CHORDS:e} chords at tolerance {tol_mm} mm: raise the arc tolerance"
+            "spline would need more than {MAX_CHORDS:e} chords at tolerance {} mm: raise --arc-tolerance", crate::machine::compact(tol_mm)
         ));
     }
     let n = (n as usize).max(1);

@@ -117,7 +117,7 @@ fn machine_files_as_people_write_them() {
     for (json, field) in [
         (
             r#"{"axes": {"x": {"f0_hz": 5e-324}}}"#,
-            "axes.x.f0_hz = 0.000",
+            "axes.x.f0_hz = 5e-324: must be at least",
         ),
         (
             r#"{"axes": {"x": {"f0_hz": 0.001}}}"#,

@@ -467,3 +467,66 @@ fn absurdly_long_commands_are_refused_in_memory() {
     assert_eq!(out.status.code(), Some(1), "{}", describe(&args, &out));
     no_panic(&String::from_utf8_lossy(&out.stderr));
 }
+
+/// Every numeric flag at a tiny, a huge, a not-a-number and a negative value (and 0):
+/// either refused (exit 2 before any work, or 1 where the program cannot be planned at
+/// that value; the flag named in the message, nothing written) or a run that ends with a
+/// bounded output. No value passes the checks and
+/// then aborts, panics or runs away; the message shows an absurd number in exponent form,
+/// not hundreds of digits.
+#[test]
+fn every_numeric_flag_at_absurd_values_is_refused_or_bounded() {
+    let dir = tempfile::tempdir().unwrap();
+    // a corner, an arc and a three-pass loop: every flag has something to act on
+    let program = "G21 G90 G94\nG1 F3000 X5\nY5\nG2 X10 Y5 I2.5 J0\n#1=0\n\
+                   o100 while [#1 LT 3]\nG1 X[10+#1] Y6\n#1=[#1+1]\no100 endwhile\nM2\n";
+    std::fs::write(dir.path().join("p.nc"), program).unwrap();
+    let reals = ["1e-300", "1e300", "NaN", "inf", "-1", "0"];
+    let integers = ["0", "18446744073709551615", "NaN", "-1"];
+    let flags: [(&str, &[&str]); 11] = [
+        ("--tolerance", &reals),
+        ("--tolerance-mm", &reals),
+        ("--max-feed", &reals),
+        ("--accel", &reals),
+        ("--sample-period", &reals),
+        ("--ei-tolerance", &reals),
+        ("--arc-tolerance", &reals),
+        ("--precision", &integers),
+        ("--jobs", &integers),
+        ("--max-loop-iterations", &integers),
+        (
+            "--start",
+            &["1e-300,0,0", "1e300,0,0", "NaN,0,0", "-1e9,0,0"],
+        ),
+    ];
+    let mut refused = 0;
+    for (flag, values) in flags {
+        for value in values {
+            let _ = std::fs::remove_file(dir.path().join("o.csv"));
+            let arg = format!("{flag}={value}");
+            let args = ["p.nc", arg.as_str(), "-o", "o.csv"];
+            let out = cornerplan(dir.path(), &args);
+            let err = String::from_utf8_lossy(&out.stderr).into_owned();
+            no_panic(&err);
+            match out.status.code() {
+                Some(0) => {
+                    let csv = std::fs::read_to_string(dir.path().join("o.csv")).unwrap();
+                    let rows = csv.lines().count();
+                    // the program takes under a second at its feeds: well under 1e6 rows
+                    assert!(rows > 10 && rows < 1_000_000, "{arg}: {rows} rows");
+                }
+                // 2: a usage error; 1: the program cannot be planned at that value (an arc
+                // at --arc-tolerance 1e-300), said at its line
+                Some(1 | 2) => {
+                    refused += 1;
+                    assert!(err.contains(flag), "{arg}: {}", describe(&args, &out));
+                    assert!(err.len() < 600, "{arg}: {err}");
+                    assert!(!dir.path().join("o.csv").exists(), "{arg}: output left");
+                }
+                _ => panic!("{arg}: {}", describe(&args, &out)),
+            }
+        }
+    }
+    // the refusals that must be there: every NaN and every negative or zero quantity
+    assert!(refused >= 40, "only {refused} refused");
+}
