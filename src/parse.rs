@@ -1930,6 +1930,8 @@ impl<'a> Interp<'a> {
                         CodeName('M', code)
                     ),
                 ),
+                // Carried, E's absolute/relative mode is read (`carry`), not ignored.
+                M::Printer(820 | 830) if self.carry.is_some() => {}
                 M::Printer(code) => self.warn_code(
                     no,
                     w.start,

@@ -168,7 +168,22 @@ mod tests {
     #[test]
     fn e_follows_the_printer_modes() {
         let src = "G21 G90 M82\nG92 E0\nG1 X10 E2 F600\nG1 E1\nG92 E0\nG1 X20 E3\nM83\nG1 X30 E0.5\nG20\nG1 X1.5 E0.1\n";
-        let cmds = carried(src);
+        let p = parse(
+            src.as_bytes(),
+            "t.gcode",
+            &ParseOptions {
+                carry_extra_axes: true,
+                ..ParseOptions::default()
+            },
+        )
+        .unwrap();
+        // M82/M83 are read, not warned about as ignored
+        assert!(
+            p.warnings.iter().all(|w| !w.message.contains("M8")),
+            "{:?}",
+            p.warnings
+        );
+        let cmds = p.commands;
         let got = e_values(&cmds);
         let want = [
             (2.0, false),
