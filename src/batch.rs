@@ -13,21 +13,6 @@ use std::path::{Path, PathBuf};
 /// File name extensions taken as G-code when walking a folder (compared without case).
 pub const EXTENSIONS: [&str; 5] = ["nc", "ngc", "gcode", "tap", "cnc"];
 
-/// How a run ends: 0 all good, 1 some input failed, 2 usage or configuration error.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-pub enum Exit {
-    Ok = 0,
-    InputFailed = 1,
-    Usage = 2,
-}
-
-impl Exit {
-    /// The code of two outcomes together: the worse one wins.
-    pub fn merge(self, other: Exit) -> Exit {
-        self.max(other)
-    }
-}
-
 /// One file to plan.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Job {
@@ -304,16 +289,6 @@ impl Row {
     }
 }
 
-/// The exit code of a run whose files gave `rows`.
-pub fn exit_of(rows: &[Row]) -> Exit {
-    rows.iter()
-        .map(|r| match r.status {
-            Status::Ok => Exit::Ok,
-            Status::Failed => Exit::InputFailed,
-        })
-        .fold(Exit::Ok, Exit::merge)
-}
-
 /// Formats of the `--summary` file.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum SummaryFormat {
@@ -464,21 +439,6 @@ mod tests {
                 0,
             ),
         ]
-    }
-
-    #[test]
-    fn exit_codes_merge_to_the_worst() {
-        use Exit::*;
-        assert_eq!(Ok.merge(Ok), Ok);
-        assert_eq!(Ok.merge(InputFailed), InputFailed);
-        assert_eq!(Usage.merge(InputFailed), Usage);
-        assert_eq!(InputFailed.merge(Usage), Usage);
-        assert_eq!(Ok as u8, 0);
-        assert_eq!(InputFailed as u8, 1);
-        assert_eq!(Usage as u8, 2);
-        assert_eq!(exit_of(&rows()[..1]), Ok);
-        assert_eq!(exit_of(&rows()), InputFailed);
-        assert_eq!(exit_of(&[]), Ok);
     }
 
     #[test]

@@ -34,6 +34,7 @@ impl RowSink for Trajectory {
         match event {
             Event::Run(r) => self.runs.push(r.clone()),
             Event::Stop(s) => self.stops.push(s.clone()),
+            Event::Junction(_) | Event::RunStart { .. } => {}
         }
         Ok(())
     }
@@ -106,21 +107,50 @@ impl Trajectory {
 
     /// Speeds and velocity steps of the command.
     pub fn stats(&self) -> CommandStats {
-        let mut s = CommandStats::default();
-        let mut prev_v: Option<[f64; 3]> = None;
-        for w in self.rows.windows(2) {
-            let v: [f64; 3] = std::array::from_fn(|a| (w[1][a] - w[0][a]) / self.period_s);
+        let mut acc = StatsOnStream::new(self.period_s);
+        acc.push(&self.rows);
+        acc.stats
+    }
+}
+
+/// [`CommandStats`] of rows handed on in batches: the same figures as over the whole
+/// command at once (each batch continues from the last row of the one before).
+#[derive(Debug, Clone)]
+pub struct StatsOnStream {
+    pub stats: CommandStats,
+    period_s: f64,
+    last: Option<[f64; 3]>,
+    last_v: Option<[f64; 3]>,
+}
+
+impl StatsOnStream {
+    pub fn new(period_s: f64) -> Self {
+        StatsOnStream {
+            stats: CommandStats::default(),
+            period_s,
+            last: None,
+            last_v: None,
+        }
+    }
+
+    /// The next rows of the command.
+    pub fn push(&mut self, rows: &[[f64; 3]]) {
+        let s = &mut self.stats;
+        for row in rows {
+            let Some(prev) = self.last.replace(*row) else {
+                continue;
+            };
+            let v: [f64; 3] = std::array::from_fn(|a| (row[a] - prev[a]) / self.period_s);
             let speed = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
             s.max_path_speed_mm_s = s.max_path_speed_mm_s.max(speed);
             for a in 0..3 {
                 s.max_axis_speed_mm_s[a] = s.max_axis_speed_mm_s[a].max(v[a].abs());
-                if let Some(p) = prev_v {
+                if let Some(p) = self.last_v {
                     s.max_axis_velocity_step_mm_s[a] =
                         s.max_axis_velocity_step_mm_s[a].max((v[a] - p[a]).abs());
                 }
             }
-            prev_v = Some(v);
+            self.last_v = Some(v);
         }
-        s
     }
 }

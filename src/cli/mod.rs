@@ -233,8 +233,55 @@ impl PlanningArgs {
     }
 }
 
-/// Exit codes: 0 all good, 1 an input failed, 2 usage or configuration error.
-pub use cornerplan::batch::Exit;
+/// How a run ends: 0 all good, 1 some input failed, 2 usage or configuration error.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum Exit {
+    Ok = 0,
+    InputFailed = 1,
+    Usage = 2,
+}
+
+impl Exit {
+    /// The code of two outcomes together: the worse one wins.
+    pub fn merge(self, other: Exit) -> Exit {
+        self.max(other)
+    }
+
+    /// The code of a run whose files gave `rows`.
+    pub fn of_rows(rows: &[cornerplan::batch::Row]) -> Exit {
+        use cornerplan::batch::Status;
+        rows.iter()
+            .map(|r| match r.status {
+                Status::Ok => Exit::Ok,
+                Status::Failed => Exit::InputFailed,
+            })
+            .fold(Exit::Ok, Exit::merge)
+    }
+}
+
+#[cfg(test)]
+mod exit_tests {
+    use super::Exit::{self, *};
+    use cornerplan::batch::Row;
+
+    #[test]
+    fn exit_codes_merge_to_the_worst() {
+        let rows = [
+            Row::ok("a/b.nc".into(), 12, 3456, 1.25, 2.5, 1),
+            Row::failed("c.ngc".into(), "c.ngc:3:5: unsupported word G41", 0),
+        ];
+        assert_eq!(Ok.merge(Ok), Ok);
+        assert_eq!(Ok.merge(InputFailed), InputFailed);
+        assert_eq!(Usage.merge(InputFailed), Usage);
+        assert_eq!(InputFailed.merge(Usage), Usage);
+        assert_eq!(Ok as u8, 0);
+        assert_eq!(InputFailed as u8, 1);
+        assert_eq!(Usage as u8, 2);
+        assert_eq!(Exit::of_rows(&rows[..1]), Ok);
+        assert_eq!(Exit::of_rows(&rows), InputFailed);
+        assert_eq!(Exit::of_rows(&[]), Ok);
+    }
+}
 
 pub use args::{mistyped_subcommand, preflight, with_defaults, UsageError};
 pub use output::{write_atomically, Staged};

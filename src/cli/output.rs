@@ -561,7 +561,7 @@ pub fn catch_panic<T>(f: impl FnOnce() -> T) -> Result<T, String> {
 /// Fault injection for the tests of the panic paths (no input is known to panic):
 /// with `CORNERPLAN_FAULT=POINT:NAME` in the environment, a write of a file named NAME
 /// at POINT panics.
-fn injected_fault(point: &str, target: &Path) {
+pub fn injected_fault(point: &str, target: &Path) {
     let Some(spec) = std::env::var_os("CORNERPLAN_FAULT") else {
         return;
     };

@@ -8,10 +8,13 @@ use super::{write_atomically, Exit, PlanningArgs};
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use cornerplan::batch::{self, Job, Row, SummaryFormat};
+use cornerplan::compensate::Butterworth;
 use cornerplan::machine::Machine;
 use cornerplan::parse::ParseOptions;
 use cornerplan::pipeline::{self, Output};
 use cornerplan::plan::PlanWarning;
+use cornerplan::report::{MeasureSetup, ReportFormat, ReportHead, ReportSink};
+use cornerplan::shape::AxisShaping;
 use cornerplan::stream::{Assume, Broken};
 use cornerplan::write::{write_trajectory, Format, Layout};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
@@ -36,6 +39,12 @@ pub struct PlanArgs {
     /// laid out like the output one, one `.json` per file.
     #[arg(long, value_name = "FILE|DIR")]
     pub report: Option<PathBuf>,
+
+    /// Form of the `--report`: `json`, one document (the default, or by a `.json`
+    /// name), or `jsonl`, JSON Lines written as the run goes: a line per junction, stop
+    /// and run, then the totals (the default for a `.jsonl` name).
+    #[arg(long, value_enum, value_name = "FORM", requires = "report")]
+    pub report_format: Option<ReportFormatArg>,
 
     /// Write the run's summary (file, status, blocks, samples, cycle time, max δ̂,
     /// warnings, error) to FILE, as JSON or CSV by its extension.
@@ -104,23 +113,26 @@ fn write_samples(
 /// Commands read before a file output starts streaming (see [`run_streaming`]).
 const FIRST_LOOK: usize = 20_000;
 
-/// One file, no report and no summary: nothing needs the whole plan, so it streams in
-/// constant memory (the same rows as in memory; tests/suite/stream.rs).
-/// Returns None when the program needs the in-memory pipeline (a corner tolerance in mm).
-/// One file without a report: streamed (see [`stream_file`]). Returns None when the program
-/// needs the in-memory pipeline (a corner tolerance in mm), else its summary row and exit.
+/// One file: streamed (see [`stream_file`]), with its report and summary. Returns None
+/// when the program needs the in-memory pipeline (a corner tolerance in mm), else its
+/// summary row and exit.
 fn run_streaming(args: &PlanArgs, s: &Settings) -> Result<Option<(Row, Exit)>> {
     let input = &args.inputs[0];
     let file = input.display().to_string();
     let output = args.output.clone().unwrap_or_else(|| PathBuf::from("-"));
-    match stream_file(input, &file, &output, s)? {
+    let report = args.report.as_deref().map(|path| ReportTarget {
+        path,
+        format: args.report_format(path),
+    });
+    // A summary needs the whole program even when standard output closes early.
+    let keep_going = args.summary.is_some();
+    match stream_file(input, &file, &output, s, report, keep_going)? {
         Streamed::InMemory => Ok(None),
         Streamed::Done(summary) => {
             print_warnings(&file, &summary.warnings, s.quiet, &mut |m| eprint!("{m}"));
             Ok(Some((streamed_row(file, &summary), Exit::Ok)))
         }
-        // Standard output closed early (`| head`): not an error (no summary is written
-        // for standard output runs, see `run`).
+        // Standard output closed early (`| head`): not an error.
         Streamed::Failed(cornerplan::stream::Error::Write(e))
             if e.kind() == io::ErrorKind::BrokenPipe =>
         {
@@ -136,6 +148,13 @@ fn run_streaming(args: &PlanArgs, s: &Settings) -> Result<Option<(Row, Exit)>> {
             Ok(Some((Row::failed(file, &message, 0), Exit::InputFailed)))
         }
     }
+}
+
+/// Where a file's report goes, and in which form.
+#[derive(Debug, Clone, Copy)]
+struct ReportTarget<'a> {
+    path: &'a Path,
+    format: ReportFormat,
 }
 
 /// The summary row of a streamed file.
@@ -165,27 +184,58 @@ pub fn rewindable(output: &Path) -> bool {
     output.as_os_str() != "-" && std::fs::metadata(output).map_or(true, |m| m.is_file())
 }
 
-/// Streams one program to `output` (`-`: standard output) in the settings' format.
+/// Streams one program to `output` (`-`: standard output) in the settings' format, and
+/// its report beside it when asked. `keep_going`: the run goes on to the end when
+/// standard output closes early (its summary is wanted).
 ///
 /// A target that cannot be rewound ([`rewindable`]) is never restarted: the whole program
 /// is read first, so that a G-code error is reported before any row and the z column is
 /// known. A file is written under a temporary name, so a look at the program's start is
-/// enough: if Z or a G64 P shows up later, the run stops and starts again knowing.
-fn stream_file(input: &Path, file: &str, output: &Path, s: &Settings) -> Result<Streamed> {
+/// enough: if Z or a G64 P shows up later, the run stops and starts again knowing. A
+/// report reads the whole program first too (its measurement needs the fastest feed).
+fn stream_file(
+    input: &Path,
+    file: &str,
+    output: &Path,
+    s: &Settings,
+    report: Option<ReportTarget>,
+    keep_going: bool,
+) -> Result<Streamed> {
     let rewind = rewindable(output);
-    let look = if rewind { FIRST_LOOK } else { usize::MAX };
-    let mut with_z = match super::stream_out::prescan(input, file, &s.machine, &s.opts, look) {
+    let look = if rewind && report.is_none() {
+        FIRST_LOOK
+    } else {
+        usize::MAX
+    };
+    let scan = match super::stream_out::prescan(input, file, &s.machine, &s.opts, look) {
         Ok(p) if p.mm_tolerance => return Ok(Streamed::InMemory),
-        Ok(p) => p.moves_z,
+        Ok(p) => p,
         Err(e) => return Ok(Streamed::Failed(e.into())),
     };
+    if !s.quiet {
+        let period = s.machine.sample_period_s;
+        if let Some(warning) = super::stream_out::enormous_output(file, &scan, period) {
+            eprintln!("{warning}");
+        }
+    }
+    let mut with_z = scan.moves_z;
     loop {
         let layout = Layout::new(s.format, with_z, s.precision, s.machine.sample_period_s);
         let assume = Assume {
             z_still: !with_z,
             no_mm_tolerance: true,
         };
-        let out = super::stream_out::run(input, file, output, s, layout, assume)?;
+        let out = match report {
+            Some(target) => {
+                stream_with_report(input, file, output, s, layout, assume, target, &scan)?
+            }
+            None if keep_going => {
+                let mut summary = cornerplan::report::SummarySink::default();
+                let extra: &mut dyn cornerplan::sink::Sink = &mut summary;
+                super::stream_out::run(input, file, output, s, layout, assume, Some(extra))?
+            }
+            None => super::stream_out::run(input, file, output, s, layout, assume, None)?,
+        };
         match out {
             Ok(summary) => return Ok(Streamed::Done(summary)),
             Err(cornerplan::stream::Error::Assumption { what, .. }) if !rewind => {
@@ -205,6 +255,93 @@ fn stream_file(input: &Path, file: &str, output: &Path, s: &Settings) -> Result<
                 ..
             }) => return Ok(Streamed::InMemory),
             Err(e) => return Ok(Streamed::Failed(e)),
+        }
+    }
+}
+
+/// [`super::stream_out::run`] with the report written beside the samples as the stream
+/// goes, under a temporary name renamed once both are complete (or to standard output).
+#[allow(clippy::too_many_arguments)]
+fn stream_with_report(
+    input: &Path,
+    file: &str,
+    output: &Path,
+    s: &Settings,
+    layout: Layout,
+    assume: Assume,
+    target: ReportTarget,
+    scan: &super::stream_out::Prescan,
+) -> Result<Result<cornerplan::stream::Summary, cornerplan::stream::Error>> {
+    let machine = &s.machine;
+    let shaping = AxisShaping::for_machine(machine);
+    let head = ReportHead {
+        file: file.to_string(),
+        machine: machine.name.clone(),
+        shaper: pipeline::shaper_name(machine),
+        compensation: Butterworth::for_machine(machine, &shaping).is_some(),
+        period_s: machine.sample_period_s,
+        tau_s: shaping.tau_s,
+    };
+    let setup = MeasureSetup::new(&shaping, scan.fastest_feed_mm_s, machine.sample_period_s);
+    let stream = |w: &mut dyn Write, spool: PathBuf| {
+        let mut sink = ReportSink::new(w, target.format, head.clone(), machine, setup, spool);
+        let extra: &mut dyn cornerplan::sink::Sink = &mut sink;
+        super::stream_out::run(input, file, output, s, layout, assume, Some(extra))
+    };
+    if target.path.as_os_str() == "-" {
+        let stdout = io::stdout();
+        let mut w = io::BufWriter::with_capacity(1 << 16, stdout.lock());
+        return stream(&mut w, std::env::temp_dir());
+    }
+    let (f, staged) = super::Staged::open(target.path)?;
+    let spool = target
+        .path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .map_or_else(|| PathBuf::from("."), Path::to_path_buf);
+    let mut w = io::BufWriter::with_capacity(1 << 16, f);
+    let out = stream(&mut w, spool);
+    let flushed = w.flush();
+    drop(w);
+    match (out, flushed) {
+        (Ok(Ok(summary)), Ok(())) => match staged.commit() {
+            Ok(()) => Ok(Ok(summary)),
+            Err(e) => {
+                // A failed run leaves no output of its own behind.
+                if output.as_os_str() != "-" {
+                    let _ = std::fs::remove_file(output);
+                }
+                Err(e)
+            }
+        },
+        (Ok(Ok(_)), Err(e)) => {
+            staged.abandon();
+            if output.as_os_str() != "-" {
+                let _ = std::fs::remove_file(output);
+            }
+            Err(e).with_context(|| format!("cannot write {}", target.path.display()))
+        }
+        (other, _) => {
+            staged.abandon();
+            other
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum ReportFormatArg {
+    Json,
+    Jsonl,
+}
+
+impl PlanArgs {
+    /// The form of the report written to `path`: `--report-format`, else by its name.
+    fn report_format(&self, path: &Path) -> ReportFormat {
+        match self.report_format {
+            Some(ReportFormatArg::Json) => ReportFormat::Json,
+            Some(ReportFormatArg::Jsonl) => ReportFormat::Jsonl,
+            None if path.extension().is_some_and(|e| e == "jsonl") => ReportFormat::Jsonl,
+            None => ReportFormat::Json,
         }
     }
 }
@@ -288,10 +425,14 @@ pub fn run(args: PlanArgs) -> Result<Exit> {
             ));
         }
     }
-    // One file streams unless a report is asked for (or a summary of a run to standard
-    // output, which needs the whole plan even if the reader stops early).
-    let streamed = if !batch_mode && args.report.is_none() && !(to_stdout && args.summary.is_some())
-    {
+    if !batch_mode && to_stdout && args.report.as_ref().is_some_and(|r| r.as_os_str() == "-") {
+        return usage(
+            "the samples and the report cannot both go to standard output: give -o FILE or --report FILE",
+        );
+    }
+    // One file streams, its report and summary too, unless it asks for a corner tolerance
+    // in mm (planned in memory).
+    let streamed = if !batch_mode {
         run_streaming(&args, &settings)?
     } else {
         None
@@ -304,7 +445,7 @@ pub fn run(args: PlanArgs) -> Result<Exit> {
             Ok(rows) => {
                 // Written after the summary: a closed table reader does not lose it.
                 table = super::output::print_table(&rows, args.quiet, args.summary.as_deref());
-                let exit = batch::exit_of(&rows);
+                let exit = Exit::of_rows(&rows);
                 (rows, exit)
             }
             Err(exit) => return Ok(exit),
@@ -353,7 +494,7 @@ fn run_single(args: &PlanArgs, s: &Settings) -> Result<(Row, Exit)> {
         write_atomically(&output, write)?;
     }
     if let Some(path) = &args.report {
-        if let Err(e) = write_report(path, &planned, &file, &s.machine) {
+        if let Err(e) = write_report(path, args.report_format(path), &planned, &file, &s.machine) {
             // A failed run leaves no output of its own behind.
             if output.as_os_str() != "-" {
                 let _ = std::fs::remove_file(&output);
@@ -396,11 +537,20 @@ fn summary_row(file: &str, out: &Output, machine: &Machine) -> Row {
     )
 }
 
-fn write_report(path: &Path, out: &Output, file: &str, machine: &Machine) -> Result<()> {
+fn write_report(
+    path: &Path,
+    format: ReportFormat,
+    out: &Output,
+    file: &str,
+    machine: &Machine,
+) -> Result<()> {
     let report = pipeline::report(out, file, machine);
-    write_atomically(path, |w| {
-        serde_json::to_writer_pretty(&mut *w, &report)?;
-        w.write_all(b"\n")
+    write_atomically(path, |w| match format {
+        ReportFormat::Json => {
+            serde_json::to_writer_pretty(&mut *w, &report)?;
+            w.write_all(b"\n")
+        }
+        ReportFormat::Jsonl => cornerplan::report::write_jsonl(w, &report),
     })
 }
 
@@ -479,7 +629,8 @@ fn run_batch(args: &PlanArgs, s: &Settings) -> Result<Result<Vec<Row>, Exit>> {
             .map(|&i| {
                 let job = &jobs[i];
                 let row = super::output::catch_panic(|| {
-                    run_job(job, out_dir, args.report.as_deref(), s, &bar)
+                    let report = args.report.as_deref().map(|d| (d, args.report_format(d)));
+                    run_job(job, out_dir, report, s, &bar)
                 })
                 .unwrap_or_else(|e| Row::failed(job.display(), &e, 0));
                 bar.inc(1);
@@ -521,7 +672,7 @@ fn ensure_writable_dir(dir: &Path) -> Result<()> {
 fn run_job(
     job: &Job,
     out_dir: &Path,
-    report_dir: Option<&Path>,
+    report_dir: Option<(&Path, ReportFormat)>,
     s: &Settings,
     bar: &ProgressBar,
 ) -> Row {
@@ -534,12 +685,27 @@ fn run_job(
         return fail(problem.clone(), 0);
     }
     let csv_path = out_dir.join(batch::output_rel(&job.rel, "csv"));
-    if report_dir.is_none() {
-        // Nothing needs the whole plan: stream, in memory that does not grow with the file.
-        if let Err(e) = create_parent(&csv_path) {
+    let report_path = report_dir.map(|(dir, format)| {
+        let ext = match format {
+            ReportFormat::Json => "json",
+            ReportFormat::Jsonl => "jsonl",
+        };
+        (dir.join(batch::output_rel(&job.rel, ext)), format)
+    });
+    {
+        // Stream, in memory that does not grow with the file, the report beside it.
+        let parents = create_parent(&csv_path).and_then(|_| match &report_path {
+            Some((p, _)) => create_parent(p),
+            None => Ok(()),
+        });
+        if let Err(e) = parents {
             return fail(format!("{file}: {e:#}"), 0);
         }
-        match stream_file(&job.input, &file, &csv_path, s) {
+        let report = report_path.as_ref().map(|(path, format)| ReportTarget {
+            path,
+            format: *format,
+        });
+        match stream_file(&job.input, &file, &csv_path, s, report, false) {
             Err(e) => return fail(format!("{file}: {e:#}"), 0),
             Ok(Streamed::Failed(e)) => return fail(e.to_string(), 0),
             Ok(Streamed::Done(summary)) => {
@@ -567,9 +733,8 @@ fn run_job(
     if let Err(e) = written {
         return fail(format!("{file}: {e:#}"), n_warn);
     }
-    if let Some(dir) = report_dir {
-        let path = dir.join(batch::output_rel(&job.rel, "json"));
-        let r = create_parent(&path).and_then(|_| write_report(&path, &planned, &file, &s.machine));
+    if let Some((path, format)) = &report_path {
+        let r = write_report(path, *format, &planned, &file, &s.machine);
         if let Err(e) = r {
             // A failed file leaves no output of this run behind.
             let _ = std::fs::remove_file(&csv_path);

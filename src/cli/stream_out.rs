@@ -5,8 +5,9 @@
 use anyhow::{bail, Context, Result};
 use cornerplan::machine::Machine;
 use cornerplan::parse::{ParseOptions, ReadError, Reader};
-use cornerplan::plan::PathBuilder;
+use cornerplan::plan::{Block, Junction, PathBuilder};
 use cornerplan::shape::AxisShaping;
+use cornerplan::sink::{Discard, Sink, Tee};
 use cornerplan::stream::{self, Assume, Summary};
 use cornerplan::write::{npy_header, with_parallel_writer, Format, Layout};
 use std::fs::File;
@@ -20,6 +21,54 @@ pub struct Prescan {
     /// Some junction has a corner tolerance in mm (G64 P, or the machine's): that mode
     /// renders the command in its search, so it runs in memory, not streamed.
     pub mm_tolerance: bool,
+    /// The fastest programmed feed of the blocks seen, mm/s (the measured deviation's
+    /// search window of the report).
+    pub fastest_feed_mm_s: f64,
+    /// At least this many rows follow from the blocks and dwells seen (each block takes
+    /// at least its length over its feed), and the line of the longest block or dwell.
+    pub rows_at_least: f64,
+    pub longest_line: usize,
+    pub longest_s: f64,
+}
+
+impl Prescan {
+    fn add_blocks(&mut self, period_s: f64, blocks: &[Block], junctions: &[Junction]) {
+        for b in blocks {
+            self.fastest_feed_mm_s = self.fastest_feed_mm_s.max(b.feed_mm_s);
+            let t = if b.feed_mm_s > 0.0 {
+                b.length_mm / b.feed_mm_s
+            } else {
+                0.0
+            };
+            self.note(period_s, t, b.line);
+        }
+        for j in junctions {
+            self.note(period_s, j.dwell_s, j.line);
+        }
+    }
+
+    fn note(&mut self, period_s: f64, seconds: f64, line: usize) {
+        self.rows_at_least += seconds / period_s;
+        if seconds > self.longest_s {
+            self.longest_s = seconds;
+            self.longest_line = line;
+        }
+    }
+}
+
+/// Above this many rows an output is warned about before it starts (issue 11, item 3).
+pub const ENORMOUS_ROWS: f64 = 1e10;
+
+/// The warning for an output of more than [`ENORMOUS_ROWS`] rows, naming the line of the
+/// longest block or dwell; None for a smaller one.
+pub fn enormous_output(file: &str, p: &Prescan, period_s: f64) -> Option<String> {
+    (p.rows_at_least > ENORMOUS_ROWS).then(|| {
+        let hours = p.rows_at_least * period_s / 3600.0;
+        format!(
+            "{file}:{}: warning: the output will have at least {:.2e} rows ({hours:.0} h at the {period_s} s sample period);              the block or dwell on this line alone takes {:.0} s — check for a tiny feed (F) or a huge G4 dwell,              or press Ctrl-C: nothing is kept of a stopped run",
+            p.longest_line, p.rows_at_least, p.longest_s
+        )
+    })
 }
 
 /// The parser and block cutter alone over the first `max_commands` commands of the
@@ -40,36 +89,50 @@ pub fn prescan(
     let shaping = AxisShaping::for_machine(machine);
     let mut builder = PathBuilder::new(opts.start_mm, machine, shaping.safety_pause_s());
     let mut commands = Vec::new();
-    let mut mm_tolerance = machine.tolerance_mm.is_some();
+    let mut scan = Prescan {
+        moves_z: false,
+        mm_tolerance: machine.tolerance_mm.is_some(),
+        fastest_feed_mm_s: 0.0,
+        rows_at_least: 0.0,
+        longest_line: 0,
+        longest_s: 0.0,
+    };
+    let period = machine.sample_period_s;
     let mut read = 0usize;
     loop {
         commands.clear();
         let more = reader.read_into(&mut commands, 4096)?;
         read += commands.len();
+        let mut ended = false;
         for c in &commands {
-            mm_tolerance |= stream::asks_mm_tolerance(c);
+            scan.mm_tolerance |= stream::asks_mm_tolerance(c);
             if !builder.push(c) {
-                return Ok(Prescan {
-                    moves_z: builder.moves_z(),
-                    mm_tolerance,
-                });
+                ended = true;
+                break;
             }
         }
-        if !more || read >= max_commands {
-            return Ok(Prescan {
-                moves_z: builder.moves_z(),
-                mm_tolerance,
-            });
+        let (blocks, junctions) = builder.take();
+        scan.add_blocks(period, &blocks, &junctions);
+        if ended || !more || read >= max_commands {
+            if ended || !more {
+                builder.close();
+                let (blocks, junctions) = builder.take();
+                scan.add_blocks(period, &blocks, &junctions);
+                scan.add_blocks(period, &[], &[builder.take_last_junction()]);
+            }
+            scan.moves_z = builder.moves_z();
+            return Ok(scan);
         }
-        let _ = builder.take();
     }
 }
 
 /// Buffer of the output file (only the header is ever buffered: see [`run`]).
 pub const WRITE_BUFFER: usize = 1 << 14;
 
-/// Streams `input` to `output` (`-` for standard output) in `layout`, stopping if what
-/// `assume` says fails to hold (see [`stream::run_assuming`]).
+/// Streams `input` to `output` (`-` for standard output) in `layout`, and to `extra` (the
+/// report, or nothing) beside it, stopping if what `assume` says fails to hold (see
+/// [`stream::run_assuming`]). When standard output closes early, `extra` still gets the
+/// whole program (the run ends as if all was written).
 pub fn run(
     input: &Path,
     file: &str,
@@ -77,7 +140,11 @@ pub fn run(
     settings: &super::plan::Settings,
     layout: Layout,
     assume: Assume,
+    extra: Option<&mut dyn Sink>,
 ) -> Result<Result<Summary, stream::Error>> {
+    let keep = extra.is_some();
+    let mut discard = Discard;
+    let extra: &mut dyn Sink = extra.unwrap_or(&mut discard);
     let (machine, opts) = (&settings.machine, &settings.opts);
     let threads = settings.encoders;
     let open = || -> Result<BufReader<File>> {
@@ -94,9 +161,15 @@ pub fn run(
         // not an error.
         let w = io::BufWriter::with_capacity(WRITE_BUFFER, io::stdout());
         let src = open()?;
-        let (result, rows, written) = with_parallel_writer(w, layout, threads, |sink| {
-            stream::run_assuming(src, file, machine, opts, assume, sink)
+        let ((result, closed), rows, written) = with_parallel_writer(w, layout, threads, |sink| {
+            let mut tee = Tee::new(sink, &mut *extra, keep);
+            let result = stream::run_assuming(src, file, machine, opts, assume, &mut tee);
+            (result, tee.a_failed())
         });
+        if let (Ok(summary), Some(_)) = (&result, closed) {
+            // The reader stopped early; what else was asked for has the whole program.
+            return Ok(Ok(summary.clone()));
+        }
         let header = |mut w: io::BufWriter<io::Stdout>| {
             w.write_all(&layout.header(0))?;
             w.flush()
@@ -114,13 +187,15 @@ pub fn run(
         return Ok(result);
     }
     let (f, staged) = super::Staged::open(output)?;
+    super::output::injected_fault("write", output);
     let result = (|| -> Result<Result<Summary, stream::Error>> {
         // Small: the encoders hand over pieces of hundreds of kB, which a buffer smaller
         // than them passes straight to the file instead of copying.
         let w = io::BufWriter::with_capacity(WRITE_BUFFER, f);
         let src = open()?;
         let (result, rows, written) = with_parallel_writer(w, layout, threads, |sink| {
-            stream::run_assuming(src, file, machine, opts, assume, sink)
+            let mut tee = Tee::new(sink, &mut *extra, false);
+            stream::run_assuming(src, file, machine, opts, assume, &mut tee)
         });
         let mut w = written.with_context(|| format!("cannot write {}", output.display()))?;
         let Ok(summary) = result else {

@@ -8,15 +8,16 @@
 //!   can reach.
 
 pub mod deviation;
+pub mod phases;
 pub mod regulate;
 
 use crate::machine::Machine;
 use crate::parse::{Command, StopKind};
-use crate::profile::Phases;
 use crate::shape::AxisShaping;
 #[cfg(test)]
 use deviation::Event;
 use deviation::{AxisIntegrals, Estimator, SumTree, Sums, DENSE_LEGS};
+pub use phases::Phases;
 use regulate::Regulator;
 use serde::Serialize;
 use std::f64::consts::PI;
@@ -943,7 +944,7 @@ impl Planner {
         } = path;
         let n = blocks.len();
         let mut reg = Regulator::new(self);
-        reg.options = options.clone();
+        reg.set_options(options.clone());
         reg.extend(blocks, junctions, true);
         reg.settle();
         let reg = reg.into_parts();

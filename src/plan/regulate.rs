@@ -36,22 +36,22 @@ use super::{eta, turning_angle, Block, Junction, Leg, Planner, Segments};
 /// program's end once `ended`).
 pub struct Regulator<'p> {
     planner: &'p Planner,
-    pub base: usize,
-    pub blocks: Vec<Block>,
-    pub junctions: Vec<Junction>,
+    base: usize,
+    blocks: Vec<Block>,
+    junctions: Vec<Junction>,
     ended: bool,
     /// Distance from the window's start to each junction, mm.
     pos: Vec<f64>,
-    pub q: Vec<f64>,
-    pub eta: Vec<f64>,
+    q: Vec<f64>,
+    eta: Vec<f64>,
     static_cap: Vec<f64>,
-    pub v3_unit: Vec<f64>,
+    v3_unit: Vec<f64>,
     steps: Vec<u32>,
-    pub cap: Vec<f64>,
-    pub w: Vec<f64>,
-    pub v: Vec<f64>,
-    pub delta: Vec<f64>,
-    pub delta_axis: Vec<[f64; 3]>,
+    cap: Vec<f64>,
+    w: Vec<f64>,
+    v: Vec<f64>,
+    delta: Vec<f64>,
+    delta_axis: Vec<[f64; 3]>,
     /// Per block: what the δ̂ estimates read of its profile at the current speeds.
     segs: Vec<Segments>,
     /// Per junction: what the δ̂ walks read there at the current speeds.
@@ -62,8 +62,8 @@ pub struct Regulator<'p> {
     /// for the tests that compare the two).
     dense: bool,
     /// Junctions and runs visited by the δ̂ walks: in all, and at most by one walk.
-    pub visits: usize,
-    pub max_visits: usize,
+    visits: usize,
+    max_visits: usize,
     /// Per junction: how many junctions past it its last δ̂ estimate read a speed of.
     reads: Vec<usize>,
     /// Per junction: above the tolerance and can still be lowered.
@@ -73,8 +73,8 @@ pub struct Regulator<'p> {
     violator_floor: usize,
     /// Local junctions `..frozen` have been handed out.
     frozen: usize,
-    pub ops: usize,
-    pub overrun: bool,
+    ops: usize,
+    overrun: bool,
     k_steps_max: u32,
     /// η(0), the Eq. 20 normalisation.
     eta0: f64,
@@ -83,13 +83,30 @@ pub struct Regulator<'p> {
     /// Vf·t_last: how far ahead a δ̂ estimate reads, mm.
     reach_mm: f64,
     /// Extra caps and the regulated junctions, by global index (in-memory use only).
-    pub options: super::PlanOptions,
+    options: super::PlanOptions,
 }
 
 /// A handed-out junction also lies at least this many junctions behind the lowest one
 /// that can still change: on long blocks a walk back of a few ops covers few millimetres
 /// per junction but still one or two junctions per op.
 pub const LAG_JUNCTIONS: usize = 256;
+
+/// One junction's figures in the window ([`Regulator::figures`]); V2 needs the block
+/// before, which the window may have dropped, so the caller forms it.
+#[derive(Debug, Clone, Copy)]
+pub struct Figures {
+    pub q_rad: f64,
+    pub eta: f64,
+    pub k: f64,
+    /// Backward-pass candidate V1 = √(W_{j+1}² + 2·A·L), mm/s (0 at the window's end).
+    pub v1: f64,
+    /// Eq. 21 cap V3 = k·Vmax·η(q)/η(0), mm/s.
+    pub v3: f64,
+    pub cap: f64,
+    pub speed: f64,
+    pub delta_mm2: f64,
+    pub delta_axis_mm: [f64; 3],
+}
 
 /// Everything the in-memory planner takes from a finished regulator.
 pub struct Parts {
@@ -570,6 +587,71 @@ impl<'p> Regulator<'p> {
         self.violator_floor = self.violator_floor.saturating_sub(k);
         self.base += k;
         self.frozen -= k;
+    }
+
+    /// Global junction g's figures as the report lists them (it must still be in the
+    /// window, and so must block g when g is not the window's end).
+    pub fn figures(&self, g: usize) -> Figures {
+        let j = g - self.base;
+        let v1 = if j < self.nb() {
+            let b = &self.blocks[j];
+            (self.w[j + 1] * self.w[j + 1] + 2.0 * b.accel_mm_s2 * b.length_mm).sqrt()
+        } else {
+            0.0
+        };
+        let k = self.k_of(self.steps[j]);
+        Figures {
+            q_rad: self.q[j],
+            eta: self.eta[j],
+            k,
+            v1,
+            v3: k * self.v3_unit[j],
+            cap: self.cap[j],
+            speed: self.v[j],
+            delta_mm2: self.delta[j],
+            delta_axis_mm: self.delta_axis[j],
+        }
+    }
+
+    /// Global block g (it must still be in the window).
+    pub fn block(&self, g: usize) -> &Block {
+        &self.blocks[g - self.base]
+    }
+
+    /// Global junction g (it must still be in the window).
+    pub fn junction(&self, g: usize) -> &Junction {
+        &self.junctions[g - self.base]
+    }
+
+    /// The G-code line of the window's first block (0 when it holds none).
+    pub fn first_line(&self) -> usize {
+        self.blocks.first().map_or(0, |b| b.line)
+    }
+
+    /// Extra caps and the regulated junctions, by global index (the in-memory mm mode).
+    pub fn set_options(&mut self, options: super::PlanOptions) {
+        self.options = options;
+    }
+
+    /// Junctions and runs visited by the δ̂ walks: in all, and at most by one walk.
+    pub fn visits(&self) -> (usize, usize) {
+        (self.visits, self.max_visits)
+    }
+
+    /// Single-junction lowerings made so far.
+    pub fn ops(&self) -> usize {
+        self.ops
+    }
+
+    /// Whether a lowering reached back past the window's start (the streamed plan would
+    /// differ from the whole-program one).
+    pub fn overrun(&self) -> bool {
+        self.overrun
+    }
+
+    /// Blocks held by the window.
+    pub fn window_blocks(&self) -> usize {
+        self.nb()
     }
 
     /// Global junction g's speed (it must still be in the window).

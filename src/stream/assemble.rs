@@ -10,59 +10,16 @@
 //! time, but the command is exactly at rest there).
 
 use super::render::RunRender;
-use super::RowSink;
 use crate::compensate::Butterworth;
 use crate::plan::{Block, StopReason};
 use crate::profile::Phases;
 use crate::shape::AxisShaping;
-use serde::Serialize;
+use crate::sink::Sink as RowSink;
+pub use crate::sink::{Event, RunInfo, StopInfo};
 use std::io;
 
 /// Rows are handed to the sink in batches of about this many.
 pub const BATCH_ROWS: usize = 1 << 16;
-
-/// One run as laid on the global grid.
-#[derive(Debug, Clone, Serialize)]
-pub struct RunInfo {
-    /// Global index of the run's local t = 0 (start of its programmed motion).
-    pub offset: i64,
-    /// Global index of the run's first and last rows (exact rest points).
-    pub first: i64,
-    pub last: i64,
-    /// Lead-in before the programmed motion and tail after it, s.
-    pub lead_in_s: f64,
-    pub tail_s: f64,
-    /// Programmed motion time of the run, s.
-    pub motion_s: f64,
-}
-
-/// A stop or pause of the plan, located on the grid.
-#[derive(Debug, Clone, Serialize)]
-pub struct StopInfo {
-    pub junction: usize,
-    pub line: usize,
-    pub reason: StopReason,
-    /// Global sample index at which the programmed motion arrives.
-    pub sample: i64,
-    /// At a rest between runs (G4, M0/M1, program end): the global sample index from which
-    /// the written command is at rest there (after the shaper's settle and the
-    /// compensation's tail) — where a controller may really pause.
-    pub rest_sample: Option<i64>,
-    /// Safety pause held there, s.
-    pub pause_s: f64,
-    /// Dwell time (G4), s.
-    pub dwell_s: f64,
-}
-
-/// What the renderer tells a sink besides rows, once all rows of the run it concerns are
-/// made (some may still wait in the current batch).
-#[derive(Debug, Clone)]
-pub enum Event {
-    /// A run has been laid on the grid (all its rows handed on).
-    Run(RunInfo),
-    /// A stop at the end of a block of the run just laid.
-    Stop(StopInfo),
-}
 
 /// A stop at a block's end junction, as the planner knows it (not yet on the grid).
 #[derive(Debug, Clone, Copy)]
@@ -146,13 +103,29 @@ impl<S: RowSink> Assembler<'_, S> {
     }
 
     /// Takes the rows a run has ready, a bounded batch at a time; returns how many of the
-    /// run's own rows were taken (the shared rest row included).
-    fn take(&mut self, run: &mut RunRender, buf: &mut Vec<[f64; 3]>) -> io::Result<usize> {
+    /// run's own rows were taken (the shared rest row included). `announce` (the run's
+    /// base, see [`Open::base`]) when none has been taken yet: a [`Event::RunStart`] goes
+    /// before the first.
+    fn take(
+        &mut self,
+        run: &mut RunRender,
+        announce: Option<Option<i64>>,
+        buf: &mut Vec<[f64; 3]>,
+    ) -> io::Result<usize> {
         let mut taken = 0;
         loop {
             buf.clear();
             let more = run.drain(buf);
             if !buf.is_empty() {
+                if let (0, Some(base)) = (taken, announce) {
+                    // The run's first rows: its start goes before them.
+                    let first = run.first.expect("first rows set it");
+                    let offset = base.map_or(0, |b| b - first);
+                    self.sink.event(&Event::RunStart {
+                        offset,
+                        first: offset + first,
+                    })?;
+                }
                 taken += buf.len();
                 if !self.started {
                     self.started = true;
@@ -254,6 +227,11 @@ impl<'s, S: RowSink> Renderer<'s, S> {
         }
     }
 
+    /// The sink, for events of the caller's own (a junction's record before its block).
+    pub fn sink_mut(&mut self) -> &mut S {
+        self.asm.sink
+    }
+
     /// Takes the next block; rows become ready as the blocks after it arrive.
     pub fn push(&mut self, f: Final) -> io::Result<()> {
         let period = self.asm.period_s;
@@ -292,7 +270,8 @@ impl<'s, S: RowSink> Renderer<'s, S> {
     /// Hands on the rows that are final now.
     pub fn ready(&mut self) -> io::Result<()> {
         if let Some(open) = self.open.as_mut() {
-            open.rows += self.asm.take(&mut open.render, &mut self.buf)?;
+            let announce = (open.rows == 0).then_some(open.base);
+            open.rows += self.asm.take(&mut open.render, announce, &mut self.buf)?;
         }
         Ok(())
     }
@@ -300,7 +279,8 @@ impl<'s, S: RowSink> Renderer<'s, S> {
     /// Ends the open run: its last rows, then its events.
     fn close(&mut self, mut open: Open<'s>) -> io::Result<f64> {
         open.render.end();
-        open.rows += self.asm.take(&mut open.render, &mut self.buf)?;
+        let announce = (open.rows == 0).then_some(open.base);
+        open.rows += self.asm.take(&mut open.render, announce, &mut self.buf)?;
         debug_assert!(open.render.done);
         let period = self.asm.period_s;
         let first = open.render.first.expect("rows taken");

@@ -24,36 +24,15 @@ use crate::compensate::Butterworth;
 use crate::machine::Machine;
 use crate::parse::{Command, ParseOptions, ReadError, Reader};
 use crate::plan::regulate::Regulator;
-use crate::plan::{Block, Junction, PathBuilder, PlanWarning, Planner};
+use crate::plan::{Block, Junction, JunctionPlan, PathBuilder, PlanWarning, Planner};
 use crate::shape::AxisShaping;
-pub use assemble::{Event, Final, Renderer, RunInfo, Stop, StopInfo, BATCH_ROWS};
+use crate::sink::BlockInfo;
+pub use assemble::{Final, Renderer, Stop, BATCH_ROWS};
 use std::io::{self, BufRead};
 
-/// Where rows go: batches in order, `first_index` the global sample index of `rows[0]`;
-/// and the events of the runs and stops they contain.
-pub trait RowSink {
-    fn rows(&mut self, first_index: i64, rows: &[[f64; 3]]) -> io::Result<()>;
-
-    /// A run laid on the grid or a stop in it ([`Event`]); most sinks need none.
-    fn event(&mut self, _event: &Event) -> io::Result<()> {
-        Ok(())
-    }
-}
-
-/// Collects rows in memory (tests).
-#[derive(Debug, Default)]
-pub struct Collect {
-    pub first_index: Option<i64>,
-    pub rows: Vec<[f64; 3]>,
-}
-
-impl RowSink for Collect {
-    fn rows(&mut self, first_index: i64, rows: &[[f64; 3]]) -> io::Result<()> {
-        self.first_index.get_or_insert(first_index);
-        self.rows.extend_from_slice(rows);
-        Ok(())
-    }
-}
+/// The sink interface under its former name.
+pub use crate::sink::Sink as RowSink;
+pub use crate::sink::{Collect, Event, Header, JunctionRecord, RunInfo, StopInfo};
 
 /// Why a program could not be streamed.
 #[derive(Debug, thiserror::Error)]
@@ -92,30 +71,16 @@ pub enum Broken {
     MmTolerance,
 }
 
-/// What a streamed run produced.
-#[derive(Debug, Clone, Default)]
-pub struct Summary {
-    pub blocks: usize,
-    pub samples: u64,
-    pub first_index: i64,
-    pub moves_z: bool,
-    pub regulation_ops: usize,
-    /// Largest number of blocks held by the look-ahead window.
-    pub max_window_blocks: usize,
-    pub warnings: Vec<PlanWarning>,
-    /// Programmed motion, t = 0 to the end of the last block, s (as the report's
-    /// `cycle_time_programmed_s`).
-    pub cycle_time_programmed_s: f64,
-    /// Largest junction δ̂, mm² (as the report's `max_delta_mm2`).
-    pub max_delta_mm2: f64,
-}
+/// What a streamed run produced (what its sink's [`Sink::finish`] is given).
+pub type Summary = crate::sink::Totals;
 
 /// What the planning thread sends: the blocks a chunk made final, then the end.
 enum Planned {
-    Blocks(Vec<Final>),
+    Blocks(Vec<(Final, Box<JunctionRecord>)>),
     /// The program has ended; the dwell at its last junction, s.
     End {
         dwell_s: f64,
+        last: Box<JunctionRecord>,
     },
 }
 
@@ -127,6 +92,8 @@ struct PlanTotals {
     max_window_blocks: usize,
     warnings: Vec<PlanWarning>,
     max_delta_mm2: f64,
+    start_mm: [f64; 3],
+    end_mm: [f64; 3],
 }
 
 /// Streams one program from `src` to `sink`.
@@ -169,16 +136,25 @@ pub fn run_assuming<R: BufRead + Send, S: RowSink>(
             })
         });
         let rendered = (|| -> io::Result<Option<assemble::Rendered>> {
+            sink.begin(&Header {
+                with_z: !assume.z_still,
+                period_s: period,
+                rows: None,
+            })?;
             let mut renderer = Renderer::new(sink, &shaping, filter.as_ref(), period, overlap);
             for msg in rx.iter() {
                 match msg {
                     Planned::Blocks(blocks) => {
-                        for f in blocks {
+                        for (f, record) in blocks {
+                            renderer.sink_mut().event(&Event::Junction(record))?;
                             renderer.push(f)?;
                         }
                         renderer.ready()?;
                     }
-                    Planned::End { dwell_s } => return renderer.finish(dwell_s).map(Some),
+                    Planned::End { dwell_s, last } => {
+                        renderer.sink_mut().event(&Event::Junction(last))?;
+                        return renderer.finish(dwell_s).map(Some);
+                    }
                 }
             }
             Ok(None)
@@ -189,7 +165,7 @@ pub fn run_assuming<R: BufRead + Send, S: RowSink>(
         let rendered = rendered?;
         let totals = totals?;
         let rendered = rendered.expect("the planning thread ends with the program's end");
-        Ok(Summary {
+        let summary = Summary {
             blocks: totals.blocks,
             samples: rendered.samples,
             first_index: rendered.first_index,
@@ -199,7 +175,11 @@ pub fn run_assuming<R: BufRead + Send, S: RowSink>(
             warnings: totals.warnings,
             cycle_time_programmed_s: rendered.programmed_s,
             max_delta_mm2: totals.max_delta_mm2,
-        })
+            start_mm: totals.start_mm,
+            end_mm: totals.end_mm,
+        };
+        sink.finish(&summary)?;
+        Ok(summary)
     })
 }
 
@@ -225,7 +205,11 @@ fn plan_chunks(
         max_window_blocks: 0,
         warnings: Vec::new(),
         max_delta_mm2: 0.0,
+        start_mm: opts.start_mm,
+        end_mm: opts.start_mm,
     };
+    // Speed and block of the junction before the next one handed out (for V2).
+    let mut before: Option<(f64, f64)> = None;
     let mut commands: Vec<Command> = Vec::new();
     let mut emitted = 0usize; // blocks sent to the renderer
     let mut warnings: Vec<PlanWarning> = Vec::new();
@@ -256,42 +240,56 @@ fn plan_chunks(
             continue;
         }
         let count = regulate(&mut reg, blocks, junctions, done, file)?;
-        totals.max_window_blocks = totals.max_window_blocks.max(reg.blocks.len());
+        totals.max_window_blocks = totals.max_window_blocks.max(reg.window_blocks());
         // Blocks whose both junctions are final.
         let mut ready = Vec::with_capacity(count.saturating_sub(emitted));
         while emitted + 1 < count {
-            let local = emitted - reg.base;
-            let block: Block = reg.blocks[local].clone();
-            let start: &Junction = &reg.junctions[local];
-            let (v_in, v_out) = (reg.v[local], reg.v[local + 1]);
-            if reg.delta[local] > tol {
-                warnings.push(exceeds(start.line, reg.delta[local], tol));
-            }
-            totals.max_delta_mm2 = totals.max_delta_mm2.max(reg.delta[local]);
+            let block = reg.block(emitted).clone();
+            let start: &Junction = reg.junction(emitted);
+            let (v_in, v_out) = (reg.speed(emitted), reg.speed(emitted + 1));
             let phases = block.phases(v_in, v_out);
             let new_run = emitted == 0 || start.run_break;
-            let end = &reg.junctions[local + 1];
-            ready.push(Final {
-                block,
+            let info = BlockInfo {
+                start_mm: block.start_mm,
+                end_mm: block.end_mm,
+                feed_mm_s: block.feed_mm_s,
                 phases,
                 new_run,
                 pause_s: if new_run { 0.0 } else { start.pause_s },
-                dwell_s: start.dwell_s,
-                stop: stop_at(emitted + 1, end),
-            });
+            };
+            let record = junction_record(&reg, emitted, before, Some(info));
+            if record.plan.delta_mm2 > tol {
+                warnings.push(exceeds(start.line, record.plan.delta_mm2, tol));
+            }
+            totals.max_delta_mm2 = totals.max_delta_mm2.max(record.plan.delta_mm2);
+            before = Some((v_in, 2.0 * block.accel_mm_s2 * block.length_mm));
+            totals.end_mm = block.end_mm;
+            let end = reg.junction(emitted + 1);
+            ready.push((
+                Final {
+                    block,
+                    phases,
+                    new_run,
+                    pause_s: info.pause_s,
+                    dwell_s: start.dwell_s,
+                    stop: stop_at(emitted + 1, end),
+                },
+                record,
+            ));
             emitted += 1;
         }
         let mut gone = tx.send(Planned::Blocks(ready)).is_err();
         if done {
-            let local = emitted - reg.base;
-            let end = &reg.junctions[local];
-            if reg.delta[local] > tol {
-                warnings.push(exceeds(end.line, reg.delta[local], tol));
+            let end = reg.junction(emitted);
+            let last = junction_record(&reg, emitted, before, None);
+            if last.plan.delta_mm2 > tol {
+                warnings.push(exceeds(end.line, last.plan.delta_mm2, tol));
             }
-            totals.max_delta_mm2 = totals.max_delta_mm2.max(reg.delta[local]);
+            totals.max_delta_mm2 = totals.max_delta_mm2.max(last.plan.delta_mm2);
             gone |= tx
                 .send(Planned::End {
                     dwell_s: end.dwell_s,
+                    last,
                 })
                 .is_err();
         } else {
@@ -303,7 +301,7 @@ fn plan_chunks(
     }
     totals.blocks = builder.len();
     totals.moves_z = builder.moves_z();
-    totals.regulation_ops = reg.ops;
+    totals.regulation_ops = reg.ops();
     let mut all: Vec<PlanWarning> = std::mem::take(&mut reader.warnings)
         .into_iter()
         .map(|w| PlanWarning {
@@ -316,6 +314,38 @@ fn plan_chunks(
     all.sort_by_key(|w| w.line);
     totals.warnings = all;
     Ok(totals)
+}
+
+/// Junction `g`'s record from the window; `before` is the speed at junction g − 1 and
+/// 2·A·L of block g − 1 (V2 = √(V² + 2·A·L)), `block` the block that leaves it.
+fn junction_record(
+    reg: &Regulator,
+    g: usize,
+    before: Option<(f64, f64)>,
+    block: Option<BlockInfo>,
+) -> Box<JunctionRecord> {
+    let f = reg.figures(g);
+    let j = reg.junction(g);
+    Box::new(JunctionRecord {
+        index: g,
+        line: j.line,
+        plan: JunctionPlan {
+            q_rad: f.q_rad,
+            eta: f.eta,
+            k: f.k,
+            v1: f.v1,
+            v2: before.map_or(0.0, |(v, two_al)| (v * v + two_al).sqrt()),
+            v3: f.v3,
+            cap: f.cap,
+            speed: f.speed,
+            delta_mm2: f.delta_mm2,
+            delta_axis_mm: f.delta_axis_mm,
+        },
+        tolerance_mm: j.tolerance_mm,
+        pause_s: j.pause_s,
+        stop: j.stop,
+        block,
+    })
 }
 
 /// Parse and plan only (junction speeds of every block, handed out as they become final),
@@ -362,7 +392,7 @@ fn plan_only_chunks(
             reg.freeze(count);
         }
     }
-    Ok((builder.len(), reg.ops))
+    Ok((builder.len(), reg.ops()))
 }
 
 /// Reads the next chunk of commands into the block cutter and takes what it cut: the
@@ -403,10 +433,10 @@ fn regulate(
 ) -> Result<usize, Error> {
     reg.extend(blocks, junctions, done);
     let open = reg.settle();
-    if reg.overrun {
+    if reg.overrun() {
         return Err(Error::WindowOverrun {
             file: file.to_string(),
-            line: reg.blocks.first().map_or(0, |b| b.line),
+            line: reg.first_line(),
         });
     }
     Ok(reg.final_count(open))

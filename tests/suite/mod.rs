@@ -9,6 +9,7 @@ pub mod invariants;
 pub mod oracle;
 pub mod output_safety;
 pub mod regression;
+pub mod report_stream;
 pub mod rs274;
 pub mod simulate;
 pub mod stream;
