@@ -65,7 +65,9 @@ pub fn enormous_output(file: &str, p: &Prescan, period_s: f64) -> Option<String>
     (p.rows_at_least > ENORMOUS_ROWS).then(|| {
         let hours = p.rows_at_least * period_s / 3600.0;
         format!(
-            "{file}:{}: warning: the output will have at least {:.2e} rows ({hours:.0} h at the {period_s} s sample period);              the block or dwell on this line alone takes {:.0} s — check for a tiny feed (F) or a huge G4 dwell,              or press Ctrl-C: nothing is kept of a stopped run",
+            "{file}:{}: warning: the output will have at least {:.2e} rows ({hours:.0} h at the {period_s} s sample period); \
+             the move ending on this line, or the dwell after it, alone takes {:.0} s: check for a tiny feed (F) \
+             or a huge G4 dwell, or press Ctrl-C (nothing is kept of a stopped run)",
             p.longest_line, p.rows_at_least, p.longest_s
         )
     })
@@ -221,5 +223,39 @@ pub fn run(
             staged.abandon();
             other
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// 20 mm at F0.00006 (10⁻⁶ mm/s) is at least 20/10⁻⁶ s = 2·10⁷ s, 2·10¹⁰ rows at 1 ms:
+    /// warned about, naming its line; 1 mm of it beside a 2·10⁷ s dwell names the dwell's.
+    #[test]
+    fn enormous_outputs_are_warned_naming_the_longest_line() {
+        let machine = Machine::paper();
+        let period = machine.sample_period_s;
+        let opts = ParseOptions::default();
+        let dir = std::env::temp_dir().join(format!("cornerplan-enormous-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let scan = |text: &str| {
+            let path = dir.join("p.nc");
+            std::fs::write(&path, text).unwrap();
+            prescan(&path, "p.nc", &machine, &opts, usize::MAX).unwrap()
+        };
+        let slow = scan("G21 G90\nG1 X1 F600\nG1 X21 F0.00006\nG1 X22 F600\nM2\n");
+        let want = 20.0 / 1e-6 / period;
+        assert!(slow.rows_at_least >= want, "{} rows", slow.rows_at_least);
+        let warning = enormous_output("p.nc", &slow, period).expect("warned");
+        assert!(warning.starts_with("p.nc:3: warning:"), "{warning}");
+        // A dwell is held at the junction that ends the move before it: its line.
+        let dwell = scan("G21 G90\nG1 X1 F600\nG1 X2 F0.00006\nG1 X3 F600\nG4 P20000000\nM2\n");
+        let warning = enormous_output("p.nc", &dwell, period).expect("warned");
+        assert!(warning.starts_with("p.nc:4: warning:"), "{warning}");
+        assert!(warning.contains("alone takes 20000000 s"), "{warning}");
+        let small = scan("G21 G90\nG1 X10 F600\nG4 P2\nM2\n");
+        assert!(enormous_output("p.nc", &small, period).is_none());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }
