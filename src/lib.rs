@@ -11,8 +11,10 @@ pub mod plot;
 pub mod profile;
 pub mod regress;
 pub mod report;
-pub mod shape;
-pub mod shapers;
+pub mod shaper;
+/// The shaper module under its former names (the shaping, and the family of designs).
+pub use shaper as shape;
+pub use shaper::designs as shapers;
 pub mod sim;
 pub mod simulate;
 pub mod sink;

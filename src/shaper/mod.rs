@@ -6,7 +6,8 @@
 //! so it is exact for impulse times off the sample grid and cannot drift.
 
 use crate::machine::{AxisDynamics, Machine, ShaperKind, ShaperMode, ShaperSpec};
-use crate::shapers;
+pub mod designs;
+use designs as shapers;
 use std::f64::consts::PI;
 
 /// A train of impulses with positive amplitudes summing to 1, times ascending from 0.

@@ -20,8 +20,8 @@
 //! so that H(z_p) = 0; the grid ZVD (ZVD's derivative condition: a double zero) is grid
 //! ZV ⊗ grid ZV, ZVDD three of them.
 
+use super::Shaper;
 use crate::machine::{AxisDynamics, ShaperKind};
-use crate::shape::Shaper;
 use crate::sim::AxisModel;
 use rustfft::num_complex::Complex;
 use std::f64::consts::PI;
