@@ -11,10 +11,14 @@ pub mod plan;
 pub mod plot;
 pub mod profile;
 pub mod regress;
-pub mod shape;
-pub mod shapers;
+pub mod report;
+pub mod shaper;
+/// The shaper module under its former names (the shaping, and the family of designs).
+pub use shaper as shape;
+pub use shaper::designs as shapers;
 pub mod sim;
 pub mod simulate;
+pub mod sink;
 pub mod stream;
 pub mod tolerance_mm;
 pub mod trajectory;

@@ -5,8 +5,9 @@
 use anyhow::{bail, Context, Result};
 use cornerplan::machine::Machine;
 use cornerplan::parse::{ParseOptions, ReadError, Reader};
-use cornerplan::plan::PathBuilder;
+use cornerplan::plan::{Block, Junction, PathBuilder};
 use cornerplan::shape::AxisShaping;
+use cornerplan::sink::{Discard, Sink, Tee};
 use cornerplan::stream::{self, Assume, Summary};
 use cornerplan::write::{npy_header, with_parallel_writer, Format, Layout};
 use std::fs::File;
@@ -22,6 +23,56 @@ pub struct Prescan {
     pub mm_tolerance: bool,
     /// The carried axes the program names (`--extra-axes carry`), bit i for `CARRIED[i]`.
     pub carried_axes: u8,
+    /// The fastest programmed feed of the blocks seen, mm/s (the measured deviation's
+    /// search window of the report).
+    pub fastest_feed_mm_s: f64,
+    /// At least this many rows follow from the blocks and dwells seen (each block takes
+    /// at least its length over its feed), and the line of the longest block or dwell.
+    pub rows_at_least: f64,
+    pub longest_line: usize,
+    pub longest_s: f64,
+}
+
+impl Prescan {
+    fn add_blocks(&mut self, period_s: f64, blocks: &[Block], junctions: &[Junction]) {
+        for b in blocks {
+            self.fastest_feed_mm_s = self.fastest_feed_mm_s.max(b.feed_mm_s);
+            let t = if b.feed_mm_s > 0.0 {
+                b.length_mm / b.feed_mm_s
+            } else {
+                0.0
+            };
+            self.note(period_s, t, b.line);
+        }
+        for j in junctions {
+            self.note(period_s, j.dwell_s, j.line);
+        }
+    }
+
+    fn note(&mut self, period_s: f64, seconds: f64, line: usize) {
+        self.rows_at_least += seconds / period_s;
+        if seconds > self.longest_s {
+            self.longest_s = seconds;
+            self.longest_line = line;
+        }
+    }
+}
+
+/// Above this many rows an output is warned about before it starts (issue 11, item 3).
+pub const ENORMOUS_ROWS: f64 = 1e10;
+
+/// The warning for an output of more than [`ENORMOUS_ROWS`] rows, naming the line of the
+/// longest block or dwell; None for a smaller one.
+pub fn enormous_output(file: &str, p: &Prescan, period_s: f64) -> Option<String> {
+    (p.rows_at_least > ENORMOUS_ROWS).then(|| {
+        let hours = p.rows_at_least * period_s / 3600.0;
+        format!(
+            "{file}:{}: warning: the output will have at least {:.2e} rows ({hours:.0} h at the {period_s} s sample period); \
+             the move ending on this line, or the dwell after it, alone takes {:.0} s: check for a tiny feed (F) \
+             or a huge G4 dwell, or press Ctrl-C (nothing is kept of a stopped run)",
+            p.longest_line, p.rows_at_least, p.longest_s
+        )
+    })
 }
 
 /// The parser and block cutter alone over the first `max_commands` commands of the
@@ -42,38 +93,52 @@ pub fn prescan(
     let shaping = AxisShaping::for_machine(machine);
     let mut builder = PathBuilder::new(opts.start_mm, machine, shaping.safety_pause_s());
     let mut commands = Vec::new();
-    let mut mm_tolerance = machine.tolerance_mm.is_some();
+    let mut scan = Prescan {
+        moves_z: false,
+        mm_tolerance: machine.tolerance_mm.is_some(),
+        carried_axes: 0,
+        fastest_feed_mm_s: 0.0,
+        rows_at_least: 0.0,
+        longest_line: 0,
+        longest_s: 0.0,
+    };
+    let period = machine.sample_period_s;
     let mut read = 0usize;
     loop {
         commands.clear();
         let more = reader.read_into(&mut commands, 4096)?;
         read += commands.len();
+        let mut ended = false;
         for c in &commands {
-            mm_tolerance |= stream::asks_mm_tolerance(c);
+            scan.mm_tolerance |= stream::asks_mm_tolerance(c);
             if !builder.push(c) {
-                return Ok(Prescan {
-                    moves_z: builder.moves_z(),
-                    mm_tolerance,
-                    carried_axes: builder.carried_axes(),
-                });
+                ended = true;
+                break;
             }
         }
-        if !more || read >= max_commands {
-            return Ok(Prescan {
-                moves_z: builder.moves_z(),
-                mm_tolerance,
-                carried_axes: builder.carried_axes(),
-            });
+        let (blocks, junctions) = builder.take();
+        scan.add_blocks(period, &blocks, &junctions);
+        if ended || !more || read >= max_commands {
+            if ended || !more {
+                builder.close();
+                let (blocks, junctions) = builder.take();
+                scan.add_blocks(period, &blocks, &junctions);
+                scan.add_blocks(period, &[], &[builder.take_last_junction()]);
+            }
+            scan.moves_z = builder.moves_z();
+            scan.carried_axes = builder.carried_axes();
+            return Ok(scan);
         }
-        let _ = builder.take();
     }
 }
 
 /// Buffer of the output file (only the header is ever buffered: see [`run`]).
 pub const WRITE_BUFFER: usize = 1 << 14;
 
-/// Streams `input` to `output` (`-` for standard output) in `layout`, stopping if what
-/// `assume` says fails to hold (see [`stream::run_assuming`]).
+/// Streams `input` to `output` (`-` for standard output) in `layout`, and to `extra` (the
+/// report, or nothing) beside it, stopping if what `assume` says fails to hold (see
+/// [`stream::run_assuming`]). When standard output closes early, `extra` still gets the
+/// whole program (the run ends as if all was written).
 pub fn run(
     input: &Path,
     file: &str,
@@ -81,7 +146,11 @@ pub fn run(
     settings: &super::plan::Settings,
     layout: Layout,
     assume: Assume,
+    extra: Option<&mut dyn Sink>,
 ) -> Result<Result<Summary, stream::Error>> {
+    let keep = extra.is_some();
+    let mut discard = Discard;
+    let extra: &mut dyn Sink = extra.unwrap_or(&mut discard);
     let (machine, opts) = (&settings.machine, &settings.opts);
     let threads = settings.encoders;
     let open = || -> Result<BufReader<File>> {
@@ -98,9 +167,15 @@ pub fn run(
         // not an error.
         let w = io::BufWriter::with_capacity(WRITE_BUFFER, io::stdout());
         let src = open()?;
-        let (result, rows, written) = with_parallel_writer(w, layout, threads, |sink| {
-            stream::run_assuming(src, file, machine, opts, assume, sink)
+        let ((result, closed), rows, written) = with_parallel_writer(w, layout, threads, |sink| {
+            let mut tee = Tee::new(sink, &mut *extra, keep);
+            let result = stream::run_assuming(src, file, machine, opts, assume, &mut tee);
+            (result, tee.a_failed())
         });
+        if let (Ok(summary), Some(_)) = (&result, closed) {
+            // The reader stopped early; what else was asked for has the whole program.
+            return Ok(Ok(summary.clone()));
+        }
         let header = |mut w: io::BufWriter<io::Stdout>| {
             w.write_all(&layout.header(0))?;
             w.flush()
@@ -118,13 +193,15 @@ pub fn run(
         return Ok(result);
     }
     let (f, staged) = super::Staged::open(output)?;
+    super::output::injected_fault("write", output);
     let result = (|| -> Result<Result<Summary, stream::Error>> {
         // Small: the encoders hand over pieces of hundreds of kB, which a buffer smaller
         // than them passes straight to the file instead of copying.
         let w = io::BufWriter::with_capacity(WRITE_BUFFER, f);
         let src = open()?;
         let (result, rows, written) = with_parallel_writer(w, layout, threads, |sink| {
-            stream::run_assuming(src, file, machine, opts, assume, sink)
+            let mut tee = Tee::new(sink, &mut *extra, false);
+            stream::run_assuming(src, file, machine, opts, assume, &mut tee)
         });
         let mut w = written.with_context(|| format!("cannot write {}", output.display()))?;
         let Ok(summary) = result else {
@@ -150,5 +227,39 @@ pub fn run(
             staged.abandon();
             other
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// 20 mm at F0.00006 (10⁻⁶ mm/s) is at least 20/10⁻⁶ s = 2·10⁷ s, 2·10¹⁰ rows at 1 ms:
+    /// warned about, naming its line; 1 mm of it beside a 2·10⁷ s dwell names the dwell's.
+    #[test]
+    fn enormous_outputs_are_warned_naming_the_longest_line() {
+        let machine = Machine::paper();
+        let period = machine.sample_period_s;
+        let opts = ParseOptions::default();
+        let dir = std::env::temp_dir().join(format!("cornerplan-enormous-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let scan = |text: &str| {
+            let path = dir.join("p.nc");
+            std::fs::write(&path, text).unwrap();
+            prescan(&path, "p.nc", &machine, &opts, usize::MAX).unwrap()
+        };
+        let slow = scan("G21 G90\nG1 X1 F600\nG1 X21 F0.00006\nG1 X22 F600\nM2\n");
+        let want = 20.0 / 1e-6 / period;
+        assert!(slow.rows_at_least >= want, "{} rows", slow.rows_at_least);
+        let warning = enormous_output("p.nc", &slow, period).expect("warned");
+        assert!(warning.starts_with("p.nc:3: warning:"), "{warning}");
+        // A dwell is held at the junction that ends the move before it: its line.
+        let dwell = scan("G21 G90\nG1 X1 F600\nG1 X2 F0.00006\nG1 X3 F600\nG4 P20000000\nM2\n");
+        let warning = enormous_output("p.nc", &dwell, period).expect("warned");
+        assert!(warning.starts_with("p.nc:4: warning:"), "{warning}");
+        assert!(warning.contains("alone takes 20000000 s"), "{warning}");
+        let small = scan("G21 G90\nG1 X10 F600\nG4 P2\nM2\n");
+        assert!(enormous_output("p.nc", &small, period).is_none());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

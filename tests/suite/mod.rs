@@ -10,6 +10,7 @@ pub mod invariants;
 pub mod oracle;
 pub mod output_safety;
 pub mod regression;
+pub mod report_stream;
 pub mod rests;
 pub mod rs274;
 pub mod simulate;
