@@ -216,8 +216,21 @@ pub enum CompensationMethod {
     Paper,
 }
 
+impl Compensation {
+    /// The default cutoff is the lowest shaped f0 divided by this: the paper's fifth for
+    /// its own form (the unshaped correction must stay clear of f0), a half for the
+    /// rest-exact form, whose correction is shaped and so keeps the shaper's zeros
+    /// (measured in docs/rests.md: the resonance within 1 dB, the contour error lower).
+    pub fn cutoff_divisor(&self) -> f64 {
+        match self.method {
+            CompensationMethod::Rests => 2.0,
+            CompensationMethod::Paper => 5.0,
+        }
+    }
+}
+
 fn default_ramp_s() -> f64 {
-    0.1
+    0.15
 }
 fn default_iterations() -> usize {
     3
@@ -867,7 +880,11 @@ impl Machine {
             let field = if c.cutoff_hz.is_some() {
                 "compensation.cutoff_hz"
             } else {
-                "compensation.cutoff_hz (null: the lowest f0 / 5)"
+                if c.method == CompensationMethod::Paper {
+                    "compensation.cutoff_hz (null: the lowest f0 / 5)"
+                } else {
+                    "compensation.cutoff_hz (null: the lowest f0 / 2)"
+                }
             };
             // with the default cutoff, the lowest f0 is what sets it
             let lowest = ["x", "y", "z"]
@@ -880,9 +897,9 @@ impl Machine {
                 let mut v = Vec::new();
                 if let Some((f, f0)) = &lowest {
                     v.push(if fc_term.below {
-                        Term::below(f, *f0, 5.0 * bound, hertz)
+                        Term::below(f, *f0, c.cutoff_divisor() * bound, hertz)
                     } else {
-                        Term::above(f, *f0, 5.0 * bound, hertz)
+                        Term::above(f, *f0, c.cutoff_divisor() * bound, hertz)
                     });
                 }
                 v.push(fc_term);
@@ -1042,14 +1059,17 @@ impl Machine {
         w
     }
 
-    /// The compensation cutoff: the configured one, or the lowest shaped f0 / 5.
+    /// The compensation cutoff: the configured one, or the lowest shaped f0 divided by
+    /// [`Compensation::cutoff_divisor`] (f0/5 for the paper's form, f0/2 for the
+    /// rest-exact one, whose correction is shaped: docs/rests.md).
     pub fn compensation_cutoff_hz(&self) -> Option<f64> {
+        let k = self.compensation.cutoff_divisor();
         self.compensation.cutoff_hz.or_else(|| {
             self.axes
                 .as_array()
                 .iter()
                 .flatten()
-                .map(|a| a.f0_hz / 5.0)
+                .map(|a| a.f0_hz / k)
                 .min_by(|a, b| a.total_cmp(b))
         })
     }
@@ -1220,8 +1240,12 @@ mod tests {
     }
 
     #[test]
-    fn default_cutoff_is_lowest_f0_over_five() {
-        let fc = Machine::paper().compensation_cutoff_hz().unwrap();
+    fn default_cutoff_is_lowest_f0_over_five_or_two() {
+        let mut m = Machine::paper();
+        let fc = m.compensation_cutoff_hz().unwrap();
+        assert!((fc - 23.9 / 2.0).abs() < 1e-12);
+        m.compensation.method = CompensationMethod::Paper;
+        let fc = m.compensation_cutoff_hz().unwrap();
         assert!((fc - 23.9 / 5.0).abs() < 1e-12);
     }
 

@@ -13,7 +13,7 @@ pub mod warnings;
 
 use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
-use cornerplan::machine::{Machine, ShaperKind, ShaperMode, MAX_COORDINATE_MM};
+use cornerplan::machine::{CompensationMethod, Machine, ShaperKind, ShaperMode, MAX_COORDINATE_MM};
 use cornerplan::parse::ParseOptions;
 use std::path::PathBuf;
 
@@ -64,6 +64,13 @@ pub struct PlanningArgs {
     #[arg(long)]
     pub no_compensation: bool,
 
+    /// How the distortion compensation enters the command: `rests` (default) corrects the
+    /// profile before shaping and vanishes at every rest (no lead-in, no tail, no
+    /// overshoot past a stop); `paper` adds the low-passed distortion after shaping
+    /// (section 4.2 as published).
+    #[arg(long, value_enum, value_name = "METHOD")]
+    pub compensation: Option<CompensationArg>,
+
     /// Where the machine is before the program starts, mm.
     #[arg(long, value_name = "X,Y,Z", value_parser = parse_point)]
     pub start: Option<[f64; 3]>,
@@ -99,6 +106,12 @@ fn parse_shaper(s: &str) -> Result<ShaperKind, String> {
             .collect();
         format!("unknown shaper '{s}'; one of: {}", names.join(", "))
     })
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum CompensationArg {
+    Rests,
+    Paper,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -203,6 +216,12 @@ impl PlanningArgs {
         }
         if self.no_compensation {
             m.compensation.enabled = false;
+        }
+        if let Some(c) = self.compensation {
+            m.compensation.method = match c {
+                CompensationArg::Rests => CompensationMethod::Rests,
+                CompensationArg::Paper => CompensationMethod::Paper,
+            };
         }
         let fields: Vec<&str> = given.iter().map(|(f, _)| *f).collect();
         if let Err(e) = m.validate_blaming(&fields) {
