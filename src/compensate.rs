@@ -470,9 +470,11 @@ mod tests {
         assert_eq!(rest_window(0.1, 0.1), 1.0);
         assert_eq!(rest_window(5.0, 0.1), 1.0);
         assert_relative_eq!(rest_window(0.05, 0.1), 0.5, max_relative = 1e-15);
+        // x = 1e-5 from either end: within 10x³ = 1e-14 of the end value (flat to first
+        // and second order).
         let h = 1e-6;
-        assert!(rest_window(h, 0.1) < 1e-15);
-        assert!(1.0 - rest_window(0.1 - h, 0.1) < 1e-15);
+        assert!(rest_window(h, 0.1) <= 1.01e-14);
+        assert!(1.0 - rest_window(0.1 - h, 0.1) <= 1.1e-14);
     }
 
     /// Catmull-Rom reproduces cubics' neighbours exactly where it must: the weights sum to
