@@ -49,9 +49,10 @@ fn plans_the_star_to_a_csv_that_ends_on_the_end_point() {
     let mut lines = csv.lines();
     assert_eq!(lines.next(), Some("t,x,y"));
     let first = lines.next().unwrap();
+    // The default (rest-exact) compensation has no lead-in: the first row is t = 0.
     assert!(
-        first.starts_with('-'),
-        "lead-in samples have negative times: {first}"
+        first.starts_with("0.000000,"),
+        "the first sample is at t = 0: {first}"
     );
     assert!(first.ends_with(",0.000000,0.000000"), "{first}");
     let last = csv.lines().last().unwrap();
