@@ -188,7 +188,8 @@ pub struct Compensation {
     /// Butterworth order.
     #[serde(default = "default_order")]
     pub order: usize,
-    /// Cutoff in Hz; `None` means the lowest shaped f0 divided by 5 (the paper's fifth).
+    /// Cutoff in Hz; `None` means the lowest shaped f0 divided by [`Compensation::cutoff_divisor`]
+    /// (the paper's fifth for `paper`, a half for `rests`).
     #[serde(default)]
     pub cutoff_hz: Option<f64>,
     /// How the low-passed distortion enters the command (docs/rests.md).

@@ -609,10 +609,9 @@ pub fn plan_rendering(
                             )
                         } else {
                             // program start or end, dwell, M0/M1: no corner speed to lower
-                            " at a rest point, where no corner speed or pause can help (with \
-                             compensation the command overshoots rest points, and per-axis \
-                             shapers bend accelerating lines, both in proportion to the \
-                             acceleration)"
+                            " at a rest point, where no corner speed or pause can help (per-axis \
+                             shapers bend accelerating lines, and `--compensation paper` \
+                             overshoots rest points, both in proportion to the acceleration)"
                                 .to_string()
                         }
                     ),

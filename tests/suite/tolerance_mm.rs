@@ -8,7 +8,7 @@
 //! sample's cell: the check is exact for "≤ D"), not the planner's local search.
 
 use super::common::{read, root, shipped_path};
-use cornerplan::machine::{Machine, ShaperMode};
+use cornerplan::machine::{CompensationMethod, Machine, ShaperMode};
 use cornerplan::parse::{parse, Command, ParseOptions};
 use cornerplan::pipeline::{self, render_plan, Output};
 use cornerplan::plan::{build_path, Planner, StopReason};
@@ -201,8 +201,20 @@ fn paper_paths_stay_in_the_band() {
 /// 0.0486 at +5 %, 0.0516 at +10 %), so the bisection stops at the first failure it meets.
 #[test]
 fn lowered_speeds_are_the_largest_that_hold() {
+    // Under the paper's compensation 5 % more breaks the band at most lowered corners; under
+    // the rest-exact default 10 % more breaks it at every one (the 5 % count is printed).
+    for (method, quarters_broken_at_5) in [
+        (CompensationMethod::Paper, 3),
+        (CompensationMethod::Rests, 0),
+    ] {
+        largest_that_hold(method, quarters_broken_at_5);
+    }
+}
+
+fn largest_that_hold(method: CompensationMethod, quarters_broken_at_5: usize) {
     let d = 0.05;
-    let m = machine_mm(d);
+    let mut m = machine_mm(d);
+    m.compensation.method = method;
     let text = read(&shipped_path("star.nc"));
     let opts = ParseOptions::default();
     let (program, shaping, path) = parsed_path(&text, "star.nc", &m);
@@ -246,12 +258,12 @@ fn lowered_speeds_are_the_largest_that_hold() {
         );
     }
     eprintln!(
-        "+5 % breaks the band at {broken_at_5} of {} lowered junctions",
+        "{method:?}: +5 % breaks the band at {broken_at_5} of {} lowered junctions",
         lowered.len()
     );
     assert!(
-        broken_at_5 * 4 >= lowered.len() * 3,
-        "{broken_at_5} of {}",
+        broken_at_5 * 4 >= lowered.len() * quarters_broken_at_5,
+        "{method:?}: {broken_at_5} of {}",
         lowered.len()
     );
 }

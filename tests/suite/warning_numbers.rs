@@ -89,8 +89,18 @@ fn shown_are_reported(stderr: &str, report: &Value) {
 
 #[test]
 fn the_pause_a_tolerance_warning_names_is_the_reported_pause() {
+    // The paper's compensation overshoots every rest by microns, so at 0.5 µm the search
+    // pauses at the square's corners, the plunges, the retract and the G0↔G1 changes; the
+    // default (rest-exact) holds most of them, and its few warnings must match too.
+    for (method, at_least) in [("paper", 7), ("rests", 0)] {
+        pauses_named_are_reported(method, at_least);
+    }
+}
+
+fn pauses_named_are_reported(method: &str, at_least: usize) {
     let dir = tempfile::tempdir().unwrap();
-    let (report, stderr) = plan(dir.path(), PLUNGES, &["--tolerance-mm", "0.0005"]);
+    let flags = ["--tolerance-mm", "0.0005", "--compensation", method];
+    let (report, stderr) = plan(dir.path(), PLUNGES, &flags);
     shown_are_reported(&stderr, &report);
     let stops = report["stops"].as_array().unwrap();
     let mut named = 0;
@@ -116,8 +126,10 @@ fn the_pause_a_tolerance_warning_names_is_the_reported_pause() {
             "line {line}: {message}\nstops: {stops:?}"
         );
     }
-    // The square's three corners, the plunges, the retract and the G0↔G1 changes.
-    assert!(named >= 7, "{named} warnings name a pause:\n{stderr}");
+    assert!(
+        named >= at_least,
+        "{method}: {named} warnings name a pause:\n{stderr}"
+    );
 }
 
 #[test]
