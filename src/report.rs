@@ -11,8 +11,8 @@
 //! measured once the blocks up to that window's end have been handed on (or the program
 //! has ended), so it sees the same segments as the whole-program measurement.
 
+use crate::geom::point_segment_distance;
 use crate::plan::PlanWarning;
-use crate::simulate::point_segment_distance;
 use crate::sink::{Event, Header, JunctionRecord, RunInfo, Sink, Totals as StreamTotals};
 use crate::trajectory::StatsOnStream;
 use crate::write::{JunctionReport, Limits, Totals};
@@ -533,25 +533,13 @@ impl<W: Write> ReportSink<W> {
             debug_assert_eq!(r.index, index);
             let (index, line, p) = (r.index, r.line, r.plan);
             self.max_measured = Some(self.max_measured.map_or(measured, |m| m.max(measured)));
-            let jr = JunctionReport {
+            let jr = JunctionReport::new(
                 index,
                 line,
-                q_deg: p.q_rad.to_degrees(),
-                eta: p.eta,
-                k: p.k,
-                v1_mm_s: p.v1,
-                v2_mm_s: p.v2,
-                v3_mm_s: p.v3,
-                cap_mm_s: p.cap,
-                speed_mm_s: p.speed,
-                delta_mm2: p.delta_mm2,
-                delta_axis_mm: p.delta_axis_mm,
-                sqrt_delta_mm: p.delta_mm2.sqrt(),
-                measured_deviation_mm: Some(measured),
-                tolerance_mm: r.tolerance_mm,
-                pause_s: r.pause_s,
-                stop: r.stop,
-            };
+                &p,
+                (r.tolerance_mm, r.pause_s, r.stop),
+                Some(measured),
+            );
             match self.format {
                 ReportFormat::Jsonl => self.line("junction", &jr)?,
                 ReportFormat::Json => {

@@ -4,7 +4,7 @@
 //! Numbers are written in fixed decimals: v·10^p rounded half away from zero, then
 //! printed as an integer with the point put back (no exponent, no "-0").
 
-use crate::plan::{Plan, PlanWarning, StopReason};
+use crate::plan::{JunctionPlan, Plan, PlanWarning, StopReason};
 use crate::trajectory::{CommandStats, RunInfo, StopInfo, Trajectory};
 use serde::Serialize;
 use std::io::{self, Write};
@@ -773,6 +773,39 @@ pub struct JunctionReport {
     pub stop: Option<StopReason>,
 }
 
+impl JunctionReport {
+    /// The record of junction `index` (G-code `line`) from its planned figures; the
+    /// junction's own tolerance, pause and stop, and the measured deviation if any.
+    pub fn new(
+        index: usize,
+        line: usize,
+        p: &JunctionPlan,
+        at: (Option<f64>, f64, Option<StopReason>),
+        measured_deviation_mm: Option<f64>,
+    ) -> Self {
+        let (tolerance_mm, pause_s, stop) = at;
+        JunctionReport {
+            index,
+            line,
+            q_deg: p.q_rad.to_degrees(),
+            eta: p.eta,
+            k: p.k,
+            v1_mm_s: p.v1,
+            v2_mm_s: p.v2,
+            v3_mm_s: p.v3,
+            cap_mm_s: p.cap,
+            speed_mm_s: p.speed,
+            delta_mm2: p.delta_mm2,
+            delta_axis_mm: p.delta_axis_mm,
+            sqrt_delta_mm: p.delta_mm2.sqrt(),
+            measured_deviation_mm,
+            tolerance_mm,
+            pause_s,
+            stop,
+        }
+    }
+}
+
 /// Totals of a run of the planner.
 #[derive(Debug, Clone, Serialize)]
 pub struct Totals {
@@ -875,24 +908,9 @@ impl Report {
             .junctions
             .iter()
             .enumerate()
-            .map(|(j, p)| JunctionReport {
-                index: j,
-                line: plan.path.junctions[j].line,
-                q_deg: p.q_rad.to_degrees(),
-                eta: p.eta,
-                k: p.k,
-                v1_mm_s: p.v1,
-                v2_mm_s: p.v2,
-                v3_mm_s: p.v3,
-                cap_mm_s: p.cap,
-                speed_mm_s: p.speed,
-                delta_mm2: p.delta_mm2,
-                delta_axis_mm: p.delta_axis_mm,
-                sqrt_delta_mm: p.delta_mm2.sqrt(),
-                measured_deviation_mm: None,
-                tolerance_mm: plan.path.junctions[j].tolerance_mm,
-                pause_s: plan.path.junctions[j].pause_s,
-                stop: plan.path.junctions[j].stop,
+            .map(|(j, p)| {
+                let at = &plan.path.junctions[j];
+                JunctionReport::new(j, at.line, p, (at.tolerance_mm, at.pause_s, at.stop), None)
             })
             .collect();
         let speeds = moving_junction_speeds(plan);
