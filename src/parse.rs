@@ -1710,10 +1710,9 @@ impl<'a> Interp<'a> {
             slot[slot_of(b'Z')],
         ];
         let has_axes = axis_slots.iter().any(|&s| s != NONE);
-        if let (Some((g, k)), Some(m)) = (axis_user, motion_word) {
+        if let (Some((_, k)), Some(m)) = (axis_user, motion_word) {
             if has_axes {
                 let (a, b) = (&words[m], &words[k]);
-                let _ = g;
                 return Err(self.error_word(
                     line,
                     no,

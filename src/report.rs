@@ -354,17 +354,7 @@ pub enum ReportFormat {
     Jsonl,
 }
 
-/// What the report says of the run before its junctions.
-#[derive(Debug, Clone, Serialize)]
-pub struct ReportHead {
-    pub file: String,
-    pub machine: String,
-    pub shaper: String,
-    pub compensation: bool,
-    pub period_s: f64,
-    /// Shaper mean delay τ common to all axes, s.
-    pub tau_s: f64,
-}
+pub use crate::write::ReportHead;
 
 /// A file that holds what is written to it until it is copied out (the stops and runs of
 /// the JSON report, which come after the junctions). It has no name: nothing is left.
@@ -693,15 +683,7 @@ impl<W: Write> Sink for ReportSink<W> {
 /// A report held in memory in the JSON Lines form of [`ReportSink`] (its junctions, then
 /// its runs and stops, which the stream interleaves as they come).
 pub fn write_jsonl(w: &mut dyn Write, r: &crate::write::Report) -> io::Result<()> {
-    let head = ReportHead {
-        file: r.file.clone(),
-        machine: r.machine.clone(),
-        shaper: r.shaper.clone(),
-        compensation: r.compensation,
-        period_s: r.period_s,
-        tau_s: r.tau_s,
-    };
-    json_line(w, "report", &head)?;
+    json_line(w, "report", &r.head)?;
     for j in &r.junctions {
         json_line(w, "junction", j)?;
     }

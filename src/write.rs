@@ -866,9 +866,9 @@ impl Limits {
     }
 }
 
-/// The JSON report of `--report`.
+/// What the report says of the run before its junctions.
 #[derive(Debug, Clone, Serialize)]
-pub struct Report {
+pub struct ReportHead {
     pub file: String,
     pub machine: String,
     pub shaper: String,
@@ -876,6 +876,13 @@ pub struct Report {
     pub period_s: f64,
     /// Shaper mean delay τ common to all axes, s.
     pub tau_s: f64,
+}
+
+/// The JSON report of `--report`.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    #[serde(flatten)]
+    pub head: ReportHead,
     pub totals: Totals,
     pub junctions: Vec<JunctionReport>,
     pub stops: Vec<StopInfo>,
@@ -959,12 +966,14 @@ impl Report {
             warnings: warnings.len(),
         };
         Report {
-            file: file.to_string(),
-            machine: machine.name.clone(),
-            shaper: shaper.to_string(),
-            compensation,
-            period_s: traj.period_s,
-            tau_s,
+            head: ReportHead {
+                file: file.to_string(),
+                machine: machine.name.clone(),
+                shaper: shaper.to_string(),
+                compensation,
+                period_s: traj.period_s,
+                tau_s,
+            },
             totals,
             junctions,
             stops: traj.stops.clone(),
