@@ -7,6 +7,8 @@
 //! * `star.nc` - five-point star, 10-vertex outline (R = 50 mm, r = 19.1 mm), 10 long G1 lines.
 //! * `pi.nc`   - Greek letter pi engraved as one continuous stroke of short segments.
 //! * `mu.nc`   - Greek letter mu engraved as one continuous stroke of short segments.
+//! * `spiral.nc` - Archimedean spiral, 500 equal-angle chords (6 turns, r = 5 .. 38 mm).
+//! * `random.nc` - random walk of 2000 segments (0.2 .. 3 mm, turning up to +-30 deg).
 //!
 //! The letter paths imitate CAM output: curves are linearised with chords chosen from a
 //! chord-error tolerance (clamped to 0.3..1.0 mm, with +-15 % jitter), straight strokes are
@@ -366,6 +368,35 @@ fn write_nc(dir: &Path, file: &str, header: &[&str], pts: &[P], check_len: bool)
     st
 }
 
+/// Archimedean spiral r = 5 + (33 / 12 pi) theta over 6 turns, cut into 500 chords of equal
+/// angle (4.32 deg each, 0.38 .. 2.9 mm long).
+fn spiral() -> Vec<P> {
+    let (n, r0, r1) = (500, 5.0, 38.0);
+    let end = 12.0 * std::f64::consts::PI;
+    (0..=n)
+        .map(|k| {
+            let a = end * k as f64 / n as f64;
+            let r = r0 + (r1 - r0) * a / end;
+            p(r * a.cos(), r * a.sin())
+        })
+        .collect()
+}
+
+/// A random walk from the origin: 2000 segments of length uniform in [0.2, 3] mm, each
+/// turning by an angle uniform in [-30, 30] deg.
+fn random_walk() -> Vec<P> {
+    let mut rng = Rng(0x5EED_0003);
+    let (mut q, mut heading) = (p(0.0, 0.0), 0.0f64);
+    let mut v = vec![q];
+    for _ in 0..2000 {
+        heading += 30f64.to_radians() * rng.sym();
+        let len = SEG_MIN + 0.5 * (rng.sym() + 1.0) * (SEG_MAX - SEG_MIN);
+        q = q.add(p(heading.cos(), heading.sin()).scale(len));
+        v.push(q);
+    }
+    v
+}
+
 fn star() -> Vec<P> {
     let mut v = Vec::new();
     for k in 0..=10 {
@@ -473,10 +504,13 @@ fn main() {
     for st in &write_all(&dir) {
         print!("{}", st.text);
     }
-    println!("wrote star.nc, pi.nc, mu.nc to {}", dir.display());
+    println!(
+        "wrote star.nc, pi.nc, mu.nc, spiral.nc, random.nc to {}",
+        dir.display()
+    );
 }
 
-/// Writes the three paths into `dir` and returns their statistics (the test suite calls
+/// Writes the five paths into `dir` and returns their statistics (the test suite calls
 /// this to check that data/paths/ is exactly what the generator makes).
 pub fn write_all(dir: &Path) -> Vec<Stats> {
     fs::create_dir_all(dir).unwrap_or_else(|e| panic!("cannot create {}: {e}", dir.display()));
@@ -509,6 +543,26 @@ pub fn write_all(dir: &Path) -> Vec<Stats> {
                 "CAM-style short segments 0.2..3 mm, reversals at the descender tip and right stem top",
             ],
             &mu(),
+            true,
+        ),
+        write_nc(
+            dir,
+            "spiral.nc",
+            &[
+                "cornerplan test path: Archimedean spiral, 6 turns from r = 5 to 38 mm",
+                "500 chords of equal angle, 4.32 deg each, 0.38..2.9 mm",
+            ],
+            &spiral(),
+            true,
+        ),
+        write_nc(
+            dir,
+            "random.nc",
+            &[
+                "cornerplan test path: random walk of 2000 segments",
+                "lengths uniform in 0.2..3 mm, each turning by up to +-30 deg, xorshift64* seeded",
+            ],
+            &random_walk(),
             true,
         ),
     ]

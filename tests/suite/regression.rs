@@ -213,8 +213,8 @@ mod make_paths;
 fn shipped_paths_are_regenerated_exactly() {
     let dir = tempfile::tempdir().unwrap();
     let stats = make_paths::write_all(dir.path());
-    assert_eq!(stats.len(), 3);
-    for name in ["star.nc", "pi.nc", "mu.nc"] {
+    assert_eq!(stats.len(), 5);
+    for name in ["star.nc", "pi.nc", "mu.nc", "spiral.nc", "random.nc"] {
         let want = std::fs::read(
             PathBuf::from(env!("CARGO_MANIFEST_DIR"))
                 .join("data/paths")
