@@ -12,6 +12,7 @@ pub mod plot;
 pub mod profile;
 pub mod regress;
 pub mod report;
+pub mod response;
 pub mod shaper;
 /// The shaper module under its former names (the shaping, and the family of designs).
 pub use shaper as shape;

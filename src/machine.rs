@@ -204,6 +204,18 @@ pub struct Compensation {
     pub iterations: usize,
 }
 
+/// What the corner tolerance in mm (`tolerance_mm`, `G64 P`) is held on.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ToleranceOn {
+    /// The written command stays within D of the programmed path (default).
+    #[default]
+    Command,
+    /// The written command and the predicted response of every modelled axis to it (the
+    /// second-order plants of `simulate`, each axis's f0 and ζ) stay within D.
+    Machine,
+}
+
 /// How the compensation is applied.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -291,6 +303,10 @@ pub struct Machine {
     /// replaces the δ̂ regulation (null: Eq. 17 mode, unless the program sets G64 P).
     #[serde(default)]
     pub tolerance_mm: Option<f64>,
+    /// What the corner tolerance in mm is held on: the written command (default), or the
+    /// command and the axis models' predicted response to it (src/response.rs).
+    #[serde(default)]
+    pub tolerance_on: ToleranceOn,
     /// The shaper of every shaped axis (unless `axis_shapers` says otherwise).
     #[serde(default = "default_shaper")]
     pub shaper: ShaperKind,
@@ -669,6 +685,7 @@ impl Machine {
             k_step: 0.05,
             tolerance_mm2: 10.0,
             tolerance_mm: None,
+            tolerance_on: ToleranceOn::Command,
             shaper: ShaperKind::Zvd,
             axis_shapers: AxisShapers::default(),
             ei_vibration_tolerance: 0.05,
@@ -862,6 +879,19 @@ impl Machine {
         positive("tolerance_mm2", self.tolerance_mm2)?;
         if let Some(d) = self.tolerance_mm {
             positive("tolerance_mm", d)?;
+        }
+        if self.tolerance_on == ToleranceOn::Machine
+            && self.axes.as_array().iter().all(Option::is_none)
+        {
+            return Err(MachineError {
+                field: "tolerance_on".into(),
+                value: "machine".into(),
+                problem: "needs the dynamics of at least one axis (axes.x/y/z with f0_hz and \
+                          zeta) to predict the machine's response; give them, or hold the \
+                          tolerance on the command"
+                    .into(),
+                line_column: None,
+            });
         }
         self.validate_shapers()?;
         let c = &self.compensation;

@@ -95,6 +95,8 @@ pub struct Output {
 pub struct ToleranceInfo {
     /// Measured deviation of the written command near every junction, mm.
     pub measured_mm: Vec<f64>,
+    /// The same of the axis models' predicted response (None without a model).
+    pub response_mm: Option<Vec<f64>>,
     /// Passes run (plan + render + measure).
     pub passes: usize,
     /// Junctions given a stop and a pause to hold the tolerance.
@@ -131,6 +133,7 @@ pub fn plan_and_render(
     let out = tolerance_mm::plan(&planner, path, machine, &shaping);
     let info = ToleranceInfo {
         measured_mm: out.measured_mm,
+        response_mm: out.response_mm,
         passes: out.passes,
         pauses: out.pauses,
     };
@@ -222,9 +225,13 @@ pub fn report(out: &Output, file: &str, machine: &Machine) -> Report {
         &out.trajectory,
         out.warnings.clone(),
     );
-    report.with_measured(
+    let report = report.with_measured(
         &measured,
         &out.plan,
         out.tolerance.as_ref().map_or(0, |t| t.passes),
-    )
+    );
+    match &out.tolerance {
+        Some(t) => report.with_response(machine.tolerance_on, t.response_mm.as_deref()),
+        None => report,
+    }
 }

@@ -577,6 +577,8 @@ impl<W: Write> ReportSink<W> {
             tolerance_mm: self.tolerance_mm,
             tolerance_passes: 0,
             max_measured_deviation_mm: self.max_measured,
+            tolerance_on: None,
+            max_response_deviation_mm: None,
             warnings: t.warnings.len(),
         }
     }

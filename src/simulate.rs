@@ -330,9 +330,8 @@ pub fn simulate(plan: &Plan, machine: &Machine, shaping: &AxisShaping, file: &st
 
     // Models of the shaped axes.
     let dynamics = machine.axes.as_array();
-    let modelled: Vec<usize> = (0..3)
-        .filter(|&a| dynamics[a].is_some() && (shaping.shaped[a] || !shaping.is_shaped()))
-        .collect();
+    let is_modelled = crate::response::modelled_axes(machine, shaping);
+    let modelled: Vec<usize> = (0..3).filter(|&a| is_modelled[a]).collect();
     let mut outputs = commands.clone();
     let mut axes = Vec::new();
     for &a in &modelled {

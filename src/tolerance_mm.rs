@@ -24,9 +24,10 @@
 
 use crate::compensate::Butterworth;
 use crate::geom::{point_segment_distance, Clock, NearSearch, Polyline};
-use crate::machine::Machine;
+use crate::machine::{Machine, ToleranceOn};
 use crate::plan::{Block, Path, Plan, PlanOptions, PlanWarning, Planner, StopReason};
 use crate::profile::runs;
+use crate::response::Plants;
 use crate::shape::AxisShaping;
 use crate::trajectory::{render, Trajectory};
 
@@ -109,13 +110,37 @@ fn measure_in(plan: &Plan, traj: &Trajectory, shaping: &AxisShaping, half_window
     out
 }
 
+/// The deviation the search holds near every junction: the written command's and, with
+/// `plants` (`tolerance_on: machine`), the larger of it and the predicted response's
+/// (src/response.rs), both measured the same way ([`measure_in`]).
+fn measure_held(
+    plan: &Plan,
+    traj: &Trajectory,
+    shaping: &AxisShaping,
+    half_window: f64,
+    plants: Option<&Plants>,
+) -> Vec<f64> {
+    let mut out = measure_in(plan, traj, shaping, half_window);
+    if let Some(p) = plants {
+        let response = measure_in(plan, &p.respond(traj), shaping, half_window);
+        for (o, r) in out.iter_mut().zip(response) {
+            *o = o.max(r);
+        }
+    }
+    out
+}
+
 /// The outcome of planning in mm mode.
 #[derive(Debug, Clone)]
 pub struct Outcome {
     pub plan: Plan,
     pub trajectory: Trajectory,
-    /// Measured deviation near every junction, mm ([`measure`]).
+    /// Measured deviation of the written command near every junction, mm ([`measure`]).
     pub measured_mm: Vec<f64>,
+    /// The same of the predicted response of the machine's axis models to it, mm
+    /// (src/response.rs; None without a model). Held within the tolerance too with
+    /// `tolerance_on: machine`.
+    pub response_mm: Option<Vec<f64>>,
     /// Passes run (plan + render + measure).
     pub passes: usize,
     /// Junctions given a stop and a pause to hold their tolerance.
@@ -233,6 +258,10 @@ struct Windowing<'a> {
     half_window_mm: f64,
     /// Path length at every junction, mm.
     s_mm: Vec<f64>,
+    /// The plants whose response is held too, and the margin before a sample: `margin_s`
+    /// plus the plants' memory ([`Plants::memory_s`]) with them.
+    plants: Option<&'a Plants>,
+    lead_s: f64,
 }
 
 impl Windowing<'_> {
@@ -257,7 +286,7 @@ impl Windowing<'_> {
         let dirty: Vec<bool> = (0..=n_b)
             .map(|j| {
                 let (lo, hi) = tl.core(j);
-                let (f, l) = tl.blocks_in(lo - self.margin_s, hi + self.margin_s);
+                let (f, l) = tl.blocks_in(lo - self.lead_s, hi + self.margin_s);
                 l > f && changed[l] > changed[f]
             })
             .collect();
@@ -294,7 +323,7 @@ impl Windowing<'_> {
     fn blocks_for(&self, tl: &Timeline, ja: usize, jb: usize) -> (usize, usize) {
         let n_b = tl.block_s.len();
         let (lo, hi) = (tl.core(ja).0, tl.core(jb).1);
-        let (mut first, mut last) = tl.blocks_in(lo - self.margin_s, hi + self.margin_s);
+        let (mut first, mut last) = tl.blocks_in(lo - self.lead_s, hi + self.margin_s);
         let (s_lo, s_hi) = (
             self.s_mm[ja.saturating_sub(1)],
             self.s_mm[(jb + 1).min(n_b)],
@@ -318,7 +347,7 @@ impl Windowing<'_> {
     ) -> usize {
         let (sub, shift) = window_plan(plan, tl.local_start_s[first], first, last, self.period_s);
         let traj = render(&sub, self.shaping, self.filter, self.period_s);
-        let m = measure_in(&sub, &traj, self.shaping, self.half_window_mm);
+        let m = measure_held(&sub, &traj, self.shaping, self.half_window_mm, self.plants);
         for (j, out) in measured.iter_mut().enumerate().take(jb + 1).skip(ja) {
             *out = m[j + shift - first];
         }
@@ -429,6 +458,10 @@ pub fn plan_rendering(
     let fastest = path.blocks.iter().map(|b| b.feed_mm_s).fold(0.0, f64::max);
     let overlap = crate::stream::assemble::overlap(filter.as_ref(), shaping, fastest);
     let margin_s = shaping.settle_s() + shaping.tau_s + (overlap + 4) as f64 * period;
+    let plants = Plants::for_machine(machine, shaping);
+    let held = plants
+        .as_ref()
+        .filter(|_| machine.tolerance_on == ToleranceOn::Machine);
     let windowing = Windowing {
         shaping,
         filter: filter.as_ref(),
@@ -436,8 +469,10 @@ pub fn plan_rendering(
         margin_s,
         half_window_mm: half_window,
         s_mm: Polyline::of_plan_path(&path).s_mm,
+        plants: held,
+        lead_s: margin_s + held.map_or(0.0, Plants::memory_s),
     };
-    let gap_s = 2.0 * margin_s + group_window_s + 1.0;
+    let gap_s = margin_s + windowing.lead_s + group_window_s + 1.0;
     let mut state = vec![State::default(); n_j];
     let mut passes = 0;
     let mut rendered = 0u64;
@@ -474,7 +509,7 @@ pub fn plan_rendering(
             }
             _ => {
                 let traj = render(&plan, shaping, filter.as_ref(), period);
-                let measured = measure_in(&plan, &traj, shaping, half_window);
+                let measured = measure_held(&plan, &traj, shaping, half_window, held);
                 rendered += traj.rows.len() as u64;
                 (Some(traj), measured)
             }
@@ -589,14 +624,26 @@ pub fn plan_rendering(
             continue;
         };
         {
+            // Both deviations apart (the search held their maximum with `held`).
+            let response_mm = plants
+                .as_ref()
+                .map(|p| measure_in(&plan, &p.respond(&trajectory), shaping, half_window));
+            let measured = match held {
+                Some(_) => measure_in(&plan, &trajectory, shaping, half_window),
+                None => measured,
+            };
             for &j in &violating {
+                let on_response = held.and(response_mm.as_ref()).map(|r| r[j]);
                 plan.warnings.push(PlanWarning {
                     line: plan.path.junctions[j].line,
                     message: format!(
-                        "corner tolerance {} mm not held: the written command is {:.4} mm from \
+                        "corner tolerance {} mm not held: the written command is {:.4} mm{} from \
                          the programmed path here{}",
                         tolerance[j].unwrap(),
                         measured[j],
+                        on_response.map_or(String::new(), |r| format!(
+                            " and the machine's predicted response {r:.4} mm"
+                        )),
                         if passes >= MAX_PASSES {
                             format!(" after {MAX_PASSES} passes")
                         } else if can_pause[j] {
@@ -622,6 +669,7 @@ pub fn plan_rendering(
                 plan,
                 trajectory,
                 measured_mm: measured,
+                response_mm,
                 passes,
                 pauses,
                 rendered_samples: rendered,
@@ -651,6 +699,48 @@ mod tests {
         g
     }
 
+    /// The shaping and the planner's path of a program's text on `machine`.
+    pub(super) fn path_of(text: &str, machine: &Machine) -> (AxisShaping, Path) {
+        let program = parse(text.as_bytes(), "test.nc", &ParseOptions::default()).unwrap();
+        let shaping = AxisShaping::for_machine(machine);
+        let path = build_path(
+            &program.commands,
+            [0.0; 3],
+            machine,
+            shaping.safety_pause_s(),
+        );
+        (shaping, path)
+    }
+
+    /// The search's windowing of `plan` (its margin, half window and, with `plants`, the
+    /// plants' memory as extra lead).
+    pub(super) fn windowing_of<'a>(
+        plan: &Plan,
+        shaping: &'a AxisShaping,
+        filter: Option<&'a Butterworth>,
+        period: f64,
+        plants: Option<&'a Plants>,
+    ) -> Windowing<'a> {
+        let fastest = plan
+            .path
+            .blocks
+            .iter()
+            .map(|b| b.feed_mm_s)
+            .fold(0.0, f64::max);
+        let overlap = crate::stream::assemble::overlap(filter, shaping, fastest);
+        let margin_s = shaping.settle_s() + shaping.tau_s + (overlap + 4) as f64 * period;
+        Windowing {
+            shaping,
+            filter,
+            period_s: period,
+            margin_s,
+            half_window_mm: half_window_mm(&plan.path, shaping),
+            s_mm: Polyline::of_plan(plan).s_mm,
+            plants,
+            lead_s: margin_s + plants.map_or(0.0, Plants::memory_s),
+        }
+    }
+
     /// A window's own render measures the junctions it was made for as the whole
     /// command does (to 1e-9 mm): the margin covers the shapers and the compensation's
     /// decay, and the window's samples fall on the whole command's grid.
@@ -658,14 +748,7 @@ mod tests {
     fn a_window_measures_as_the_whole_command() {
         let mut machine = Machine::paper();
         machine.tolerance_mm = Some(0.05);
-        let program = parse(zigzag(400).as_bytes(), "z.nc", &ParseOptions::default()).unwrap();
-        let shaping = AxisShaping::for_machine(&machine);
-        let path = build_path(
-            &program.commands,
-            [0.0; 3],
-            &machine,
-            shaping.safety_pause_s(),
-        );
+        let (shaping, path) = path_of(&zigzag(400), &machine);
         let planner = Planner::new(&machine, &shaping);
         let plan = planner.plan(path);
         let filter = Butterworth::for_machine(&machine, &shaping);
@@ -677,22 +760,7 @@ mod tests {
             &shaping,
             hw,
         );
-        let fastest = plan
-            .path
-            .blocks
-            .iter()
-            .map(|b| b.feed_mm_s)
-            .fold(0.0, f64::max);
-        let overlap = crate::stream::assemble::overlap(filter.as_ref(), &shaping, fastest);
-        let margin_s = shaping.settle_s() + shaping.tau_s + (overlap + 4) as f64 * period;
-        let w = Windowing {
-            shaping: &shaping,
-            filter: filter.as_ref(),
-            period_s: period,
-            margin_s,
-            half_window_mm: hw,
-            s_mm: Polyline::of_plan(&plan).s_mm,
-        };
+        let w = windowing_of(&plan, &shaping, filter.as_ref(), period, None);
         let tl = Timeline::new(&plan, 1e3);
         for (ja, jb) in [(0, 3), (150, 160), (251, 251), (395, 400)] {
             let (first, last) = w.blocks_for(&tl, ja, jb);
@@ -717,5 +785,93 @@ mod tests {
             }
             assert!(measured.iter().filter(|m| !m.is_nan()).count() == jb - ja + 1);
         }
+    }
+}
+
+#[cfg(test)]
+mod response_tests {
+    use super::*;
+    use crate::machine::ShaperKind;
+
+    /// A window's response, started at rest at the window's own start with the plants'
+    /// memory as extra lead, measures its junctions as the whole program's response
+    /// (simulated from the program's start) does, within 1e-5 mm (a fifth of a percent of
+    /// the 0.05 mm band), on the random walk at full speed: ZVD compensated (whose margin,
+    /// the compensation's decay, is long already), EI (vibration V = 5 % at f0) without
+    /// compensation, and no shaper. Without the extra lead the EI and unshaped windows
+    /// miss by far more: the plant's ringing from before the window is lost.
+    #[test]
+    fn a_window_response_measures_as_the_whole_response() {
+        let mut ei = Machine::paper();
+        ei.shaper = ShaperKind::Ei;
+        ei.compensation.enabled = false;
+        let mut unshaped = Machine::paper();
+        unshaped.shaper = ShaperKind::None;
+        for (name, machine, memory_matters) in [
+            ("zvd", Machine::paper(), false),
+            ("ei", ei, true),
+            ("none", unshaped, true),
+        ] {
+            let [with, without] = window_errors(machine);
+            eprintln!(
+                "{name}: window vs whole response, with the memory lead {with:.3e} mm, \
+                 without {without:.3e} mm"
+            );
+            assert!(with < 1e-5, "{name}: {with}");
+            if memory_matters {
+                assert!(without > 10.0 * with.max(1e-7), "{name}: {with} {without}");
+            }
+        }
+    }
+
+    /// The largest |window − whole| of the held measure (where the response is the
+    /// larger) over four windows of the random walk, with and without the memory lead.
+    fn window_errors(mut machine: Machine) -> [f64; 2] {
+        machine.tolerance_mm = Some(0.05);
+        machine.normal_accel_mm_s2 = Some(1e5);
+        machine.tolerance_on = ToleranceOn::Machine;
+        let (shaping, path) =
+            super::tests::path_of(include_str!("../data/paths/random.nc"), &machine);
+        let n_j = path.junctions.len();
+        let planner = Planner::new(&machine, &shaping);
+        let plan = planner.plan_with(
+            path,
+            &PlanOptions {
+                extra_caps: None,
+                regulated: Some(vec![false; n_j]),
+            },
+        );
+        let filter = Butterworth::for_machine(&machine, &shaping);
+        let plants = Plants::for_machine(&machine, &shaping).unwrap();
+        let period = machine.sample_period_s;
+        let hw = half_window_mm(&plan.path, &shaping);
+        let traj = render(&plan, &shaping, filter.as_ref(), period);
+        let whole = measure_held(&plan, &traj, &shaping, hw, Some(&plants));
+        let command = measure_in(&plan, &traj, &shaping, hw);
+        let tl = Timeline::new(&plan, 1e3);
+        let mut worst = [0.0f64; 2];
+        for (k, worst) in worst.iter_mut().enumerate() {
+            let mut w =
+                super::tests::windowing_of(&plan, &shaping, filter.as_ref(), period, Some(&plants));
+            if k == 1 {
+                w.lead_s = w.margin_s;
+            }
+            for (ja, jb) in [(300, 320), (1000, 1000), (1500, 1540), (1990, 2000)] {
+                let (first, last) = w.blocks_for(&tl, ja, jb);
+                assert!(
+                    first > 0,
+                    "window ({first}, {last}) starts at the program start"
+                );
+                let mut measured = vec![f64::NAN; n_j];
+                w.measure_window(&plan, &tl, (first, last, ja, jb), &mut measured);
+                for j in ja..=jb {
+                    // Where the response is the larger, the window's error is the response's.
+                    if whole[j] > command[j] {
+                        *worst = worst.max((measured[j] - whole[j]).abs());
+                    }
+                }
+            }
+        }
+        worst
     }
 }

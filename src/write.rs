@@ -765,6 +765,9 @@ pub struct JunctionReport {
     /// Largest distance of the written command from the programmed path near this
     /// junction (samples nearest to it along the path), mm: measured, not estimated.
     pub measured_deviation_mm: Option<f64>,
+    /// The same for the predicted response of the machine's axis models to the written
+    /// command (src/response.rs), mm: in mm mode (None in Eq. 17 mode or without a model).
+    pub response_deviation_mm: Option<f64>,
     /// Corner tolerance in mm in force here (None: Eq. 17 mode).
     pub tolerance_mm: Option<f64>,
     /// Time held at rest here inside a run (safety pause, or the pause that holds the
@@ -799,6 +802,7 @@ impl JunctionReport {
             delta_axis_mm: p.delta_axis_mm,
             sqrt_delta_mm: p.delta_mm2.sqrt(),
             measured_deviation_mm,
+            response_deviation_mm: None,
             tolerance_mm,
             pause_s,
             stop,
@@ -837,6 +841,10 @@ pub struct Totals {
     /// Largest measured deviation of the written command from the programmed path near
     /// any junction, mm.
     pub max_measured_deviation_mm: Option<f64>,
+    /// What the corner tolerance in mm was held on (None: Eq. 17 mode).
+    pub tolerance_on: Option<crate::machine::ToleranceOn>,
+    /// Largest predicted-response deviation near any junction, mm (mm mode with a model).
+    pub max_response_deviation_mm: Option<f64>,
     pub warnings: usize,
 }
 
@@ -963,6 +971,8 @@ impl Report {
                 .reduce(f64::min),
             tolerance_passes: 0,
             max_measured_deviation_mm: None,
+            tolerance_on: None,
+            max_response_deviation_mm: None,
             warnings: warnings.len(),
         };
         Report {
@@ -993,6 +1003,23 @@ impl Report {
         }
         self.totals.max_measured_deviation_mm = measured_mm.iter().copied().reduce(f64::max);
         self.totals.tolerance_passes = passes;
+        self
+    }
+
+    /// Adds what the mm tolerance was held on and, where the machine has a model, the
+    /// predicted response's deviation near every junction.
+    pub fn with_response(
+        mut self,
+        on: crate::machine::ToleranceOn,
+        response_mm: Option<&[f64]>,
+    ) -> Self {
+        self.totals.tolerance_on = Some(on);
+        if let Some(r) = response_mm {
+            for (j, d) in self.junctions.iter_mut().zip(r) {
+                j.response_deviation_mm = Some(*d);
+            }
+            self.totals.max_response_deviation_mm = r.iter().copied().reduce(f64::max);
+        }
         self
     }
 }

@@ -6,7 +6,7 @@ use super::output::{check_distinct, check_stdout, is_std};
 use super::plan::PlanArgs;
 use anyhow::Result;
 use clap::{ArgAction, Command};
-use cornerplan::machine::{Machine, ShaperMode};
+use cornerplan::machine::{Machine, ShaperMode, ToleranceOn};
 use std::ffi::OsString;
 use std::path::Path;
 
@@ -29,6 +29,13 @@ fn machine_defaults() -> Vec<(&'static str, String)> {
             "tolerance_mm",
             m.tolerance_mm
                 .map_or("none (δ̂ regulation)".into(), |v| format!("{v} mm")),
+        ),
+        (
+            "tolerance_on",
+            match m.tolerance_on {
+                ToleranceOn::Command => "command".into(),
+                ToleranceOn::Machine => "machine".into(),
+            },
         ),
         ("max_feed", format!("{} mm/s", m.max_feed_mm_s)),
         ("accel", format!("{} mm/s²", m.accel_mm_s2)),

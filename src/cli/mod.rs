@@ -13,7 +13,9 @@ pub mod warnings;
 
 use anyhow::{Context, Result};
 use clap::{Args, ValueEnum};
-use cornerplan::machine::{CompensationMethod, Machine, ShaperKind, ShaperMode, MAX_COORDINATE_MM};
+use cornerplan::machine::{
+    CompensationMethod, Machine, ShaperKind, ShaperMode, ToleranceOn, MAX_COORDINATE_MM,
+};
 use cornerplan::parse::ParseOptions;
 use std::path::PathBuf;
 
@@ -34,6 +36,13 @@ pub struct PlanningArgs {
     /// δ̂ regulation. Without it, a G64 P in the program sets it from there on.
     #[arg(long, value_name = "MM", value_parser = parse_positive)]
     pub tolerance_mm: Option<f64>,
+
+    /// What the corner tolerance in mm is held on: `command`, the written command; or
+    /// `machine`, the written command and the predicted response of each axis model (the
+    /// second-order plants of `simulate`, each axis's f0 and ζ) driven by it, both within
+    /// the tolerance. Only with a corner tolerance in mm (--tolerance-mm, G64 P).
+    #[arg(long, value_enum, value_name = "ON")]
+    pub tolerance_on: Option<ToleranceOnArg>,
 
     /// Maximum path speed Vmax, mm/s (programmed feeds above it are clamped).
     #[arg(long, value_name = "MM_S")]
@@ -137,6 +146,12 @@ fn parse_shaper(s: &str) -> Result<ShaperKind, String> {
 pub enum CompensationArg {
     Rests,
     Paper,
+}
+
+#[derive(Debug, Clone, Copy, ValueEnum)]
+pub enum ToleranceOnArg {
+    Command,
+    Machine,
 }
 
 #[derive(Debug, Clone, Copy, ValueEnum)]
@@ -247,6 +262,17 @@ impl PlanningArgs {
                 CompensationArg::Rests => CompensationMethod::Rests,
                 CompensationArg::Paper => CompensationMethod::Paper,
             };
+        }
+        if let Some(on) = self.tolerance_on {
+            m.tolerance_on = match on {
+                ToleranceOnArg::Command => ToleranceOn::Command,
+                ToleranceOnArg::Machine => ToleranceOn::Machine,
+            };
+            let name = on.to_possible_value().map(|v| v.get_name().to_string());
+            given.push((
+                "tolerance_on",
+                format!("--tolerance-on {}", name.unwrap_or_default()),
+            ));
         }
         let fields: Vec<&str> = given.iter().map(|(f, _)| *f).collect();
         if let Err(e) = m.validate_blaming(&fields) {

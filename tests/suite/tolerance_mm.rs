@@ -544,3 +544,170 @@ fn windowed_search_matches_the_whole_program_search() {
         }
     }
 }
+
+/// `--tolerance-on machine` (issue 13, item 2) at D = 0.05 mm with a fast curvature limit
+/// (`normal_accel_mm_s2` 1e5) on the star, the 500-chord spiral and the 2000-segment random
+/// walk of data/paths/, checked independently of the search: the final plan rendered by
+/// the oracle (tests/suite/oracle.rs), every axis with dynamics simulated on the whole
+/// command from rest ([`AxisModel::simulate`], 2 s past the end), and every sample's
+/// distance to the whole polyline through the bucket grid. The response stays in the band;
+/// under `--tolerance-on command` it leaves it on all three. The command stays in the band
+/// too, but for the random walk, whose search (in both modes) ends at its pass limit with
+/// junctions a fraction of a µm out, each of them warned about.
+#[test]
+fn machine_tolerance_holds_the_response_in_the_band() {
+    use cornerplan::machine::ToleranceOn;
+    use cornerplan::sim::AxisModel;
+    let d = 0.05;
+    for name in ["star.nc", "spiral.nc", "random.nc"] {
+        let text = read(&shipped_path(name));
+        let mut cycle = [0.0; 2];
+        for (k, on) in [ToleranceOn::Command, ToleranceOn::Machine]
+            .into_iter()
+            .enumerate()
+        {
+            let mut m = machine_mm(d);
+            m.normal_accel_mm_s2 = Some(1e5);
+            m.tolerance_on = on;
+            let (out, pts) = run(&text, &m);
+            let band = Band::new(pts, d);
+            let filter = cornerplan::compensate::Butterworth::for_machine(&m, &out.shaping);
+            let (first, rows) =
+                super::oracle::render(&out.plan, &out.shaping, filter.as_ref(), m.sample_period_s);
+            assert_eq!(first, out.trajectory.first_index);
+            let extra = (2.0 / m.sample_period_s) as usize;
+            let mut response: Vec<[f64; 3]> = rows.clone();
+            response.resize(rows.len() + extra, *rows.last().unwrap());
+            for (a, axis) in m.axes.as_array().into_iter().enumerate() {
+                let Some(axis) = axis else { continue };
+                let model = AxisModel::new(axis.f0_hz, axis.zeta, m.sample_period_s);
+                let u: Vec<f64> = rows.iter().map(|r| r[a]).collect();
+                for (r, y) in response.iter_mut().zip(model.simulate(&u, extra).position) {
+                    r[a] = y;
+                }
+            }
+            let worst =
+                |rows: &[[f64; 3]]| rows.iter().map(|p| band.distance(*p)).fold(0.0, f64::max);
+            let (command, machine) = (worst(&rows), worst(&response));
+            let report = pipeline::report(&out, name, &m);
+            let t = &report.totals;
+            cycle[k] = t.cycle_time_programmed_s;
+            eprintln!(
+                "{name} {on:?}: command {command:.5} mm, response {machine:.5} mm (reported \
+                 {:.5} / {:.5}), {} passes, cycle {:.3} s, {} warnings",
+                t.max_measured_deviation_mm.unwrap(),
+                t.max_response_deviation_mm.unwrap(),
+                t.tolerance_passes,
+                t.cycle_time_programmed_s,
+                t.warnings
+            );
+            assert_eq!(t.tolerance_on, Some(on));
+            // The search's local measure is an upper bound of the distance to the whole
+            // polyline, for the command and the response alike.
+            assert!(machine <= t.max_response_deviation_mm.unwrap() + SLACK_MM);
+            assert!(command <= t.max_measured_deviation_mm.unwrap() + SLACK_MM);
+            assert!(report
+                .junctions
+                .iter()
+                .all(|j| j.response_deviation_mm.is_some()));
+            match on {
+                ToleranceOn::Command => {
+                    assert!(
+                        machine > d,
+                        "{name}: the response holds already ({machine})"
+                    )
+                }
+                ToleranceOn::Machine => {
+                    assert!(machine <= d + SLACK_MM, "{name}: response {machine} mm out")
+                }
+            }
+            let warned: Vec<usize> = out
+                .warnings
+                .iter()
+                .filter(|w| w.message.contains("not held"))
+                .map(|w| w.line)
+                .collect();
+            if warned.is_empty() {
+                assert!(command <= d + SLACK_MM, "{name}: command {command} mm out");
+            } else {
+                // Only at the pass limit, only by a fraction of a µm, every such junction named.
+                assert_eq!(name, "random.nc");
+                assert_eq!(t.tolerance_passes, tolerance_mm::MAX_PASSES);
+                assert!(command <= d + 5e-4, "{name}: command {command} mm out");
+                let info = out.tolerance.as_ref().unwrap();
+                for (j, &c) in info.measured_mm.iter().enumerate() {
+                    if c > d {
+                        assert!(warned.contains(&out.plan.path.junctions[j].line), "{j}");
+                    }
+                }
+            }
+        }
+        eprintln!(
+            "{name}: cycle {:.3} s on the command, {:.3} s on the machine (+{:.2} %)",
+            cycle[0],
+            cycle[1],
+            100.0 * (cycle[1] / cycle[0] - 1.0)
+        );
+    }
+}
+
+/// `tolerance_on` in the machine file and `--tolerance-on` on the command line: the flag
+/// wins; `machine` without any axis dynamics is refused, naming the flag.
+#[test]
+fn tolerance_on_flag_and_field() {
+    let dir = tempfile::tempdir().unwrap();
+    let star = shipped_path("star.nc");
+    let star = star.to_str().unwrap();
+    let file = dir.path().join("m.json");
+    std::fs::write(
+        &file,
+        r#"{"tolerance_on": "machine", "tolerance_mm": 0.05}"#,
+    )
+    .unwrap();
+    let on = |args: &[&str]| -> serde_json::Value {
+        let mut a = vec![star, "-o", "s.csv", "--report", "r.json"];
+        a.extend_from_slice(args);
+        let out = super::cli::cornerplan(dir.path(), &a);
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let r: serde_json::Value = serde_json::from_str(&read(&dir.path().join("r.json"))).unwrap();
+        r["totals"]["tolerance_on"].clone()
+    };
+    let m = file.to_str().unwrap();
+    assert_eq!(on(&["--machine", m]), "machine");
+    assert_eq!(
+        on(&["--machine", m, "--tolerance-on", "command"]),
+        "command"
+    );
+    assert_eq!(
+        on(&["--tolerance-mm", "0.05", "--tolerance-on", "machine"]),
+        "machine"
+    );
+    // Eq. 17 mode: nothing is held in mm, the field is null.
+    assert_eq!(on(&["--tolerance-on", "machine"]), serde_json::Value::Null);
+    let bare = dir.path().join("bare.json");
+    std::fs::write(&bare, r#"{"axes": {"x": null, "y": null}}"#).unwrap();
+    let out = super::cli::cornerplan(
+        dir.path(),
+        &[
+            star,
+            "--machine",
+            bare.to_str().unwrap(),
+            "--tolerance-on",
+            "machine",
+            "-o",
+            "u.csv",
+        ],
+    );
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--tolerance-on machine") && err.contains("dynamics"),
+        "{err}"
+    );
+    assert!(!dir.path().join("u.csv").exists());
+}
