@@ -27,6 +27,21 @@
 //! hops) and [`LAG_JUNCTIONS`] junctions behind the lowest junction that can still change; if an op ever reaches a handed-out junction, the window
 //! was too short and [`Regulator::overrun`] says so (the streaming pipeline fails rather than
 //! write a different plan).
+//!
+//! **Cost linear in the program.** Two rules keep the work per junction independent of how
+//! many junctions one shaper window or one braking distance holds (20 000 collinear 1 nm
+//! segments are all inside both):
+//! - *Held back.* Taking in blocks re-runs W, V and the legs over the junctions within
+//!   S + Vf·t_last of the old end (the tail); [`Regulator::extend`] holds new blocks back
+//!   until they are at least as many as the tail, so each take-in costs at most about
+//!   twice the blocks it brings. Holding back is cutting the program into longer windows,
+//!   which does not change the result.
+//! - *Estimated once exact.* A junction is estimated first when [`Regulator::settle`] may
+//!   lower it (it lies before `ok_until`, so every speed its walk reads is exact), and
+//!   afterwards only when an op changes a speed it reads; before, its δ̂ would be redone
+//!   at every take-in. Every run of the tree such a walk takes lies inside the window (it
+//!   fits in the estimate window, so it ends within Vf·t_last of the junction), so the walk
+//!   is the whole program's, bit for bit. With no lowering, each junction is estimated once.
 
 use super::deviation::SumTree;
 use super::{eta, turning_angle, Block, Junction, Leg, Planner, Segments};
@@ -64,6 +79,9 @@ pub struct Regulator<'p> {
     /// Junctions and runs visited by the δ̂ walks: in all, and at most by one walk.
     visits: usize,
     max_visits: usize,
+    /// δ̂ estimates made, and junctions the look-ahead passes and the leg renewals visited.
+    estimates: usize,
+    pass_steps: usize,
     /// Per junction: how many junctions past it its last δ̂ estimate read a speed of.
     reads: Vec<usize>,
     /// Per junction: above the tolerance and can still be lowered.
@@ -73,6 +91,14 @@ pub struct Regulator<'p> {
     violator_floor: usize,
     /// Local junctions `..frozen` have been handed out.
     frozen: usize,
+    /// Local junctions `..fresh` hold the estimate of the current speeds (and `reads`,
+    /// `violator` with it); those from `fresh` on are estimated once the speeds they read
+    /// are exact (see the module notes).
+    fresh: usize,
+    /// Blocks and junctions given to [`Regulator::extend`] and not yet taken into the
+    /// window (see the module notes).
+    pending_blocks: Vec<Block>,
+    pending_junctions: Vec<Junction>,
     ops: usize,
     overrun: bool,
     k_steps_max: u32,
@@ -106,6 +132,17 @@ pub struct Figures {
     pub speed: f64,
     pub delta_mm2: f64,
     pub delta_axis_mm: [f64; 3],
+}
+
+/// The regulator's work, counted ([`Regulator::work`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Work {
+    /// δ̂ estimates made.
+    pub estimates: usize,
+    /// Junctions visited by the look-ahead passes and the renewals of the legs.
+    pub pass_steps: usize,
+    /// Junctions and runs visited by the δ̂ walks.
+    pub visits: usize,
 }
 
 /// Everything the in-memory planner takes from a finished regulator.
@@ -153,11 +190,16 @@ impl<'p> Regulator<'p> {
             dense: true,
             visits: 0,
             max_visits: 0,
+            estimates: 0,
+            pass_steps: 0,
             reads: Vec::new(),
             violator: Vec::new(),
             violators: 0,
             violator_floor: 0,
             frozen: 0,
+            fresh: 0,
+            pending_blocks: Vec::new(),
+            pending_junctions: Vec::new(),
             ops: 0,
             overrun: false,
             k_steps_max,
@@ -286,6 +328,7 @@ impl<'p> Regulator<'p> {
         let mut lowest = None;
         let mut i = j;
         loop {
+            self.pass_steps += 1;
             let new = self.backward_at(i);
             if new != self.w[i] {
                 self.w[i] = new;
@@ -306,6 +349,7 @@ impl<'p> Regulator<'p> {
     fn forward_from(&mut self, lo: usize, hi: usize) -> Option<(usize, usize)> {
         let mut changed: Option<(usize, usize)> = None;
         for i in lo..=self.nb() {
+            self.pass_steps += 1;
             let new = self.forward_at(i);
             if new == self.v[i] {
                 if i > hi {
@@ -326,6 +370,7 @@ impl<'p> Regulator<'p> {
             return;
         }
         let hi = hi.min(self.nb());
+        self.pass_steps += hi + 1 - lo.min(hi + 1);
         for b in lo..hi {
             let ph = self.blocks[b].phases(self.v[b], self.v[b + 1]);
             self.segs[b] = Segments::of(&ph);
@@ -362,10 +407,12 @@ impl<'p> Regulator<'p> {
     /// Re-estimates δ̂ at local junctions `lo ..= hi` whose estimate can read a speed in
     /// `changed` (local junctions whose V changed): the others would read what they read
     /// last time and give the same δ̂.
+    /// Junctions from `fresh` on are left alone: they are estimated once, when settled.
     fn estimate_seeing(&mut self, lo: usize, hi: usize, changed: Option<(usize, usize)>) {
         let Some((a, b)) = changed else { return };
+        let end = (hi.min(self.nb()).min(b + 1) + 1).min(self.fresh);
         // junction j reads speeds j − 1 ..= j + reads[j]
-        for j in lo..=hi.min(self.nb()).min(b + 1) {
+        for j in lo..end {
             if j + self.reads[j] >= a {
                 self.estimate_at(j);
             }
@@ -376,6 +423,7 @@ impl<'p> Regulator<'p> {
         let tol = self.planner.machine.tolerance_mm2;
         let tree = self.dense.then_some(&mut self.tree);
         let walk = self.planner.delta_walk(&self.legs, tree, j);
+        self.estimates += 1;
         let d = walk.delta;
         self.delta[j] = d;
         self.delta_axis[j] = walk.axis;
@@ -410,8 +458,32 @@ impl<'p> Regulator<'p> {
 
     /// Appends blocks with their starting junctions (`junctions.len() == blocks.len()`, or
     /// one more when `ended`: the end junction). The junction that starts the first new
-    /// block replaces the window's open end.
+    /// block replaces the window's open end. Until the program has ended, blocks are held
+    /// back while they are fewer than the junctions at the window's end that taking them
+    /// in would revisit (see the module notes).
     pub fn extend(&mut self, blocks: Vec<Block>, junctions: Vec<Junction>, ended: bool) {
+        self.pending_blocks.extend(blocks);
+        self.pending_junctions.extend(junctions);
+        if !ended && self.pending_blocks.len() < self.tail() {
+            return;
+        }
+        let blocks = std::mem::take(&mut self.pending_blocks);
+        let junctions = std::mem::take(&mut self.pending_junctions);
+        self.take_in(blocks, junctions, ended);
+    }
+
+    /// Junctions at the window's end whose speeds or estimates taking in more blocks can
+    /// change: those within S + Vf·t_last of the end.
+    fn tail(&self) -> usize {
+        let Some(&end) = self.pos.last() else {
+            return 0;
+        };
+        let from = end - (self.settle_mm + self.reach_mm);
+        self.pos.len() - self.pos.partition_point(|&p| p < from)
+    }
+
+    /// [`Regulator::extend`] with the blocks taken in now.
+    fn take_in(&mut self, blocks: Vec<Block>, junctions: Vec<Junction>, ended: bool) {
         let old = self.nb();
         if self.junctions.len() > old {
             self.junctions.pop();
@@ -489,13 +561,22 @@ impl<'p> Regulator<'p> {
     /// that may change).
     pub fn settle(&mut self) -> Option<usize> {
         let k_step = self.planner.machine.k_step;
+        let cs = self.exact_speeds();
+        let ok_until = if self.ended {
+            f64::INFINITY
+        } else {
+            self.pos[cs] - self.reach_mm.max(self.settle_mm)
+        };
+        // every junction an op may be made at reads exact speeds only: estimate those not
+        // yet estimated (a violator past them is past `ok_until` too)
+        let upto = self.first_uncertain(ok_until);
+        if self.planner.estimator.is_some() {
+            for j in self.fresh..upto {
+                self.estimate_at(j);
+            }
+        }
+        self.fresh = self.fresh.max(upto);
         loop {
-            let cs = self.exact_speeds();
-            let ok_until = if self.ended {
-                f64::INFINITY
-            } else {
-                self.pos[cs] - self.reach_mm.max(self.settle_mm)
-            };
             let Some(j) = self.first_violator() else {
                 return (!self.ended).then(|| self.first_uncertain(ok_until));
             };
@@ -587,6 +668,7 @@ impl<'p> Regulator<'p> {
         self.violator_floor = self.violator_floor.saturating_sub(k);
         self.base += k;
         self.frozen -= k;
+        self.fresh -= k;
     }
 
     /// Global junction g's figures as the report lists them (it must still be in the
@@ -638,6 +720,17 @@ impl<'p> Regulator<'p> {
         (self.visits, self.max_visits)
     }
 
+    /// The regulator's work so far, counted: δ̂ estimates made, junctions visited by the
+    /// look-ahead passes and the renewals of what the estimates read, and junctions and runs
+    /// visited by the δ̂ walks.
+    pub fn work(&self) -> Work {
+        Work {
+            estimates: self.estimates,
+            pass_steps: self.pass_steps,
+            visits: self.visits,
+        }
+    }
+
     /// Single-junction lowerings made so far.
     pub fn ops(&self) -> usize {
         self.ops
@@ -649,9 +742,9 @@ impl<'p> Regulator<'p> {
         self.overrun
     }
 
-    /// Blocks held by the window.
+    /// Blocks held by the window (with those held back).
     pub fn window_blocks(&self) -> usize {
-        self.nb()
+        self.nb() + self.pending_blocks.len()
     }
 
     /// Global junction g's speed (it must still be in the window).
@@ -747,13 +840,23 @@ mod tests {
             let bits = |x: [f64; 3]| x.map(f64::to_bits);
             assert_eq!(bits(whole.delta_axis[j]), bits(da), "δ̂ₐ at {j}");
         }
-        // the streaming use: chunks, handed-out junctions dropped
-        let mut reg = Regulator::new(&planner);
+        let (reg, speeds) = streamed(&planner, &path, 97);
+        same_as_whole(&reg, &speeds, &whole);
+    }
+
+    /// The streaming use: the path's blocks fed `chunk` at a time, each junction's speed
+    /// and δ̂ taken when it is handed out, handed-out junctions dropped.
+    fn streamed<'p>(
+        planner: &'p Planner,
+        path: &crate::plan::Path,
+        chunk: usize,
+    ) -> (Regulator<'p>, Vec<(f64, f64)>) {
+        let mut reg = Regulator::new(planner);
         let n = path.blocks.len();
         let mut speeds = Vec::new();
         let mut at = 0;
         while at < n {
-            let end = (at + 97).min(n);
+            let end = (at + chunk).min(n);
             let done = end == n;
             let junctions = path.junctions[at..if done { end + 1 } else { end }].to_vec();
             reg.extend(path.blocks[at..end].to_vec(), junctions, done);
@@ -769,8 +872,15 @@ mod tests {
                 reg.freeze(count);
             }
         }
-        assert_eq!(reg.ops, whole.ops);
         assert_eq!(speeds.len(), n + 1);
+        (reg, speeds)
+    }
+
+    /// The streamed speeds and δ̂ are the whole program's, bit for bit, after as many
+    /// lowerings.
+    fn same_as_whole(reg: &Regulator, speeds: &[(f64, f64)], whole: &Regulator) {
+        assert_eq!(reg.ops, whole.ops);
+        assert_eq!(speeds.len(), whole.nb() + 1);
         for (g, &(v, d)) in speeds.iter().enumerate() {
             assert_eq!(v.to_bits(), whole.v[g].to_bits(), "speed at {g}");
             assert_eq!(d.to_bits(), whole.delta[g].to_bits(), "δ̂ at {g}");
@@ -927,6 +1037,98 @@ mod tests {
                 }
             }
             assert!(longest > 10 * reg.max_visits, "{longest} events");
+        }
+    }
+
+    /// The programs of one class at n pieces: collinear 1 nm segments, 1 µm segments
+    /// turning 1e-7 rad each, zig-zags of 1 µm, and 1 µm semicircles (all of them inside
+    /// one estimate window and one braking distance at 10 000 pieces).
+    fn class_program(class: usize, n: usize) -> String {
+        let mut s = String::from("G21 G90 G94\nG1 F3000\n");
+        let (mut x, mut y, mut h) = (0.0f64, 0.0f64, 0.0f64);
+        for i in 1..=n {
+            match class {
+                0 => s.push_str(&format!("G1 X{:.6}\n", i as f64 * 1e-6)),
+                1 => {
+                    h += 1e-7;
+                    x += 1e-3 * h.cos();
+                    y += 1e-3 * h.sin();
+                    s.push_str(&format!("G1 X{x:.12} Y{y:.15}\n"));
+                }
+                2 => s.push_str(&format!(
+                    "G1 X{:.6} Y{:.6}\n",
+                    i as f64 * 1e-3,
+                    (i % 2) as f64 * 1e-3
+                )),
+                _ => s.push_str(&format!("G2 X{:.6} Y0 I0.001 J0\n", i as f64 * 2e-3)),
+            }
+        }
+        s + "M2\n"
+    }
+
+    /// The class behind issue 14's 20 000 collinear 1 nm segments (many pieces inside one
+    /// shaper window and one braking distance), streamed in the pipeline's chunks of 2048
+    /// commands: the regulator's counted work per junction is bounded alike at 2 500 and
+    /// 20 000 pieces — δ̂ estimates (×8 pieces, ≤ ×8.8 estimates; with no lowering exactly
+    /// one per junction), junctions visited by the look-ahead passes and the leg renewals
+    /// (≤ 12 per junction), junctions and runs visited per walk (≤ 150) — and the plan is
+    /// the whole program's, bit for bit.
+    #[test]
+    fn work_grows_linearly_with_the_pieces_of_one_window() {
+        let m = Machine::paper();
+        let shaping = AxisShaping::for_machine(&m);
+        let planner = Planner::new(&m, &shaping);
+        let pause = shaping.safety_pause_s();
+        for class in 0..4 {
+            let mut work = Vec::new();
+            for n in [2500, 20000] {
+                let prog = parse(
+                    class_program(class, n).as_bytes(),
+                    "t.nc",
+                    &ParseOptions::default(),
+                )
+                .unwrap();
+                let path = build_path(&prog.commands, [0.0; 3], &m, pause);
+                let (reg, speeds) = streamed(&planner, &path, 2048);
+                let mut whole = Regulator::new(&planner);
+                whole.extend(path.blocks.clone(), path.junctions.clone(), true);
+                whole.settle();
+                same_as_whole(&reg, &speeds, &whole);
+                let junctions = path.blocks.len() + 1;
+                let w = reg.work();
+                if reg.ops == 0 {
+                    assert_eq!(w.estimates, junctions, "class {class}, {n}");
+                }
+                work.push((junctions, w));
+            }
+            let (small, large) = (work[0], work[1]);
+            let pieces = large.0 as f64 / small.0 as f64;
+            assert!(pieces >= 7.9, "class {class}: {pieces}");
+            let estimates = large.1.estimates as f64 / small.1.estimates as f64;
+            assert!(estimates <= 1.1 * pieces, "class {class}: {work:?}");
+            for &(junctions, w) in &work {
+                // a take-in revisits at most as many junctions as it brings
+                assert!(w.pass_steps <= 12 * junctions, "class {class}: {work:?}");
+                assert!(w.visits <= 150 * w.estimates, "class {class}: {work:?}");
+            }
+        }
+    }
+
+    /// Dense windows fed in chunks of 97 blocks (held back and taken in together, estimated
+    /// once their speeds are exact) give the whole program's plan, bit for bit.
+    #[test]
+    fn dense_windows_streamed_equal_the_whole_program() {
+        for (seed, tolerance) in [(4, 0.02), (5, 0.5)] {
+            let mut m = Machine::paper();
+            m.tolerance_mm2 = tolerance;
+            let shaping = AxisShaping::for_machine(&m);
+            let planner = Planner::new(&m, &shaping);
+            let text = dense_program(seed, 2400);
+            let prog = parse(text.as_bytes(), "t.nc", &ParseOptions::default()).unwrap();
+            let path = build_path(&prog.commands, [0.0; 3], &m, shaping.safety_pause_s());
+            let whole = settled(&planner, &text, true);
+            let (reg, speeds) = streamed(&planner, &path, 97);
+            same_as_whole(&reg, &speeds, &whole);
         }
     }
 }
