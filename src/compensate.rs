@@ -339,6 +339,56 @@ fn pair_n<const N: usize, const REV: bool>(
     }
 }
 
+/// A short FIR on a sampled sequence: `out[i] = Σⱼ cⱼ·src[i + oⱼ]` over the taps
+/// `(oⱼ, cⱼ)` in their order, each sum from 0 (the same sums, term by term, as one output at
+/// a time). `src` must hold `out.len() − 1 + max oⱼ + 1` values. Outputs are computed 16 at a
+/// time, tap by tap, so that the sums run in vector registers: with AVX where the processor
+/// has it (chosen at run time; the same products and sums in the same order, so the same
+/// bits), else with the baseline instructions.
+pub fn fir(src: &[f64], taps: &[(usize, f64)], out: &mut [f64]) {
+    let reach = taps.iter().map(|t| t.0).max().unwrap_or(0);
+    assert!(out.is_empty() || src.len() >= out.len() + reach, "fir: input too short");
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx") {
+        // SAFETY: the processor has AVX (checked just above); fir_avx only asks for it.
+        unsafe { fir_avx(src, taps, out) };
+        return;
+    }
+    fir_blocks(src, taps, out);
+}
+
+/// [`fir`] compiled for processors with AVX.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx")]
+unsafe fn fir_avx(src: &[f64], taps: &[(usize, f64)], out: &mut [f64]) {
+    fir_blocks(src, taps, out);
+}
+
+#[inline(always)]
+fn fir_blocks(src: &[f64], taps: &[(usize, f64)], out: &mut [f64]) {
+    const B: usize = 16;
+    let n = out.len();
+    let mut i = 0;
+    while i + B <= n {
+        let mut acc = [0.0f64; B];
+        for &(o, c) in taps {
+            let s: &[f64; B] = src[i + o..i + o + B].try_into().expect("B values");
+            for l in 0..B {
+                acc[l] += c * s[l];
+            }
+        }
+        out[i..i + B].copy_from_slice(&acc);
+        i += B;
+    }
+    for (k, y) in out.iter_mut().enumerate().skip(i) {
+        let mut acc = 0.0;
+        for &(o, c) in taps {
+            acc += c * src[k + o];
+        }
+        *y = acc;
+    }
+}
+
 /// Below this (mm) the filtered distortion is cut: lead-in and tail end there (DESIGN.md).
 pub const CUT_MM: f64 = 1e-9;
 

@@ -139,48 +139,79 @@ pub struct RunRender<'s> {
 }
 
 /// Values of a sequence on the run's sample grid for indices `base .. base + buf.len()`;
-/// outside 0 ..= n_end the sequence is 0.
-#[derive(Default)]
+/// outside 0 ..= n_end the sequence is 0, and those zeros are stored too (before 0 from
+/// the start, after n_end once the run has ended and the line reached it), so that every
+/// look-up is a plain slice index.
 struct Line {
-    base: usize,
-    buf: VecDeque<f64>,
+    base: i64,
+    buf: Vec<f64>,
+    /// The zeros after n_end have been stored.
+    closed: bool,
 }
 
 impl Line {
-    fn end(&self) -> usize {
-        self.base + self.buf.len()
-    }
-
-    /// Whether every index up to `idx` that can be nonzero is here.
-    #[inline]
-    fn ready(&self, idx: i64, n_end: usize) -> bool {
-        idx < 0 || (idx as usize).min(n_end) < self.end()
-    }
-
-    #[inline]
-    fn at(&self, idx: i64, n_end: usize) -> f64 {
-        if idx < 0 || idx as usize > n_end {
-            0.0
-        } else {
-            self.buf[idx as usize - self.base]
+    /// An empty line whose `lead` zeros before index 0 are stored.
+    fn new(lead: usize) -> Self {
+        Line {
+            base: -(lead as i64),
+            buf: vec![0.0; lead],
+            closed: false,
         }
     }
 
-    /// Σ c·v[n + o] over the taps (o, c).
-    #[inline]
-    fn fir(&self, n: usize, taps: &[(i64, f64)], n_end: usize) -> f64 {
-        taps.iter()
-            .map(|&(o, c)| c * self.at(n as i64 + o, n_end))
-            .sum()
+    fn end(&self) -> i64 {
+        self.base + self.buf.len() as i64
     }
 
-    /// Forgets the values below `idx`.
+    /// The values from index `idx` on.
+    #[inline]
+    fn from(&self, idx: i64) -> &[f64] {
+        &self.buf[(idx - self.base) as usize..]
+    }
+
+    /// Once the line holds every index up to n_end (`n1` = n_end + 1), stores `trail`
+    /// zeros after it.
+    fn close_at(&mut self, n1: i64, trail: usize) {
+        if !self.closed && self.end() == n1 {
+            self.buf.resize(self.buf.len() + trail, 0.0);
+            self.closed = true;
+        }
+    }
+
+    /// Forgets the values below `idx` (in steps large enough that the move of what stays
+    /// costs less than computing it did).
     fn drop_below(&mut self, idx: i64) {
-        let k = (idx.max(0) as usize)
-            .saturating_sub(self.base)
-            .min(self.buf.len());
-        self.buf.drain(..k);
-        self.base += k;
+        let k = (idx - self.base).clamp(0, self.buf.len() as i64) as usize;
+        if k >= 4096 && 2 * k >= self.buf.len() {
+            self.buf.drain(..k);
+            self.base += k as i64;
+        }
+    }
+}
+
+/// Taps `(offset, weight)` of a FIR on a line, as [`crate::compensate::fir`] takes them:
+/// offsets from the lowest, which is `lo`.
+struct Taps {
+    taps: Vec<(usize, f64)>,
+    lo: i64,
+    hi: i64,
+}
+
+impl Taps {
+    fn new(taps: &[(i64, f64)]) -> Self {
+        let lo = taps.iter().map(|t| t.0).min().expect("a tap");
+        let hi = taps.iter().map(|t| t.0).max().expect("a tap");
+        Taps {
+            taps: taps.iter().map(|&(o, c)| ((o - lo) as usize, c)).collect(),
+            lo,
+            hi,
+        }
+    }
+
+    /// `out[i] = Σ c·src[from + i + o]`.
+    #[inline]
+    fn apply(&self, src: &Line, from: i64, out: &mut [f64]) {
+        crate::compensate::fir(src.from(from + self.lo), &self.taps, out);
     }
 }
 
@@ -192,19 +223,17 @@ struct RestAxis {
     r: Vec<Line>,
     /// S * d as taps on d: value at n is Σ c·d[n + o] (the shaper's impulses at
     /// t − tᵢ − Δₐ, each through the Catmull-Rom stencil).
-    shape: Vec<(i64, f64)>,
-    /// The largest and smallest offsets of `shape`.
-    shape_hi: i64,
-    shape_lo: i64,
+    shape: Taps,
 }
 
 /// The rest-exact compensation of one run (docs/rests.md).
 struct RestState {
     ramp_s: f64,
     /// y(m + τ) as taps on y: Σ c·y[m + o].
-    ahead: [(i64, f64); 4],
-    ahead_hi: i64,
-    ahead_lo: i64,
+    ahead: Taps,
+    /// Zeros stored after n_end of every line (and as many before index 0 as taps
+    /// reach back): the farthest any tap reaches ahead.
+    trail: usize,
     /// The window w(mT).
     w: Line,
     /// The rest intervals of the run not yet behind the window (local time, in order):
@@ -215,6 +244,8 @@ struct RestState {
     y_from: usize,
     /// y has been computed up to the run's end.
     y_done: bool,
+    /// Scratch for one stage's outputs.
+    tmp: Vec<f64>,
 }
 
 impl RestState {
@@ -225,8 +256,8 @@ impl RestState {
             let k = k as i64;
             std::array::from_fn(|j| (k - 1 + j as i64, w[j]))
         };
-        let ahead = stencil(shaping.tau_s / period_s);
-        let axes = std::array::from_fn(|a| {
+        let ahead = Taps::new(&stencil(shaping.tau_s / period_s));
+        let axes: [Option<RestAxis>; 3] = std::array::from_fn(|a| {
             compensated[a].then(|| {
                 let sh = &shaping.shapers[a];
                 let mut shape: Vec<(i64, f64)> = Vec::new();
@@ -240,25 +271,37 @@ impl RestState {
                 }
                 shape.sort_by_key(|t| t.0);
                 RestAxis {
-                    y: Line::default(),
-                    d: (0..=r.iterations).map(|_| Line::default()).collect(),
-                    r: (0..r.iterations).map(|_| Line::default()).collect(),
-                    shape_hi: shape.last().unwrap().0,
-                    shape_lo: shape[0].0,
-                    shape,
+                    y: Line::new(0),
+                    d: Vec::new(),
+                    r: Vec::new(),
+                    shape: Taps::new(&shape),
                 }
+            })
+        });
+        let (mut lo, mut hi) = (ahead.lo.min(0), ahead.hi.max(0));
+        for ax in axes.iter().flatten() {
+            lo = lo.min(ax.shape.lo);
+            hi = hi.max(ax.shape.hi);
+        }
+        let (lead, trail) = ((-lo) as usize, hi as usize + 1);
+        let axes = axes.map(|ax| {
+            ax.map(|mut ax| {
+                ax.y = Line::new(lead);
+                ax.d = (0..=r.iterations).map(|_| Line::new(lead)).collect();
+                ax.r = (0..r.iterations).map(|_| Line::new(lead)).collect();
+                ax
             })
         });
         RestState {
             ramp_s: r.ramp_s,
             ahead,
-            ahead_hi: ahead[3].0,
-            ahead_lo: ahead[0].0,
-            w: Line::default(),
+            trail,
+            w: Line::new(lead),
             rests: VecDeque::from([(f64::NEG_INFINITY, 0.0)]),
             axes,
             y_from: 0,
             y_done: false,
+            tmp: Vec::new(),
         }
     }
 
@@ -295,82 +338,107 @@ impl RestState {
     /// Runs every stage as far as its inputs allow: the window up to `w_to` (exclusive),
     /// all up to `n_end`.
     fn advance(&mut self, w_to: usize, n_end: usize, period_s: f64) {
-        while self.w.end() < w_to && self.w.end() <= n_end {
+        // n_end + 1 as a line index (far beyond any index while the run goes on).
+        let n1 = i64::try_from(n_end).map_or(i64::MAX / 4, |n| (n + 1).min(i64::MAX / 4));
+        let w_to = i64::try_from(w_to).map_or(n1, |w| w.min(n1));
+        while self.w.end() < w_to {
             let m = self.w.end();
             let w = self.window(m as f64 * period_s);
-            self.w.buf.push_back(w);
+            self.w.buf.push(w);
         }
-        let (ahead, hi, lo) = (self.ahead, self.ahead_hi, self.ahead_lo);
-        let w = &self.w;
+        let (ahead, trail, w) = (&self.ahead, self.trail, &self.w);
+        let tmp = &mut self.tmp;
+        // Sets `tmp` to the FIR of `src` over `from .. to`; false when that is empty.
+        let fir = |tmp: &mut Vec<f64>, taps: &Taps, src: &Line, from: i64, to: i64| {
+            if to <= from {
+                return false;
+            }
+            tmp.resize((to - from) as usize, 0.0);
+            taps.apply(src, from, tmp);
+            true
+        };
         for ax in self.axes.iter_mut().flatten() {
+            ax.y.close_at(n1, trail);
             // d₀(m) = w(m)·y(m + τ)
             let d0 = &mut ax.d[0];
-            while d0.end() <= n_end && d0.end() < w.end() && ax.y.ready(d0.end() as i64 + hi, n_end)
-            {
-                let m = d0.end();
-                let v = w.at(m as i64, n_end) * ax.y.fir(m, &ahead, n_end);
-                d0.buf.push_back(v);
+            let from = d0.end();
+            let to = n1.min(w.end()).min(ax.y.end() - ahead.hi);
+            if fir(tmp, ahead, &ax.y, from, to) {
+                let ws = &w.from(from)[..tmp.len()];
+                d0.buf.extend(tmp.iter().zip(ws).map(|(&v, &w)| w * v));
             }
+            d0.close_at(n1, trail);
             for k in 0..ax.r.len() {
                 // r(n) = y(n) − (S * d_k)(n)
                 let (dk, rest) = ax.d.split_at_mut(k + 1);
                 let (dk, dn) = (&dk[k], &mut rest[0]);
                 let r = &mut ax.r[k];
-                while r.end() <= n_end
-                    && ax.y.ready(r.end() as i64, n_end)
-                    && dk.ready(r.end() as i64 + ax.shape_hi, n_end)
-                {
-                    let n = r.end();
-                    let v = ax.y.at(n as i64, n_end) - dk.fir(n, &ax.shape, n_end);
-                    r.buf.push_back(v);
+                let from = r.end();
+                let to = n1.min(ax.y.end()).min(dk.end() - ax.shape.hi);
+                if fir(tmp, &ax.shape, dk, from, to) {
+                    let ys = &ax.y.from(from)[..tmp.len()];
+                    r.buf.extend(ys.iter().zip(tmp.iter()).map(|(&y, &s)| y - s));
                 }
+                r.close_at(n1, trail);
                 // d_{k+1}(m) = d_k(m) + w(m)·r(m + τ)
-                while dn.end() <= n_end
-                    && dn.end() < dk.end()
-                    && r.ready(dn.end() as i64 + hi, n_end)
-                {
-                    let m = dn.end();
-                    let v =
-                        dk.at(m as i64, n_end) + w.at(m as i64, n_end) * r.fir(m, &ahead, n_end);
-                    dn.buf.push_back(v);
+                let from = dn.end();
+                let to = n1.min(dk.end()).min(w.end()).min(r.end() - ahead.hi);
+                if fir(tmp, ahead, r, from, to) {
+                    let n = tmp.len();
+                    let (ds, ws) = (&dk.from(from)[..n], &w.from(from)[..n]);
+                    dn.buf.extend(
+                        ds.iter()
+                            .zip(ws)
+                            .zip(tmp.iter())
+                            .map(|((&d, &w), &v)| d + w * v),
+                    );
                 }
+                dn.close_at(n1, trail);
             }
         }
         // What the stages still need.
         let mut w_need = i64::MAX;
         for ax in self.axes.iter_mut().flatten() {
-            let mut y_need = ax.d[0].end() as i64 + lo;
+            let mut y_need = ax.d[0].end() + ahead.lo;
             for k in 0..ax.r.len() {
-                y_need = y_need.min(ax.r[k].end() as i64);
-                let need = (ax.d[k + 1].end() as i64).min(ax.r[k].end() as i64 + ax.shape_lo);
+                y_need = y_need.min(ax.r[k].end());
+                let need = ax.d[k + 1].end().min(ax.r[k].end() + ax.shape.lo);
                 ax.d[k].drop_below(need);
-                let next = ax.d[k + 1].end() as i64 + lo;
+                let next = ax.d[k + 1].end() + ahead.lo;
                 ax.r[k].drop_below(next);
             }
             ax.y.drop_below(y_need);
             for d in &ax.d {
-                w_need = w_need.min(d.end() as i64);
+                w_need = w_need.min(d.end());
             }
         }
         self.w.drop_below(w_need);
     }
 
-    /// Whether the correction at row n is ready on every axis.
-    fn row_ready(&self, n: usize, n_end: usize) -> bool {
+    /// Rows from `n` on whose correction is ready on every axis: up to this index
+    /// (exclusive).
+    fn rows_ready(&self) -> i64 {
         self.axes
             .iter()
             .flatten()
-            .all(|ax| ax.d.last().unwrap().ready(n as i64 + ax.shape_hi, n_end))
+            .map(|ax| ax.d.last().expect("d_K").end() - ax.shape.hi)
+            .min()
+            .unwrap_or(i64::MAX)
     }
 
-    /// Adds the shaped correction S * d_K at row n to `row`, and forgets what no later row
-    /// needs.
-    fn correct(&mut self, n: usize, row: &mut [f64; 3], n_end: usize) {
+    /// Adds the shaped correction S * d_K at rows `n .. n + rows.len()` to `rows`, and
+    /// forgets what no later row needs.
+    fn correct(&mut self, n: usize, rows: &mut [[f64; 3]]) {
+        let tmp = &mut self.tmp;
         for (a, ax) in self.axes.iter_mut().enumerate() {
             if let Some(ax) = ax {
-                let d = ax.d.last_mut().unwrap();
-                row[a] += d.fir(n, &ax.shape, n_end);
-                d.drop_below(n as i64 + 1 + ax.shape_lo);
+                let d = ax.d.last_mut().expect("d_K");
+                tmp.resize(rows.len(), 0.0);
+                ax.shape.apply(d, n as i64, tmp);
+                for (row, &v) in rows.iter_mut().zip(tmp.iter()) {
+                    row[a] += v;
+                }
+                d.drop_below((n + rows.len()) as i64 + ax.shape.lo);
             }
         }
     }
@@ -867,7 +935,7 @@ impl<'s> RunRender<'s> {
                     (keep_to + self.overlap, keep_to)
                 };
                 let (kept, _) = Self::backward(f, c, rs.y_from, rs.y_from, keep, stop, false);
-                debug_assert_eq!(ax.y.end(), rs.y_from);
+                debug_assert!(ax.y.end() == rs.y_from as i64 || ax.y.closed);
                 // Past n_end the stages take y as 0.
                 let take = kept
                     .len()
@@ -890,21 +958,20 @@ impl<'s> RunRender<'s> {
             ((self.t - rs.ramp_s) / self.period_s).floor().max(0.0) as usize
         };
         rs.advance(w_to, self.n_end, self.period_s);
-        while self.from < self.n_next
-            && self.from <= self.n_end
-            && rs.row_ready(self.from, self.n_end)
-        {
+        let n1 = i64::try_from(self.n_end).map_or(i64::MAX, |n| n + 1);
+        let to = (self.n_next as i64).min(n1).min(rs.rows_ready());
+        if to > self.from as i64 {
             let n = self.from;
-            let mut row = self.shaped.pop_front().expect("a shaped row per index");
-            rs.correct(n, &mut row, self.n_end);
+            let start = out.len();
+            out.extend(self.shaped.drain(..to as usize - n));
+            rs.correct(n, &mut out[start..]);
             if n == 0 {
-                row = self.start_mm;
+                out[start] = self.start_mm;
             }
-            if n == self.n_end {
-                row = self.end_mm;
+            if to as usize > self.n_end {
+                *out.last_mut().expect("a row") = self.end_mm;
             }
-            out.push(row);
-            self.from += 1;
+            self.from = to as usize;
         }
         self.done = self.ended && self.from > self.n_end;
         self.rest = Some(rs);
