@@ -347,7 +347,10 @@ fn pair_n<const N: usize, const REV: bool>(
 /// bits), else with the baseline instructions.
 pub fn fir(src: &[f64], taps: &[(usize, f64)], out: &mut [f64]) {
     let reach = taps.iter().map(|t| t.0).max().unwrap_or(0);
-    assert!(out.is_empty() || src.len() >= out.len() + reach, "fir: input too short");
+    assert!(
+        out.is_empty() || src.len() >= out.len() + reach,
+        "fir: input too short"
+    );
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx") {
         // SAFETY: the processor has AVX (checked just above); fir_avx only asks for it.

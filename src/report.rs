@@ -29,6 +29,20 @@ const FLOOR_MM: f64 = 1e-4;
 /// the segments known then: fewer segments, so an upper bound of the distance).
 const MAX_HELD_ROWS: usize = 1 << 20;
 
+/// Segments per bounding box of the wider search: a box whose distance from the row is
+/// more than the best found so far rules out all of its segments at once.
+const BOX_SEGMENTS: usize = 8;
+
+/// Lower bound of the distance from `p` to any point of the box `[lo, hi]`.
+fn box_distance(p: [f64; 3], (lo, hi): &([f64; 3], [f64; 3])) -> f64 {
+    let mut d2 = 0.0;
+    for k in 0..3 {
+        let e = (lo[k] - p[k]).max(p[k] - hi[k]).max(0.0);
+        d2 += e * e;
+    }
+    d2.sqrt()
+}
+
 /// What the measurement needs to know of the program before its first row.
 #[derive(Debug, Clone, Copy)]
 pub struct MeasureSetup {
@@ -100,6 +114,10 @@ struct Measure {
     /// Largest distance of every junction from `first_open` on.
     first_open: usize,
     open: VecDeque<f64>,
+    /// Bounding boxes of segments `g·BOX_SEGMENTS ..` for g from `box_base` on (the box of
+    /// vertices g·B ..= g·B + B, or all of space where those were already dropped).
+    boxes: VecDeque<([f64; 3], [f64; 3])>,
+    box_base: usize,
 }
 
 impl Measure {
@@ -124,6 +142,8 @@ impl Measure {
             held_rows: 0,
             first_open: 0,
             open: VecDeque::new(),
+            boxes: VecDeque::new(),
+            box_base: 0,
         }
     }
 
@@ -156,6 +176,22 @@ impl Measure {
         let s_end = self.s.back().expect("the start point") + d.sqrt();
         self.points.push_back(b.end_mm);
         self.s.push_back(s_end);
+        let v = self.vertices() - 1;
+        if v % BOX_SEGMENTS == 0 {
+            let first = v - BOX_SEGMENTS;
+            let mut bx = ([f64::NEG_INFINITY; 3], [f64::INFINITY; 3]);
+            if first >= self.base {
+                bx = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+                for j in first..=v {
+                    let q = self.point(j);
+                    for k in 0..3 {
+                        bx.0[k] = bx.0[k].min(q[k]);
+                        bx.1[k] = bx.1[k].max(q[k]);
+                    }
+                }
+            }
+            self.boxes.push_back(bx);
+        }
         if b.new_run {
             self.run_blocks.push(r.index);
             self.run_time = 0.0;
@@ -258,7 +294,7 @@ impl Measure {
         }
         let slot = j - self.first_open;
         let d = if d0 > self.open[slot] && d0 > FLOOR_MM {
-            self.nearest(p, s_ref).min(d0)
+            self.nearest(p, s_ref, d0)
         } else {
             d0
         };
@@ -267,8 +303,9 @@ impl Measure {
         }
     }
 
-    /// The distance to the nearest segment within ±half window of `s_ref`.
-    fn nearest(&mut self, p: [f64; 3], s_ref: f64) -> f64 {
+    /// The distance to the nearest segment within ±half window of `s_ref`, or `d0` (the
+    /// three segments' around it) when that is smaller.
+    fn nearest(&mut self, p: [f64; 3], s_ref: f64, d0: f64) -> f64 {
         let n = self.vertices() - 1;
         let (from, to) = (
             s_ref - self.setup.half_window_mm,
@@ -281,12 +318,26 @@ impl Measure {
         while self.hi + 1 < n && self.s_at(self.hi + 1) <= to {
             self.hi += 1;
         }
-        let mut best = f64::INFINITY;
-        for k in self.lo..=self.hi {
+        // From the three segments' distance: a segment can only lower it. A box further
+        // than that (with a margin far above the rounding of both distances) holds no
+        // segment that would, so the minimum is the one of the full scan.
+        let mut best = d0;
+        let mut k = self.lo;
+        while k <= self.hi {
+            if k % BOX_SEGMENTS == 0 && k + BOX_SEGMENTS - 1 <= self.hi {
+                let g = k / BOX_SEGMENTS;
+                if let Some(bx) = g.checked_sub(self.box_base).and_then(|i| self.boxes.get(i)) {
+                    if box_distance(p, bx) > best * (1.0 + 1e-12) + 1e-15 {
+                        k += BOX_SEGMENTS;
+                        continue;
+                    }
+                }
+            }
             let d = point_segment_distance(p, self.point(k), self.point(k + 1)).0;
             if d < best {
                 best = d;
             }
+            k += 1;
         }
         best
     }
@@ -323,6 +374,10 @@ impl Measure {
             self.s.drain(..drop);
             self.blocks.drain(..drop.min(self.blocks.len()));
             self.base += drop;
+            while (self.box_base + 1) * BOX_SEGMENTS <= self.base && !self.boxes.is_empty() {
+                self.boxes.pop_front();
+                self.box_base += 1;
+            }
         }
     }
 }

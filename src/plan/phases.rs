@@ -63,18 +63,52 @@ impl Phases {
     pub fn distance_at(&self, tau: f64) -> f64 {
         let s = if tau <= 0.0 {
             0.0
-        } else if tau < self.t_acc {
-            tau * (self.v_in + self.half_a * tau)
+        } else if self.accelerating(tau) {
+            self.distance_accelerating(tau)
+        } else if self.cruising(tau) {
+            self.distance_cruising(tau)
         } else {
-            let tc = tau - self.t_acc;
-            if tc < self.t_cruise {
-                self.s_acc + self.v_peak * tc
-            } else {
-                let td = (tc - self.t_cruise).min(self.t_dec);
-                self.s_cruise_end + td * (self.v_peak - self.half_a * td)
-            }
+            self.distance_decelerating(tau)
         };
-        // f64::clamp without its min ≤ max check (the same result: L ≥ 0, s never NaN).
+        self.clamp_distance(s)
+    }
+
+    /// τ lies in the acceleration (for τ > 0; true, then false as τ grows).
+    #[inline(always)]
+    pub fn accelerating(&self, tau: f64) -> bool {
+        tau < self.t_acc
+    }
+
+    /// τ lies before the deceleration (true, then false as τ grows).
+    #[inline(always)]
+    pub fn cruising(&self, tau: f64) -> bool {
+        tau - self.t_acc < self.t_cruise
+    }
+
+    /// [`Phases::distance_at`]'s quadratic of the acceleration, before the clamp.
+    #[inline(always)]
+    pub fn distance_accelerating(&self, tau: f64) -> f64 {
+        tau * (self.v_in + self.half_a * tau)
+    }
+
+    /// [`Phases::distance_at`]'s line of the cruise, before the clamp.
+    #[inline(always)]
+    pub fn distance_cruising(&self, tau: f64) -> f64 {
+        self.s_acc + self.v_peak * (tau - self.t_acc)
+    }
+
+    /// [`Phases::distance_at`]'s quadratic of the deceleration (held at its end), before
+    /// the clamp.
+    #[inline(always)]
+    pub fn distance_decelerating(&self, tau: f64) -> f64 {
+        let td = ((tau - self.t_acc) - self.t_cruise).min(self.t_dec);
+        self.s_cruise_end + td * (self.v_peak - self.half_a * td)
+    }
+
+    /// A distance clamped to [0, L]: f64::clamp without its min ≤ max check (the same
+    /// result: L ≥ 0, s never NaN).
+    #[inline(always)]
+    pub fn clamp_distance(&self, s: f64) -> f64 {
         if s < 0.0 {
             0.0
         } else if s > self.length_mm {

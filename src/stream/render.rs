@@ -305,14 +305,19 @@ impl RestState {
         }
     }
 
+    /// First index of the window not yet computed.
+    fn w_end(&self) -> usize {
+        self.w.end().max(0) as usize
+    }
+
     /// Adds a rest interval of the run's profile (in time order).
     fn rest(&mut self, from_s: f64, to_s: f64) {
         self.rests.push_back((from_s, to_s));
     }
 
     /// w at t (nondecreasing from call to call): the smootherstep of the distance to the
-    /// nearest rest.
-    fn window(&mut self, t: f64) -> f64 {
+    /// nearest rest; and whether that distance is a whole ramp or more (w is then 1).
+    fn window(&mut self, t: f64) -> (f64, bool) {
         // A rest that has started by t is nearer than any before it.
         while self.rests.len() >= 2 && self.rests[1].0 <= t {
             self.rests.pop_front();
@@ -332,30 +337,47 @@ impl RestState {
             .take(2)
             .map(dist)
             .fold(f64::INFINITY, f64::min);
-        rest_window(r, self.ramp_s)
+        (rest_window(r, self.ramp_s), r / self.ramp_s >= 1.0)
     }
 
     /// Runs every stage as far as its inputs allow: the window up to `w_to` (exclusive),
     /// all up to `n_end`.
+    #[inline(never)]
     fn advance(&mut self, w_to: usize, n_end: usize, period_s: f64) {
         // n_end + 1 as a line index (far beyond any index while the run goes on).
         let n1 = i64::try_from(n_end).map_or(i64::MAX / 4, |n| (n + 1).min(i64::MAX / 4));
         let w_to = i64::try_from(w_to).map_or(n1, |w| w.min(n1));
         while self.w.end() < w_to {
             let m = self.w.end();
-            let w = self.window(m as f64 * period_s);
+            let (w, far) = self.window(m as f64 * period_s);
             self.w.buf.push(w);
+            if far {
+                // The distance to the last rest only grows, so w stays 1 (exactly, as
+                // `window` would give) while the next rest is a ramp or more ahead.
+                let next = self.rests.get(1).map(|r| r.0);
+                while self.w.end() < w_to {
+                    let t = self.w.end() as f64 * period_s;
+                    if let Some(a) = next {
+                        if !(t < a && (a - t) / self.ramp_s >= 1.0) {
+                            break;
+                        }
+                    }
+                    self.w.buf.push(1.0);
+                }
+            }
         }
         let (ahead, trail, w) = (&self.ahead, self.trail, &self.w);
-        let tmp = &mut self.tmp;
-        // Sets `tmp` to the FIR of `src` over `from .. to`; false when that is empty.
-        let fir = |tmp: &mut Vec<f64>, taps: &Taps, src: &Line, from: i64, to: i64| {
+        // Appends the FIR of `src` over `from .. to` to `out` (whose end is `from`) and
+        // returns where in `out.buf` it starts (its end when `to <= from`).
+        let fir = |out: &'_ mut Line, taps: &Taps, src: &Line, to: i64| -> usize {
+            let from = out.end();
             if to <= from {
-                return false;
+                return out.buf.len();
             }
-            tmp.resize((to - from) as usize, 0.0);
-            taps.apply(src, from, tmp);
-            true
+            let start = out.buf.len();
+            out.buf.resize(start + (to - from) as usize, 0.0);
+            taps.apply(src, from, &mut out.buf[start..]);
+            start
         };
         for ax in self.axes.iter_mut().flatten() {
             ax.y.close_at(n1, trail);
@@ -363,9 +385,10 @@ impl RestState {
             let d0 = &mut ax.d[0];
             let from = d0.end();
             let to = n1.min(w.end()).min(ax.y.end() - ahead.hi);
-            if fir(tmp, ahead, &ax.y, from, to) {
-                let ws = &w.from(from)[..tmp.len()];
-                d0.buf.extend(tmp.iter().zip(ws).map(|(&v, &w)| w * v));
+            let start = fir(d0, ahead, &ax.y, to);
+            let new = &mut d0.buf[start..];
+            for (v, &w) in new.iter_mut().zip(w.from(from)) {
+                *v *= w;
             }
             d0.close_at(n1, trail);
             for k in 0..ax.r.len() {
@@ -375,23 +398,18 @@ impl RestState {
                 let r = &mut ax.r[k];
                 let from = r.end();
                 let to = n1.min(ax.y.end()).min(dk.end() - ax.shape.hi);
-                if fir(tmp, &ax.shape, dk, from, to) {
-                    let ys = &ax.y.from(from)[..tmp.len()];
-                    r.buf.extend(ys.iter().zip(tmp.iter()).map(|(&y, &s)| y - s));
+                let start = fir(r, &ax.shape, dk, to);
+                for (v, &y) in r.buf[start..].iter_mut().zip(ax.y.from(from)) {
+                    *v = y - *v;
                 }
                 r.close_at(n1, trail);
                 // d_{k+1}(m) = d_k(m) + w(m)·r(m + τ)
                 let from = dn.end();
                 let to = n1.min(dk.end()).min(w.end()).min(r.end() - ahead.hi);
-                if fir(tmp, ahead, r, from, to) {
-                    let n = tmp.len();
-                    let (ds, ws) = (&dk.from(from)[..n], &w.from(from)[..n]);
-                    dn.buf.extend(
-                        ds.iter()
-                            .zip(ws)
-                            .zip(tmp.iter())
-                            .map(|((&d, &w), &v)| d + w * v),
-                    );
+                let start = fir(dn, ahead, r, to);
+                let new = &mut dn.buf[start..];
+                for ((v, &d), &w) in new.iter_mut().zip(dk.from(from)).zip(w.from(from)) {
+                    *v = d + w * *v;
                 }
                 dn.close_at(n1, trail);
             }
@@ -608,6 +626,7 @@ impl<'s> RunRender<'s> {
 
     /// Run::coordinate at the times `ts` (nondecreasing) for the axes in `mask`, written
     /// to `cols[a][..ts.len()]`; the other axes' columns are left as they are.
+    #[inline(never)]
     fn positions(&self, ts: &[f64], cursor: &mut QueryCursor, mask: u8, cols: [&mut [f64]; 3]) {
         match mask {
             1 => self.positions_for::<1>(ts, cursor, cols),
@@ -656,26 +675,114 @@ impl<'s> RunRender<'s> {
             // Later times below both stay on piece b and before the run's end.
             let bound = hi.min(self.end_s);
             let p = &self.pieces[b];
-            loop {
-                let tau = ts[i] - p.start_s;
-                let s = p.phases.distance_at(tau);
-                if tau >= p.duration_s || s >= p.length_mm {
-                    for a in 0..3 {
-                        if MASK & (1 << a) != 0 {
-                            cols[a][i] = p.end_mm[a];
-                        }
-                    }
-                } else {
-                    let f = s / p.length_mm;
-                    for a in 0..3 {
-                        if MASK & (1 << a) != 0 {
-                            cols[a][i] = p.start_mm[a] + p.span_mm[a] * f;
-                        }
-                    }
+            // Linear scans: stretches and phases are a few samples long.
+            let prefix = |st: &[f64], from: usize, pred: &dyn Fn(f64) -> bool| {
+                from + st[from..].iter().take_while(|&&t| pred(t)).count()
+            };
+            let j = prefix(ts, i + 1, &|t| t < bound);
+            // The stretch i .. j cut by distance_at's branches (each true on a prefix:
+            // τ only grows), each filled by its own formula.
+            let (st, ph, t0) = (&ts[i..j], &p.phases, p.start_s);
+            let k0 = prefix(st, 0, &|t| t - t0 <= 0.0);
+            let k1 = prefix(st, k0, &|t| ph.accelerating(t - t0));
+            let k2 = prefix(st, k1, &|t| ph.cruising(t - t0));
+            let k3 = prefix(st, k2, &|t| t - t0 < p.duration_s);
+            let (h, tt) = (0.5 * ph.accel, self.period_s);
+            Self::fill_piece::<MASK>(p, &st[..k0], &mut cols, i, |_| 0.0, |_| (0.0, 0.0));
+            Self::fill_piece::<MASK>(
+                p,
+                &st[k0..k1],
+                &mut cols,
+                i + k0,
+                |tau| ph.distance_accelerating(tau),
+                |tau| (tt * (ph.v_in + h * (2.0 * tau + tt)), 2.0 * h * tt * tt),
+            );
+            Self::fill_piece::<MASK>(
+                p,
+                &st[k1..k2],
+                &mut cols,
+                i + k1,
+                |tau| ph.distance_cruising(tau),
+                |_| (tt * ph.v_peak, 0.0),
+            );
+            let dec = |tau: f64| ph.distance_decelerating(tau);
+            Self::fill_piece::<MASK>(p, &st[k2..k3], &mut cols, i + k2, dec, |tau| {
+                let td = (tau - ph.t_acc) - ph.t_cruise;
+                (tt * (ph.v_peak - h * (2.0 * td + tt)), -2.0 * h * tt * tt)
+            });
+            Self::fill_piece::<MASK>(p, &st[k3..], &mut cols, i + k3, dec, |_| (0.0, 0.0));
+            i = j;
+        }
+    }
+
+    /// Run::coordinate on piece `p` at the times `ts` (one period apart), written to the
+    /// columns of `MASK` from index `from` on, with `s_of` the branch of
+    /// [`Phases::distance_at`] that holds at all of them and `steps` its first and second
+    /// forward differences over a period at τ.
+    ///
+    /// The first and the last sample are computed exactly (the clamp, and the end point
+    /// at or past the piece's end, as `Run::coordinate`); those between by forward
+    /// differences of the position from the first, exact for the quadratic up to rounding.
+    /// A stretch is at most a batch (k ≤ 255 steps), so the drift from the exact value is
+    /// at most k·ε·|x| + k²·ε·|Δx| + max|Δt|·v (ε = 2⁻⁵³; Δt the rounding of the sample
+    /// times n·T − tᵢ − Δ, which the steps take as exactly T): below 1e-10 mm for
+    /// coordinates under 10 m and runs under 10⁴ s.
+    #[inline(always)]
+    fn fill_piece<const MASK: u8>(
+        p: &Piece,
+        ts: &[f64],
+        cols: &mut [&mut [f64]; 3],
+        from: usize,
+        s_of: impl Fn(f64) -> f64,
+        steps: impl Fn(f64) -> (f64, f64),
+    ) {
+        let n = ts.len();
+        if n == 0 {
+            return;
+        }
+        let [c0, c1, c2] = cols;
+        let out = [
+            &mut c0[from..from + n],
+            &mut c1[from..from + n],
+            &mut c2[from..from + n],
+        ];
+        let exact = |t: f64| -> Option<f64> {
+            let tau = t - p.start_s;
+            let s = p.phases.clamp_distance(s_of(tau));
+            (!(tau >= p.duration_s || s >= p.length_mm)).then(|| s / p.length_mm)
+        };
+        let put = |out: &mut [&mut [f64]; 3], k: usize, f: Option<f64>| {
+            for a in 0..3 {
+                if MASK & (1 << a) != 0 {
+                    out[a][k] = match f {
+                        None => p.end_mm[a],
+                        Some(f) => p.start_mm[a] + p.span_mm[a] * f,
+                    };
                 }
-                i += 1;
-                if i == n || ts[i] >= bound {
-                    break;
+            }
+        };
+        let mut out = out;
+        let first = exact(ts[0]);
+        put(&mut out, 0, first);
+        if n == 1 {
+            return;
+        }
+        put(&mut out, n - 1, exact(ts[n - 1]));
+        if first.is_none() {
+            for k in 1..n - 1 {
+                put(&mut out, k, exact(ts[k]));
+            }
+            return;
+        }
+        let (ds, dds) = steps(ts[0] - p.start_s);
+        for a in 0..3 {
+            if MASK & (1 << a) != 0 {
+                let scale = p.span_mm[a] / p.length_mm;
+                let (mut x, mut dx, ddx) = (out[a][0], scale * ds, scale * dds);
+                for v in &mut out[a][1..n - 1] {
+                    x += dx;
+                    dx += ddx;
+                    *v = x;
                 }
             }
         }
@@ -701,6 +808,11 @@ impl<'s> RunRender<'s> {
         }
         let mut capped = false;
         let known_end = self.pieces.last().map_or(0.0, |p| p.end_s);
+        if !self.ended && (self.n_next + BATCH) as f64 * self.period_s >= known_end {
+            // Less than a batch of samples known: wait for more blocks (the same rows, in
+            // fewer and larger steps).
+            return false;
+        }
         let nq = self.queries.len();
         let tau_query = self.tau_query;
         let masks = std::mem::take(&mut self.masks);
@@ -915,6 +1027,7 @@ impl<'s> RunRender<'s> {
         let mut rs = self.rest.take().expect("rest-exact form");
         self.first.get_or_insert(0);
         let finished = self.ended && self.comp.iter().flatten().all(|c| c.total.is_some());
+        let mut y_came = false;
         while !rs.y_done {
             let (keep_to, last) = if finished {
                 (usize::MAX, true)
@@ -923,6 +1036,7 @@ impl<'s> RunRender<'s> {
             } else {
                 break;
             };
+            y_came = true;
             for (c, ax) in self.comp.iter_mut().zip(rs.axes.iter_mut()) {
                 let (Some(c), Some(ax)) = (c.as_mut(), ax.as_mut()) else {
                     continue;
@@ -957,13 +1071,22 @@ impl<'s> RunRender<'s> {
             // w(mT) needs every rest within ramp_s after mT: the blocks known reach t.
             ((self.t - rs.ramp_s) / self.period_s).floor().max(0.0) as usize
         };
-        rs.advance(w_to, self.n_end, self.period_s);
+        // The stages in steps of at least a few thousand samples (w_to grows a block at a
+        // time), unless the run has ended or the rows held wait for them.
+        let held = self.n_next - self.from;
+        if self.ended || held >= HELD || w_to >= rs.w_end() + 4096 || y_came {
+            rs.advance(w_to, self.n_end, self.period_s);
+        }
         let n1 = i64::try_from(self.n_end).map_or(i64::MAX, |n| n + 1);
         let to = (self.n_next as i64).min(n1).min(rs.rows_ready());
         if to > self.from as i64 {
             let n = self.from;
             let start = out.len();
-            out.extend(self.shaped.drain(..to as usize - n));
+            let k = to as usize - n;
+            let (a, b) = self.shaped.as_slices();
+            out.extend_from_slice(&a[..k.min(a.len())]);
+            out.extend_from_slice(&b[..k.saturating_sub(a.len())]);
+            self.shaped.drain(..k);
             rs.correct(n, &mut out[start..]);
             if n == 0 {
                 out[start] = self.start_mm;
