@@ -139,48 +139,79 @@ pub struct RunRender<'s> {
 }
 
 /// Values of a sequence on the run's sample grid for indices `base .. base + buf.len()`;
-/// outside 0 ..= n_end the sequence is 0.
-#[derive(Default)]
+/// outside 0 ..= n_end the sequence is 0, and those zeros are stored too (before 0 from
+/// the start, after n_end once the run has ended and the line reached it), so that every
+/// look-up is a plain slice index.
 struct Line {
-    base: usize,
-    buf: VecDeque<f64>,
+    base: i64,
+    buf: Vec<f64>,
+    /// The zeros after n_end have been stored.
+    closed: bool,
 }
 
 impl Line {
-    fn end(&self) -> usize {
-        self.base + self.buf.len()
-    }
-
-    /// Whether every index up to `idx` that can be nonzero is here.
-    #[inline]
-    fn ready(&self, idx: i64, n_end: usize) -> bool {
-        idx < 0 || (idx as usize).min(n_end) < self.end()
-    }
-
-    #[inline]
-    fn at(&self, idx: i64, n_end: usize) -> f64 {
-        if idx < 0 || idx as usize > n_end {
-            0.0
-        } else {
-            self.buf[idx as usize - self.base]
+    /// An empty line whose `lead` zeros before index 0 are stored.
+    fn new(lead: usize) -> Self {
+        Line {
+            base: -(lead as i64),
+            buf: vec![0.0; lead],
+            closed: false,
         }
     }
 
-    /// Σ c·v[n + o] over the taps (o, c).
-    #[inline]
-    fn fir(&self, n: usize, taps: &[(i64, f64)], n_end: usize) -> f64 {
-        taps.iter()
-            .map(|&(o, c)| c * self.at(n as i64 + o, n_end))
-            .sum()
+    fn end(&self) -> i64 {
+        self.base + self.buf.len() as i64
     }
 
-    /// Forgets the values below `idx`.
+    /// The values from index `idx` on.
+    #[inline]
+    fn from(&self, idx: i64) -> &[f64] {
+        &self.buf[(idx - self.base) as usize..]
+    }
+
+    /// Once the line holds every index up to n_end (`n1` = n_end + 1), stores `trail`
+    /// zeros after it.
+    fn close_at(&mut self, n1: i64, trail: usize) {
+        if !self.closed && self.end() == n1 {
+            self.buf.resize(self.buf.len() + trail, 0.0);
+            self.closed = true;
+        }
+    }
+
+    /// Forgets the values below `idx` (in steps large enough that the move of what stays
+    /// costs less than computing it did).
     fn drop_below(&mut self, idx: i64) {
-        let k = (idx.max(0) as usize)
-            .saturating_sub(self.base)
-            .min(self.buf.len());
-        self.buf.drain(..k);
-        self.base += k;
+        let k = (idx - self.base).clamp(0, self.buf.len() as i64) as usize;
+        if k >= 4096 && 2 * k >= self.buf.len() {
+            self.buf.drain(..k);
+            self.base += k as i64;
+        }
+    }
+}
+
+/// Taps `(offset, weight)` of a FIR on a line, as [`crate::compensate::fir`] takes them:
+/// offsets from the lowest, which is `lo`.
+struct Taps {
+    taps: Vec<(usize, f64)>,
+    lo: i64,
+    hi: i64,
+}
+
+impl Taps {
+    fn new(taps: &[(i64, f64)]) -> Self {
+        let lo = taps.iter().map(|t| t.0).min().expect("a tap");
+        let hi = taps.iter().map(|t| t.0).max().expect("a tap");
+        Taps {
+            taps: taps.iter().map(|&(o, c)| ((o - lo) as usize, c)).collect(),
+            lo,
+            hi,
+        }
+    }
+
+    /// `out[i] = Σ c·src[from + i + o]`.
+    #[inline]
+    fn apply(&self, src: &Line, from: i64, out: &mut [f64]) {
+        crate::compensate::fir(src.from(from + self.lo), &self.taps, out);
     }
 }
 
@@ -192,19 +223,17 @@ struct RestAxis {
     r: Vec<Line>,
     /// S * d as taps on d: value at n is Σ c·d[n + o] (the shaper's impulses at
     /// t − tᵢ − Δₐ, each through the Catmull-Rom stencil).
-    shape: Vec<(i64, f64)>,
-    /// The largest and smallest offsets of `shape`.
-    shape_hi: i64,
-    shape_lo: i64,
+    shape: Taps,
 }
 
 /// The rest-exact compensation of one run (docs/rests.md).
 struct RestState {
     ramp_s: f64,
     /// y(m + τ) as taps on y: Σ c·y[m + o].
-    ahead: [(i64, f64); 4],
-    ahead_hi: i64,
-    ahead_lo: i64,
+    ahead: Taps,
+    /// Zeros stored after n_end of every line (and as many before index 0 as taps
+    /// reach back): the farthest any tap reaches ahead.
+    trail: usize,
     /// The window w(mT).
     w: Line,
     /// The rest intervals of the run not yet behind the window (local time, in order):
@@ -215,6 +244,8 @@ struct RestState {
     y_from: usize,
     /// y has been computed up to the run's end.
     y_done: bool,
+    /// Scratch for one stage's outputs.
+    tmp: Vec<f64>,
 }
 
 impl RestState {
@@ -225,8 +256,8 @@ impl RestState {
             let k = k as i64;
             std::array::from_fn(|j| (k - 1 + j as i64, w[j]))
         };
-        let ahead = stencil(shaping.tau_s / period_s);
-        let axes = std::array::from_fn(|a| {
+        let ahead = Taps::new(&stencil(shaping.tau_s / period_s));
+        let axes: [Option<RestAxis>; 3] = std::array::from_fn(|a| {
             compensated[a].then(|| {
                 let sh = &shaping.shapers[a];
                 let mut shape: Vec<(i64, f64)> = Vec::new();
@@ -240,26 +271,43 @@ impl RestState {
                 }
                 shape.sort_by_key(|t| t.0);
                 RestAxis {
-                    y: Line::default(),
-                    d: (0..=r.iterations).map(|_| Line::default()).collect(),
-                    r: (0..r.iterations).map(|_| Line::default()).collect(),
-                    shape_hi: shape.last().unwrap().0,
-                    shape_lo: shape[0].0,
-                    shape,
+                    y: Line::new(0),
+                    d: Vec::new(),
+                    r: Vec::new(),
+                    shape: Taps::new(&shape),
                 }
+            })
+        });
+        let (mut lo, mut hi) = (ahead.lo.min(0), ahead.hi.max(0));
+        for ax in axes.iter().flatten() {
+            lo = lo.min(ax.shape.lo);
+            hi = hi.max(ax.shape.hi);
+        }
+        let (lead, trail) = ((-lo) as usize, hi as usize + 1);
+        let axes = axes.map(|ax| {
+            ax.map(|mut ax| {
+                ax.y = Line::new(lead);
+                ax.d = (0..=r.iterations).map(|_| Line::new(lead)).collect();
+                ax.r = (0..r.iterations).map(|_| Line::new(lead)).collect();
+                ax
             })
         });
         RestState {
             ramp_s: r.ramp_s,
             ahead,
-            ahead_hi: ahead[3].0,
-            ahead_lo: ahead[0].0,
-            w: Line::default(),
+            trail,
+            w: Line::new(lead),
             rests: VecDeque::from([(f64::NEG_INFINITY, 0.0)]),
             axes,
             y_from: 0,
             y_done: false,
+            tmp: Vec::new(),
         }
+    }
+
+    /// First index of the window not yet computed.
+    fn w_end(&self) -> usize {
+        self.w.end().max(0) as usize
     }
 
     /// Adds a rest interval of the run's profile (in time order).
@@ -268,8 +316,8 @@ impl RestState {
     }
 
     /// w at t (nondecreasing from call to call): the smootherstep of the distance to the
-    /// nearest rest.
-    fn window(&mut self, t: f64) -> f64 {
+    /// nearest rest; and whether that distance is a whole ramp or more (w is then 1).
+    fn window(&mut self, t: f64) -> (f64, bool) {
         // A rest that has started by t is nearer than any before it.
         while self.rests.len() >= 2 && self.rests[1].0 <= t {
             self.rests.pop_front();
@@ -289,88 +337,126 @@ impl RestState {
             .take(2)
             .map(dist)
             .fold(f64::INFINITY, f64::min);
-        rest_window(r, self.ramp_s)
+        (rest_window(r, self.ramp_s), r / self.ramp_s >= 1.0)
     }
 
     /// Runs every stage as far as its inputs allow: the window up to `w_to` (exclusive),
     /// all up to `n_end`.
+    #[inline(never)]
     fn advance(&mut self, w_to: usize, n_end: usize, period_s: f64) {
-        while self.w.end() < w_to && self.w.end() <= n_end {
+        // n_end + 1 as a line index (far beyond any index while the run goes on).
+        let n1 = i64::try_from(n_end).map_or(i64::MAX / 4, |n| (n + 1).min(i64::MAX / 4));
+        let w_to = i64::try_from(w_to).map_or(n1, |w| w.min(n1));
+        while self.w.end() < w_to {
             let m = self.w.end();
-            let w = self.window(m as f64 * period_s);
-            self.w.buf.push_back(w);
+            let (w, far) = self.window(m as f64 * period_s);
+            self.w.buf.push(w);
+            if far {
+                // The distance to the last rest only grows, so w stays 1 (exactly, as
+                // `window` would give) while the next rest is a ramp or more ahead.
+                let next = self.rests.get(1).map(|r| r.0);
+                while self.w.end() < w_to {
+                    let t = self.w.end() as f64 * period_s;
+                    if let Some(a) = next {
+                        if !(t < a && (a - t) / self.ramp_s >= 1.0) {
+                            break;
+                        }
+                    }
+                    self.w.buf.push(1.0);
+                }
+            }
         }
-        let (ahead, hi, lo) = (self.ahead, self.ahead_hi, self.ahead_lo);
-        let w = &self.w;
+        let (ahead, trail, w) = (&self.ahead, self.trail, &self.w);
+        // Appends the FIR of `src` over `from .. to` to `out` (whose end is `from`) and
+        // returns where in `out.buf` it starts (its end when `to <= from`).
+        let fir = |out: &'_ mut Line, taps: &Taps, src: &Line, to: i64| -> usize {
+            let from = out.end();
+            if to <= from {
+                return out.buf.len();
+            }
+            let start = out.buf.len();
+            out.buf.resize(start + (to - from) as usize, 0.0);
+            taps.apply(src, from, &mut out.buf[start..]);
+            start
+        };
         for ax in self.axes.iter_mut().flatten() {
+            ax.y.close_at(n1, trail);
             // d₀(m) = w(m)·y(m + τ)
             let d0 = &mut ax.d[0];
-            while d0.end() <= n_end && d0.end() < w.end() && ax.y.ready(d0.end() as i64 + hi, n_end)
-            {
-                let m = d0.end();
-                let v = w.at(m as i64, n_end) * ax.y.fir(m, &ahead, n_end);
-                d0.buf.push_back(v);
+            let from = d0.end();
+            let to = n1.min(w.end()).min(ax.y.end() - ahead.hi);
+            let start = fir(d0, ahead, &ax.y, to);
+            let new = &mut d0.buf[start..];
+            for (v, &w) in new.iter_mut().zip(w.from(from)) {
+                *v *= w;
             }
+            d0.close_at(n1, trail);
             for k in 0..ax.r.len() {
                 // r(n) = y(n) − (S * d_k)(n)
                 let (dk, rest) = ax.d.split_at_mut(k + 1);
                 let (dk, dn) = (&dk[k], &mut rest[0]);
                 let r = &mut ax.r[k];
-                while r.end() <= n_end
-                    && ax.y.ready(r.end() as i64, n_end)
-                    && dk.ready(r.end() as i64 + ax.shape_hi, n_end)
-                {
-                    let n = r.end();
-                    let v = ax.y.at(n as i64, n_end) - dk.fir(n, &ax.shape, n_end);
-                    r.buf.push_back(v);
+                let from = r.end();
+                let to = n1.min(ax.y.end()).min(dk.end() - ax.shape.hi);
+                let start = fir(r, &ax.shape, dk, to);
+                for (v, &y) in r.buf[start..].iter_mut().zip(ax.y.from(from)) {
+                    *v = y - *v;
                 }
+                r.close_at(n1, trail);
                 // d_{k+1}(m) = d_k(m) + w(m)·r(m + τ)
-                while dn.end() <= n_end
-                    && dn.end() < dk.end()
-                    && r.ready(dn.end() as i64 + hi, n_end)
-                {
-                    let m = dn.end();
-                    let v =
-                        dk.at(m as i64, n_end) + w.at(m as i64, n_end) * r.fir(m, &ahead, n_end);
-                    dn.buf.push_back(v);
+                let from = dn.end();
+                let to = n1.min(dk.end()).min(w.end()).min(r.end() - ahead.hi);
+                let start = fir(dn, ahead, r, to);
+                let new = &mut dn.buf[start..];
+                for ((v, &d), &w) in new.iter_mut().zip(dk.from(from)).zip(w.from(from)) {
+                    *v = d + w * *v;
                 }
+                dn.close_at(n1, trail);
             }
         }
         // What the stages still need.
         let mut w_need = i64::MAX;
         for ax in self.axes.iter_mut().flatten() {
-            let mut y_need = ax.d[0].end() as i64 + lo;
+            let mut y_need = ax.d[0].end() + ahead.lo;
             for k in 0..ax.r.len() {
-                y_need = y_need.min(ax.r[k].end() as i64);
-                let need = (ax.d[k + 1].end() as i64).min(ax.r[k].end() as i64 + ax.shape_lo);
+                y_need = y_need.min(ax.r[k].end());
+                let need = ax.d[k + 1].end().min(ax.r[k].end() + ax.shape.lo);
                 ax.d[k].drop_below(need);
-                let next = ax.d[k + 1].end() as i64 + lo;
+                let next = ax.d[k + 1].end() + ahead.lo;
                 ax.r[k].drop_below(next);
             }
             ax.y.drop_below(y_need);
             for d in &ax.d {
-                w_need = w_need.min(d.end() as i64);
+                w_need = w_need.min(d.end());
             }
         }
         self.w.drop_below(w_need);
     }
 
-    /// Whether the correction at row n is ready on every axis.
-    fn row_ready(&self, n: usize, n_end: usize) -> bool {
+    /// Rows from `n` on whose correction is ready on every axis: up to this index
+    /// (exclusive).
+    fn rows_ready(&self) -> i64 {
         self.axes
             .iter()
             .flatten()
-            .all(|ax| ax.d.last().unwrap().ready(n as i64 + ax.shape_hi, n_end))
+            .map(|ax| ax.d.last().expect("d_K").end() - ax.shape.hi)
+            .min()
+            .unwrap_or(i64::MAX)
     }
 
-    /// Adds the shaped correction S * d_K at row n to `row`, and forgets what no later row
-    /// needs.
-    fn correct(&mut self, n: usize, row: &mut [f64; 3], n_end: usize) {
+    /// Adds the shaped correction S * d_K at rows `n .. n + rows.len()` to `rows`, and
+    /// forgets what no later row needs.
+    fn correct(&mut self, n: usize, rows: &mut [[f64; 3]]) {
+        let tmp = &mut self.tmp;
         for (a, ax) in self.axes.iter_mut().enumerate() {
             if let Some(ax) = ax {
-                let d = ax.d.last_mut().unwrap();
-                row[a] += d.fir(n, &ax.shape, n_end);
-                d.drop_below(n as i64 + 1 + ax.shape_lo);
+                let d = ax.d.last_mut().expect("d_K");
+                tmp.resize(rows.len(), 0.0);
+                ax.shape.apply(d, n as i64, tmp);
+                for (row, &v) in rows.iter_mut().zip(tmp.iter()) {
+                    row[a] += v;
+                }
+                d.drop_below((n + rows.len()) as i64 + ax.shape.lo);
             }
         }
     }
@@ -540,6 +626,7 @@ impl<'s> RunRender<'s> {
 
     /// Run::coordinate at the times `ts` (nondecreasing) for the axes in `mask`, written
     /// to `cols[a][..ts.len()]`; the other axes' columns are left as they are.
+    #[inline(never)]
     fn positions(&self, ts: &[f64], cursor: &mut QueryCursor, mask: u8, cols: [&mut [f64]; 3]) {
         match mask {
             1 => self.positions_for::<1>(ts, cursor, cols),
@@ -588,26 +675,114 @@ impl<'s> RunRender<'s> {
             // Later times below both stay on piece b and before the run's end.
             let bound = hi.min(self.end_s);
             let p = &self.pieces[b];
-            loop {
-                let tau = ts[i] - p.start_s;
-                let s = p.phases.distance_at(tau);
-                if tau >= p.duration_s || s >= p.length_mm {
-                    for a in 0..3 {
-                        if MASK & (1 << a) != 0 {
-                            cols[a][i] = p.end_mm[a];
-                        }
-                    }
-                } else {
-                    let f = s / p.length_mm;
-                    for a in 0..3 {
-                        if MASK & (1 << a) != 0 {
-                            cols[a][i] = p.start_mm[a] + p.span_mm[a] * f;
-                        }
-                    }
+            // Linear scans: stretches and phases are a few samples long.
+            let prefix = |st: &[f64], from: usize, pred: &dyn Fn(f64) -> bool| {
+                from + st[from..].iter().take_while(|&&t| pred(t)).count()
+            };
+            let j = prefix(ts, i + 1, &|t| t < bound);
+            // The stretch i .. j cut by distance_at's branches (each true on a prefix:
+            // τ only grows), each filled by its own formula.
+            let (st, ph, t0) = (&ts[i..j], &p.phases, p.start_s);
+            let k0 = prefix(st, 0, &|t| t - t0 <= 0.0);
+            let k1 = prefix(st, k0, &|t| ph.accelerating(t - t0));
+            let k2 = prefix(st, k1, &|t| ph.cruising(t - t0));
+            let k3 = prefix(st, k2, &|t| t - t0 < p.duration_s);
+            let (h, tt) = (0.5 * ph.accel, self.period_s);
+            Self::fill_piece::<MASK>(p, &st[..k0], &mut cols, i, |_| 0.0, |_| (0.0, 0.0));
+            Self::fill_piece::<MASK>(
+                p,
+                &st[k0..k1],
+                &mut cols,
+                i + k0,
+                |tau| ph.distance_accelerating(tau),
+                |tau| (tt * (ph.v_in + h * (2.0 * tau + tt)), 2.0 * h * tt * tt),
+            );
+            Self::fill_piece::<MASK>(
+                p,
+                &st[k1..k2],
+                &mut cols,
+                i + k1,
+                |tau| ph.distance_cruising(tau),
+                |_| (tt * ph.v_peak, 0.0),
+            );
+            let dec = |tau: f64| ph.distance_decelerating(tau);
+            Self::fill_piece::<MASK>(p, &st[k2..k3], &mut cols, i + k2, dec, |tau| {
+                let td = (tau - ph.t_acc) - ph.t_cruise;
+                (tt * (ph.v_peak - h * (2.0 * td + tt)), -2.0 * h * tt * tt)
+            });
+            Self::fill_piece::<MASK>(p, &st[k3..], &mut cols, i + k3, dec, |_| (0.0, 0.0));
+            i = j;
+        }
+    }
+
+    /// Run::coordinate on piece `p` at the times `ts` (one period apart), written to the
+    /// columns of `MASK` from index `from` on, with `s_of` the branch of
+    /// [`Phases::distance_at`] that holds at all of them and `steps` its first and second
+    /// forward differences over a period at τ.
+    ///
+    /// The first and the last sample are computed exactly (the clamp, and the end point
+    /// at or past the piece's end, as `Run::coordinate`); those between by forward
+    /// differences of the position from the first, exact for the quadratic up to rounding.
+    /// A stretch is at most a batch (k ≤ 255 steps), so the drift from the exact value is
+    /// at most k·ε·|x| + k²·ε·|Δx| + max|Δt|·v (ε = 2⁻⁵³; Δt the rounding of the sample
+    /// times n·T − tᵢ − Δ, which the steps take as exactly T): below 1e-10 mm for
+    /// coordinates under 10 m and runs under 10⁴ s.
+    #[inline(always)]
+    fn fill_piece<const MASK: u8>(
+        p: &Piece,
+        ts: &[f64],
+        cols: &mut [&mut [f64]; 3],
+        from: usize,
+        s_of: impl Fn(f64) -> f64,
+        steps: impl Fn(f64) -> (f64, f64),
+    ) {
+        let n = ts.len();
+        if n == 0 {
+            return;
+        }
+        let [c0, c1, c2] = cols;
+        let out = [
+            &mut c0[from..from + n],
+            &mut c1[from..from + n],
+            &mut c2[from..from + n],
+        ];
+        let exact = |t: f64| -> Option<f64> {
+            let tau = t - p.start_s;
+            let s = p.phases.clamp_distance(s_of(tau));
+            (!(tau >= p.duration_s || s >= p.length_mm)).then(|| s / p.length_mm)
+        };
+        let put = |out: &mut [&mut [f64]; 3], k: usize, f: Option<f64>| {
+            for a in 0..3 {
+                if MASK & (1 << a) != 0 {
+                    out[a][k] = match f {
+                        None => p.end_mm[a],
+                        Some(f) => p.start_mm[a] + p.span_mm[a] * f,
+                    };
                 }
-                i += 1;
-                if i == n || ts[i] >= bound {
-                    break;
+            }
+        };
+        let mut out = out;
+        let first = exact(ts[0]);
+        put(&mut out, 0, first);
+        if n == 1 {
+            return;
+        }
+        put(&mut out, n - 1, exact(ts[n - 1]));
+        if first.is_none() {
+            for k in 1..n - 1 {
+                put(&mut out, k, exact(ts[k]));
+            }
+            return;
+        }
+        let (ds, dds) = steps(ts[0] - p.start_s);
+        for a in 0..3 {
+            if MASK & (1 << a) != 0 {
+                let scale = p.span_mm[a] / p.length_mm;
+                let (mut x, mut dx, ddx) = (out[a][0], scale * ds, scale * dds);
+                for v in &mut out[a][1..n - 1] {
+                    x += dx;
+                    dx += ddx;
+                    *v = x;
                 }
             }
         }
@@ -633,6 +808,11 @@ impl<'s> RunRender<'s> {
         }
         let mut capped = false;
         let known_end = self.pieces.last().map_or(0.0, |p| p.end_s);
+        if !self.ended && (self.n_next + BATCH) as f64 * self.period_s >= known_end {
+            // Less than a batch of samples known: wait for more blocks (the same rows, in
+            // fewer and larger steps).
+            return false;
+        }
         let nq = self.queries.len();
         let tau_query = self.tau_query;
         let masks = std::mem::take(&mut self.masks);
@@ -847,6 +1027,7 @@ impl<'s> RunRender<'s> {
         let mut rs = self.rest.take().expect("rest-exact form");
         self.first.get_or_insert(0);
         let finished = self.ended && self.comp.iter().flatten().all(|c| c.total.is_some());
+        let mut y_came = false;
         while !rs.y_done {
             let (keep_to, last) = if finished {
                 (usize::MAX, true)
@@ -855,6 +1036,7 @@ impl<'s> RunRender<'s> {
             } else {
                 break;
             };
+            y_came = true;
             for (c, ax) in self.comp.iter_mut().zip(rs.axes.iter_mut()) {
                 let (Some(c), Some(ax)) = (c.as_mut(), ax.as_mut()) else {
                     continue;
@@ -867,7 +1049,7 @@ impl<'s> RunRender<'s> {
                     (keep_to + self.overlap, keep_to)
                 };
                 let (kept, _) = Self::backward(f, c, rs.y_from, rs.y_from, keep, stop, false);
-                debug_assert_eq!(ax.y.end(), rs.y_from);
+                debug_assert!(ax.y.end() == rs.y_from as i64 || ax.y.closed);
                 // Past n_end the stages take y as 0.
                 let take = kept
                     .len()
@@ -889,22 +1071,30 @@ impl<'s> RunRender<'s> {
             // w(mT) needs every rest within ramp_s after mT: the blocks known reach t.
             ((self.t - rs.ramp_s) / self.period_s).floor().max(0.0) as usize
         };
-        rs.advance(w_to, self.n_end, self.period_s);
-        while self.from < self.n_next
-            && self.from <= self.n_end
-            && rs.row_ready(self.from, self.n_end)
-        {
+        // The stages in steps of at least a few thousand samples (w_to grows a block at a
+        // time), unless the run has ended or the rows held wait for them.
+        let held = self.n_next - self.from;
+        if self.ended || held >= HELD || w_to >= rs.w_end() + 4096 || y_came {
+            rs.advance(w_to, self.n_end, self.period_s);
+        }
+        let n1 = i64::try_from(self.n_end).map_or(i64::MAX, |n| n + 1);
+        let to = (self.n_next as i64).min(n1).min(rs.rows_ready());
+        if to > self.from as i64 {
             let n = self.from;
-            let mut row = self.shaped.pop_front().expect("a shaped row per index");
-            rs.correct(n, &mut row, self.n_end);
+            let start = out.len();
+            let k = to as usize - n;
+            let (a, b) = self.shaped.as_slices();
+            out.extend_from_slice(&a[..k.min(a.len())]);
+            out.extend_from_slice(&b[..k.saturating_sub(a.len())]);
+            self.shaped.drain(..k);
+            rs.correct(n, &mut out[start..]);
             if n == 0 {
-                row = self.start_mm;
+                out[start] = self.start_mm;
             }
-            if n == self.n_end {
-                row = self.end_mm;
+            if to as usize > self.n_end {
+                *out.last_mut().expect("a row") = self.end_mm;
             }
-            out.push(row);
-            self.from += 1;
+            self.from = to as usize;
         }
         self.done = self.ended && self.from > self.n_end;
         self.rest = Some(rs);
