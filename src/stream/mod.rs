@@ -125,9 +125,34 @@ pub fn run_assuming<R: BufRead + Send, S: RowSink>(
 ) -> Result<Summary, Error> {
     let shaping = AxisShaping::for_machine(machine);
     let filter = Butterworth::for_machine(machine, &shaping);
+    run_rendered(
+        src,
+        file,
+        machine,
+        opts,
+        assume,
+        (&shaping, filter.as_ref()),
+        sink,
+    )
+}
+
+/// [`run_assuming`], the rows written with `render`'s shaping and compensation filter
+/// instead of the machine's (the junction speeds are still planned for the machine's
+/// shaping): the unshaped and the uncompensated variants of `cornerplan simulate`.
+pub fn run_rendered<R: BufRead + Send, S: RowSink>(
+    src: R,
+    file: &str,
+    machine: &Machine,
+    opts: &ParseOptions,
+    assume: Assume,
+    render: (&AxisShaping, Option<&Butterworth>),
+    sink: &mut S,
+) -> Result<Summary, Error> {
+    let shaping = AxisShaping::for_machine(machine);
+    let (render_shaping, filter) = render;
     let period = machine.sample_period_s;
     let vfast = machine.max_feed_mm_s.max(machine.rapid_speed());
-    let overlap = assemble::overlap(filter.as_ref(), &shaping, vfast);
+    let overlap = assemble::overlap(filter, render_shaping, vfast);
     let (tx, rx) = std::sync::mpsc::sync_channel::<Planned>(4);
     std::thread::scope(|scope| {
         let planner = scope.spawn(|| {
@@ -142,7 +167,7 @@ pub fn run_assuming<R: BufRead + Send, S: RowSink>(
                 period_s: period,
                 rows: None,
             })?;
-            let mut renderer = Renderer::new(sink, &shaping, filter.as_ref(), period, overlap);
+            let mut renderer = Renderer::new(sink, render_shaping, filter, period, overlap);
             for msg in rx.iter() {
                 match msg {
                     Planned::Blocks(blocks) => {
