@@ -32,6 +32,8 @@ pub struct RestExact {
     pub ramp_s: f64,
     /// Fixed-point steps d ← d + w·(y − S * d)(· + τ).
     pub iterations: usize,
+    /// Time over which the moment correction near rests rises from 0, s (0: off).
+    pub moment_ramp_s: f64,
 }
 
 /// The window w of the rest-exact compensation at a time `r_s` from the nearest rest: 0
@@ -79,6 +81,7 @@ impl Butterworth {
             f.rests = Some(RestExact {
                 ramp_s: c.ramp_s,
                 iterations: c.iterations,
+                moment_ramp_s: c.moment_ramp_s,
             });
         }
         Some(f)

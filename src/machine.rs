@@ -202,6 +202,11 @@ pub struct Compensation {
     /// distortion.
     #[serde(default = "default_iterations")]
     pub iterations: usize,
+    /// `rests`: time over which the moment correction (the part of the distortion normal
+    /// to the path in acceleration phases, applied where w is below 1) rises from 0 at a
+    /// rest, s; 0 turns it off.
+    #[serde(default = "default_moment_ramp_s")]
+    pub moment_ramp_s: f64,
 }
 
 /// How the compensation is applied.
@@ -236,6 +241,9 @@ fn default_ramp_s() -> f64 {
 fn default_iterations() -> usize {
     3
 }
+fn default_moment_ramp_s() -> f64 {
+    0.05
+}
 
 fn default_true() -> bool {
     true
@@ -253,6 +261,7 @@ impl Default for Compensation {
             method: CompensationMethod::Rests,
             ramp_s: default_ramp_s(),
             iterations: default_iterations(),
+            moment_ramp_s: default_moment_ramp_s(),
         }
     }
 }
@@ -881,6 +890,13 @@ impl Machine {
                 "compensation.ramp_s",
                 c.ramp_s,
                 "must be at most 10 s (the correction would never reach a short block)",
+            ));
+        }
+        if !(c.moment_ramp_s >= 0.0 && c.moment_ramp_s <= 10.0) {
+            return Err(bad(
+                "compensation.moment_ramp_s",
+                c.moment_ramp_s,
+                "must be between 0 (off) and 10 s",
             ));
         }
         if c.iterations > 20 {

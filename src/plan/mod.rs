@@ -616,12 +616,14 @@ impl PathBuilder {
                 self.last_block = Some(block.clone());
                 self.blocks.push(block);
                 self.junctions.push(Junction::free(line, self.tolerance_mm));
-                // G61 applies to the move just programmed: it ends in an exact stop.
+                // G61 applies to the move just programmed: it ends in an exact stop. The
+                // stop ends the run, so the next move waits until every axis's shaped
+                // (and compensated) command has arrived: the corner is exact in the
+                // command too, not rounded by the shaper's span.
                 if self.exact_stop {
-                    self.junctions
-                        .last_mut()
-                        .unwrap()
-                        .add_stop(StopReason::ExactStop);
+                    let j = self.junctions.last_mut().unwrap();
+                    j.add_stop(StopReason::ExactStop);
+                    j.run_break = true;
                 }
             }
             Command::Carry {

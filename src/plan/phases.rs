@@ -52,6 +52,22 @@ impl Phases {
         }
     }
 
+    /// Acceleration along the block at time τ after its start, mm/s² (0 outside the block
+    /// and while cruising).
+    pub fn accel_at(&self, tau: f64) -> f64 {
+        if tau < 0.0 || self.length_mm <= 0.0 {
+            0.0
+        } else if tau < self.t_acc {
+            self.accel
+        } else if tau < self.t_acc + self.t_cruise {
+            0.0
+        } else if tau < self.duration() {
+            -self.accel
+        } else {
+            0.0
+        }
+    }
+
     /// Time to run the block.
     pub fn duration(&self) -> f64 {
         self.t_acc + self.t_cruise + self.t_dec

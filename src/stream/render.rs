@@ -188,6 +188,9 @@ impl Line {
 /// residuals r₁ … r_K.
 struct RestAxis {
     y: Line,
+    /// The moment correction m(n) of the profile's acceleration phases (see
+    /// [`RestState::moment`]), added to d₀.
+    dm: Line,
     d: Vec<Line>,
     r: Vec<Line>,
     /// S * d as taps on d: value at n is Σ c·d[n + o] (the shaper's impulses at
@@ -207,12 +210,22 @@ struct RestState {
     ahead_lo: i64,
     /// The window w(mT).
     w: Line,
+    /// The moment correction's window, rising over `moment_ramp_s` (0: no moment
+    /// correction).
+    w_moment: Line,
+    moment_ramp_s: f64,
     /// The rest intervals of the run not yet behind the window (local time, in order):
     /// the start (−∞, 0], stops, pauses, and once the run has ended [end, ∞).
     rests: VecDeque<(f64, f64)>,
     axes: [Option<RestAxis>; 3],
     /// First index of y not yet computed (the base of the forward outputs).
     y_from: usize,
+    /// Per axis, the second central moment about τ of its shaping, Σ aᵢ(tᵢ + Δₐ − τ)², s².
+    var_s2: [f64; 3],
+    /// Whether each axis is compensated.
+    compensated: [bool; 3],
+    /// Cursor of the moment correction's piece lookups.
+    moment_cursor: QueryCursor,
     /// y has been computed up to the run's end.
     y_done: bool,
 }
@@ -241,6 +254,7 @@ impl RestState {
                 shape.sort_by_key(|t| t.0);
                 RestAxis {
                     y: Line::default(),
+                    dm: Line::default(),
                     d: (0..=r.iterations).map(|_| Line::default()).collect(),
                     r: (0..r.iterations).map(|_| Line::default()).collect(),
                     shape_hi: shape.last().unwrap().0,
@@ -255,11 +269,39 @@ impl RestState {
             ahead_hi: ahead[3].0,
             ahead_lo: ahead[0].0,
             w: Line::default(),
+            w_moment: Line::default(),
+            moment_ramp_s: r.moment_ramp_s,
             rests: VecDeque::from([(f64::NEG_INFINITY, 0.0)]),
             axes,
             y_from: 0,
             y_done: false,
+            var_s2: std::array::from_fn(|a| {
+                let sh = &shaping.shapers[a];
+                sh.amplitudes
+                    .iter()
+                    .zip(&sh.times_s)
+                    .map(|(amp, ti)| amp * (ti + shaping.delays_s[a] - shaping.tau_s).powi(2))
+                    .sum()
+            }),
+            compensated,
+            moment_cursor: QueryCursor::default(),
         }
+    }
+
+    /// The moment correction at a time where the profile accelerates at `accel_mm_s2`
+    /// along the unit direction `dir`. Inside a phase of constant acceleration the shaped
+    /// axis is exactly p(t − τ) + ½·Vₐ·p̈ₐ (Vₐ its shaping's second central moment about
+    /// τ), so the axes' different moments put the command off a straight line by
+    /// ½·(Vₐ − V̄)·p̈ₐ, V̄ = Σ uₐ²·Vₐ: a correction normal to the direction of motion. It
+    /// has no component along the path, so it never carries the command past a rest, and
+    /// it is zero at rest (no acceleration): unlike w·y it needs no window. Zero where an
+    /// uncompensated axis moves.
+    fn moment(&self, dir: [f64; 3], accel_mm_s2: f64) -> [f64; 3] {
+        if accel_mm_s2 == 0.0 || (0..3).any(|a| dir[a] != 0.0 && !self.compensated[a]) {
+            return [0.0; 3];
+        }
+        let vbar: f64 = (0..3).map(|a| dir[a] * dir[a] * self.var_s2[a]).sum();
+        std::array::from_fn(|a| -0.5 * (self.var_s2[a] - vbar) * accel_mm_s2 * dir[a])
     }
 
     /// Adds a rest interval of the run's profile (in time order).
@@ -267,9 +309,8 @@ impl RestState {
         self.rests.push_back((from_s, to_s));
     }
 
-    /// w at t (nondecreasing from call to call): the smootherstep of the distance to the
-    /// nearest rest.
-    fn window(&mut self, t: f64) -> f64 {
+    /// The time from t (nondecreasing from call to call) to the nearest rest, s.
+    fn rest_distance(&mut self, t: f64) -> f64 {
         // A rest that has started by t is nearer than any before it.
         while self.rests.len() >= 2 && self.rests[1].0 <= t {
             self.rests.pop_front();
@@ -289,7 +330,7 @@ impl RestState {
             .take(2)
             .map(dist)
             .fold(f64::INFINITY, f64::min);
-        rest_window(r, self.ramp_s)
+        r
     }
 
     /// Runs every stage as far as its inputs allow: the window up to `w_to` (exclusive),
@@ -297,20 +338,33 @@ impl RestState {
     fn advance(&mut self, w_to: usize, n_end: usize, period_s: f64) {
         while self.w.end() < w_to && self.w.end() <= n_end {
             let m = self.w.end();
-            let w = self.window(m as f64 * period_s);
-            self.w.buf.push_back(w);
+            let r = self.rest_distance(m as f64 * period_s);
+            self.w.buf.push_back(rest_window(r, self.ramp_s));
+            let wm = if self.moment_ramp_s > 0.0 {
+                rest_window(r, self.moment_ramp_s)
+            } else {
+                0.0
+            };
+            self.w_moment.buf.push_back(wm);
         }
         let (ahead, hi, lo) = (self.ahead, self.ahead_hi, self.ahead_lo);
         let w = &self.w;
+        let wml = &self.w_moment;
         for ax in self.axes.iter_mut().flatten() {
-            // d₀(m) = w(m)·y(m + τ)
+            // d₀(m) = w(m)·y(m + τ) + (1 − w(m))·w_m(m)·m(m)
             let d0 = &mut ax.d[0];
-            while d0.end() <= n_end && d0.end() < w.end() && ax.y.ready(d0.end() as i64 + hi, n_end)
+            while d0.end() <= n_end
+                && d0.end() < w.end()
+                && ax.y.ready(d0.end() as i64 + hi, n_end)
+                && ax.dm.ready(d0.end() as i64, n_end)
             {
                 let m = d0.end();
-                let v = w.at(m as i64, n_end) * ax.y.fir(m, &ahead, n_end);
+                let wm = w.at(m as i64, n_end);
+                let v = wm * ax.y.fir(m, &ahead, n_end)
+                    + (1.0 - wm) * wml.at(m as i64, n_end) * ax.dm.at(m as i64, n_end);
                 d0.buf.push_back(v);
             }
+            ax.dm.drop_below(d0.end() as i64);
             for k in 0..ax.r.len() {
                 // r(n) = y(n) − (S * d_k)(n)
                 let (dk, rest) = ax.d.split_at_mut(k + 1);
@@ -353,6 +407,7 @@ impl RestState {
             }
         }
         self.w.drop_below(w_need);
+        self.w_moment.drop_below(w_need);
     }
 
     /// Whether the correction at row n is ready on every axis.
@@ -673,6 +728,9 @@ impl<'s> RunRender<'s> {
             for (i, t) in times[..len].iter_mut().enumerate() {
                 *t = (n0 + i) as f64 * period;
             }
+            if self.rest.is_some() {
+                self.push_moments(&times[..len]);
+            }
             for q in 0..nq {
                 let (ti, shift, mut cur) = self.queries[q];
                 let mask = masks[q];
@@ -787,8 +845,35 @@ impl<'s> RunRender<'s> {
                 // The cached interval may have been the first piece's (lo = −∞).
                 q.2.lo = f64::INFINITY;
             }
+            if let Some(rs) = self.rest.as_mut() {
+                rs.moment_cursor = QueryCursor::default();
+            }
         }
         capped
+    }
+
+    /// The rest-exact form's moment correction ([`RestState::moment`]) at the profile
+    /// times `ts` (the next samples, in order).
+    fn push_moments(&mut self, ts: &[f64]) {
+        let mut rs = self.rest.take().expect("rest-exact form");
+        let mut cursor = rs.moment_cursor;
+        for &t in ts {
+            let m = if rs.moment_ramp_s > 0.0 && t > 0.0 && t < self.t {
+                let (b, _) = self.locate(t, &mut cursor);
+                let p = &self.pieces[b];
+                let dir = std::array::from_fn(|a| p.span_mm[a] / p.length_mm);
+                rs.moment(dir, p.phases.accel_at(t - p.start_s))
+            } else {
+                [0.0; 3]
+            };
+            for (a, ax) in rs.axes.iter_mut().enumerate() {
+                if let Some(ax) = ax {
+                    ax.dm.buf.push_back(m[a]);
+                }
+            }
+        }
+        rs.moment_cursor = cursor;
+        self.rest = Some(rs);
     }
 
     /// Backward pass over forward outputs `from .. stop` (indices in input terms) from

@@ -172,6 +172,23 @@ fn compensate_run_rests(
             x * x * x * (x * (6.0 * x - 15.0) + 10.0)
         })
         .collect();
+    let moment_window: Vec<f64> = (0..=n_end)
+        .map(|m| {
+            if rest.moment_ramp_s <= 0.0 {
+                return 0.0;
+            }
+            let t = m as f64 * period_s;
+            let r = rests
+                .iter()
+                .map(|&(a, b)| (a - t).max(t - b).max(0.0))
+                .fold(f64::INFINITY, f64::min);
+            let x = (r / rest.moment_ramp_s).clamp(0.0, 1.0);
+            x * x * x * (x * (6.0 * x - 15.0) + 10.0)
+        })
+        .collect();
+    let moments: Vec<[f64; 3]> = (0..=n_end)
+        .map(|m| moment_correction(run, blocks, shaping, m as f64 * period_s))
+        .collect();
     let mut rows = shaped.to_vec();
     let tau = shaping.tau_s / period_s;
     for a in (0..3).filter(|&a| shaping.compensated[a]) {
@@ -186,7 +203,10 @@ fn compensate_run_rests(
                 .sum()
         };
         let mut d: Vec<f64> = (0..=n_end)
-            .map(|m| window[m] * cubic(y, m as f64 + tau))
+            .map(|m| {
+                window[m] * cubic(y, m as f64 + tau)
+                    + (1.0 - window[m]) * moment_window[m] * moments[m][a]
+            })
             .collect();
         for _ in 0..rest.iterations {
             let r: Vec<f64> = (0..=n_end).map(|n| y[n] - shape(&d, n)).collect();
@@ -201,6 +221,43 @@ fn compensate_run_rests(
     rows[0] = run.start_mm;
     rows[n_end] = run.end_mm;
     rows
+}
+
+/// The moment correction at run time t: inside a phase of constant acceleration A along
+/// u, axis a's shaped command is p(t − τ) + ½·Vₐ·A·uₐ with Vₐ = Σ aᵢ(tᵢ + Δₐ − τ)², so the
+/// correction −½(Vₐ − Σ u_b²·V_b)·A·uₐ puts it back on the line (zero where an
+/// uncompensated axis moves, at rest and while cruising).
+fn moment_correction(run: &Run, blocks: &[Block], shaping: &AxisShaping, t: f64) -> [f64; 3] {
+    if t <= 0.0 || t >= run.end_s {
+        return [0.0; 3];
+    }
+    let i = run.block_start_s.iter().rposition(|&s| s <= t).unwrap_or(0);
+    let ph = &run.phases[i];
+    let tau = t - run.block_start_s[i];
+    let accel = if tau < ph.t_acc {
+        ph.accel
+    } else if tau < ph.t_acc + ph.t_cruise {
+        0.0
+    } else if tau < ph.duration() {
+        -ph.accel
+    } else {
+        0.0
+    };
+    let b = &blocks[run.first_block + i];
+    let u: [f64; 3] = std::array::from_fn(|a| (b.end_mm[a] - b.start_mm[a]) / b.length_mm);
+    if accel == 0.0 || (0..3).any(|a| u[a] != 0.0 && !shaping.compensated[a]) {
+        return [0.0; 3];
+    }
+    let var: [f64; 3] = std::array::from_fn(|a| {
+        let sh = &shaping.shapers[a];
+        (0..sh.len())
+            .map(|k| {
+                sh.amplitudes[k] * (sh.times_s[k] + shaping.delays_s[a] - shaping.tau_s).powi(2)
+            })
+            .sum()
+    });
+    let mean: f64 = (0..3).map(|a| u[a] * u[a] * var[a]).sum();
+    std::array::from_fn(|a| -0.5 * (var[a] - mean) * accel * u[a])
 }
 
 /// Samples held at a rest of `seconds`.

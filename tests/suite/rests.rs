@@ -197,3 +197,74 @@ fn the_papers_compensation_fails_the_rest_checks() {
     assert!(r.overshoot_mm > 2.0 * OVERSHOOT_MM, "{r:?}");
     assert!(r.settle_delay_s > 2.0 * SETTLE_S, "{r:?}");
 }
+
+/// Distance from `p` to the programmed polyline of `out`'s plan (every block, brute force).
+fn to_path(out: &Output, p: &[f64; 3]) -> f64 {
+    out.plan
+        .path
+        .blocks
+        .iter()
+        .map(|b| {
+            let d: [f64; 3] = std::array::from_fn(|k| b.end_mm[k] - b.start_mm[k]);
+            let l2: f64 = d.iter().map(|x| x * x).sum();
+            let t = if l2 > 0.0 {
+                ((0..3).map(|k| (p[k] - b.start_mm[k]) * d[k]).sum::<f64>() / l2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let q: [f64; 3] = std::array::from_fn(|k| b.start_mm[k] + t * d[k]);
+            dist(p, &q)
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// The 99th percentile of the command's distance to the path, mm.
+fn contour_p99(out: &Output) -> f64 {
+    let mut v: Vec<f64> = out
+        .trajectory
+        .rows
+        .iter()
+        .map(|r| to_path(out, r))
+        .collect();
+    v.sort_by(f64::total_cmp);
+    v[((0.99 * v.len() as f64).ceil() as usize).saturating_sub(1)]
+}
+
+/// The compensation's contour gain (issue 13 item 1): on each of the six paths the p99
+/// contour error of the compensated command is at most 0.7 of the shaped command's, on
+/// the same rows (both have the shaped command's support). Where the shaped command has
+/// none to cut — the G61 square, whose exact stops end their runs so that each side is a
+/// one-axis move that the shaper keeps on its line — the compensated command keeps it at
+/// zero (1 nm): every G61 corner is exact.
+#[test]
+fn the_compensation_cuts_the_contour_error_on_the_six_paths() {
+    let m = Machine::paper();
+    let mut off = m.clone();
+    off.compensation.enabled = false;
+    for (name, text) in six_paths() {
+        let comp = plan_text(&text, &m);
+        let shaped = plan_text(&text, &off);
+        assert_eq!(
+            comp.trajectory.rows.len(),
+            shaped.trajectory.rows.len(),
+            "{name}"
+        );
+        let (c, s) = (contour_p99(&comp), contour_p99(&shaped));
+        if name == "square.nc" {
+            let worst = comp
+                .trajectory
+                .rows
+                .iter()
+                .chain(&shaped.trajectory.rows)
+                .map(|r| to_path(&comp, r))
+                .fold(0.0, f64::max);
+            assert!(worst < 1e-6, "{name}: a G61 corner is cut by {worst} mm");
+        } else {
+            assert!(s > 1e-3, "{name}: the shaped command has {s} mm to cut");
+            assert!(
+                c <= 0.7 * s,
+                "{name}: p99 {c} mm compensated, {s} mm shaped"
+            );
+        }
+    }
+}
