@@ -202,6 +202,11 @@ pub struct Compensation {
     /// distortion.
     #[serde(default = "default_iterations")]
     pub iterations: usize,
+    /// `rests`: time over which the moment correction (the part of the distortion normal
+    /// to the path in acceleration phases, applied where w is below 1) rises from 0 at a
+    /// rest, s; 0 turns it off.
+    #[serde(default = "default_moment_ramp_s")]
+    pub moment_ramp_s: f64,
 }
 
 /// What the corner tolerance in mm (`tolerance_mm`, `G64 P`) is held on.
@@ -248,6 +253,9 @@ fn default_ramp_s() -> f64 {
 fn default_iterations() -> usize {
     3
 }
+fn default_moment_ramp_s() -> f64 {
+    0.05
+}
 
 fn default_true() -> bool {
     true
@@ -265,6 +273,7 @@ impl Default for Compensation {
             method: CompensationMethod::Rests,
             ramp_s: default_ramp_s(),
             iterations: default_iterations(),
+            moment_ramp_s: default_moment_ramp_s(),
         }
     }
 }
@@ -911,6 +920,13 @@ impl Machine {
                 "compensation.ramp_s",
                 c.ramp_s,
                 "must be at most 10 s (the correction would never reach a short block)",
+            ));
+        }
+        if !(c.moment_ramp_s >= 0.0 && c.moment_ramp_s <= 10.0) {
+            return Err(bad(
+                "compensation.moment_ramp_s",
+                c.moment_ramp_s,
+                "must be between 0 (off) and 10 s",
             ));
         }
         if c.iterations > 20 {

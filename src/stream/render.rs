@@ -219,6 +219,9 @@ impl Taps {
 /// residuals r₁ … r_K.
 struct RestAxis {
     y: Line,
+    /// The moment correction m(n) of the profile's acceleration phases (see
+    /// [`RestState::moment`]), added to d₀.
+    dm: Line,
     d: Vec<Line>,
     r: Vec<Line>,
     /// S * d as taps on d: value at n is Σ c·d[n + o] (the shaper's impulses at
@@ -236,12 +239,22 @@ struct RestState {
     trail: usize,
     /// The window w(mT).
     w: Line,
+    /// The moment correction's window, rising over `moment_ramp_s` (0: no moment
+    /// correction).
+    w_moment: Line,
+    moment_ramp_s: f64,
     /// The rest intervals of the run not yet behind the window (local time, in order):
     /// the start (−∞, 0], stops, pauses, and once the run has ended [end, ∞).
     rests: VecDeque<(f64, f64)>,
     axes: [Option<RestAxis>; 3],
     /// First index of y not yet computed (the base of the forward outputs).
     y_from: usize,
+    /// Per axis, the second central moment about τ of its shaping, Σ aᵢ(tᵢ + Δₐ − τ)², s².
+    var_s2: [f64; 3],
+    /// Whether each axis is compensated.
+    compensated: [bool; 3],
+    /// Cursor of the moment correction's piece lookups.
+    moment_cursor: QueryCursor,
     /// y has been computed up to the run's end.
     y_done: bool,
     /// Scratch for one stage's outputs.
@@ -272,6 +285,7 @@ impl RestState {
                 shape.sort_by_key(|t| t.0);
                 RestAxis {
                     y: Line::new(0),
+                    dm: Line::new(0),
                     d: Vec::new(),
                     r: Vec::new(),
                     shape: Taps::new(&shape),
@@ -287,6 +301,7 @@ impl RestState {
         let axes = axes.map(|ax| {
             ax.map(|mut ax| {
                 ax.y = Line::new(lead);
+                ax.dm = Line::new(lead);
                 ax.d = (0..=r.iterations).map(|_| Line::new(lead)).collect();
                 ax.r = (0..r.iterations).map(|_| Line::new(lead)).collect();
                 ax
@@ -297,11 +312,23 @@ impl RestState {
             ahead,
             trail,
             w: Line::new(lead),
+            w_moment: Line::new(lead),
+            moment_ramp_s: r.moment_ramp_s,
             rests: VecDeque::from([(f64::NEG_INFINITY, 0.0)]),
             axes,
             y_from: 0,
             y_done: false,
             tmp: Vec::new(),
+            var_s2: std::array::from_fn(|a| {
+                let sh = &shaping.shapers[a];
+                sh.amplitudes
+                    .iter()
+                    .zip(&sh.times_s)
+                    .map(|(amp, ti)| amp * (ti + shaping.delays_s[a] - shaping.tau_s).powi(2))
+                    .sum()
+            }),
+            compensated,
+            moment_cursor: QueryCursor::default(),
         }
     }
 
@@ -310,14 +337,30 @@ impl RestState {
         self.w.end().max(0) as usize
     }
 
+    /// The moment correction at a time where the profile accelerates at `accel_mm_s2`
+    /// along the unit direction `dir`. Inside a phase of constant acceleration the shaped
+    /// axis is exactly p(t − τ) + ½·Vₐ·p̈ₐ (Vₐ its shaping's second central moment about
+    /// τ), so the axes' different moments put the command off a straight line by
+    /// ½·(Vₐ − V̄)·p̈ₐ, V̄ = Σ uₐ²·Vₐ: a correction normal to the direction of motion. It
+    /// has no component along the path, so it never carries the command past a rest, and
+    /// it is zero at rest (no acceleration). Zero where an uncompensated axis moves.
+    fn moment(&self, dir: [f64; 3], accel_mm_s2: f64) -> [f64; 3] {
+        if accel_mm_s2 == 0.0 || (0..3).any(|a| dir[a] != 0.0 && !self.compensated[a]) {
+            return [0.0; 3];
+        }
+        let vbar: f64 = (0..3).map(|a| dir[a] * dir[a] * self.var_s2[a]).sum();
+        std::array::from_fn(|a| -0.5 * (self.var_s2[a] - vbar) * accel_mm_s2 * dir[a])
+    }
+
     /// Adds a rest interval of the run's profile (in time order).
     fn rest(&mut self, from_s: f64, to_s: f64) {
         self.rests.push_back((from_s, to_s));
     }
 
-    /// w at t (nondecreasing from call to call): the smootherstep of the distance to the
-    /// nearest rest; and whether that distance is a whole ramp or more (w is then 1).
-    fn window(&mut self, t: f64) -> (f64, bool) {
+    /// w and the moment correction's window w_m at t (nondecreasing from call to call):
+    /// smootherstops of the distance to the nearest rest over `ramp_s` and
+    /// `moment_ramp_s`; and whether that distance is a whole ramp or more (w is then 1).
+    fn window(&mut self, t: f64) -> (f64, f64, bool) {
         // A rest that has started by t is nearer than any before it.
         while self.rests.len() >= 2 && self.rests[1].0 <= t {
             self.rests.pop_front();
@@ -337,7 +380,12 @@ impl RestState {
             .take(2)
             .map(dist)
             .fold(f64::INFINITY, f64::min);
-        (rest_window(r, self.ramp_s), r / self.ramp_s >= 1.0)
+        let wm = if self.moment_ramp_s > 0.0 {
+            rest_window(r, self.moment_ramp_s)
+        } else {
+            0.0
+        };
+        (rest_window(r, self.ramp_s), wm, r / self.ramp_s >= 1.0)
     }
 
     /// Runs every stage as far as its inputs allow: the window up to `w_to` (exclusive),
@@ -349,8 +397,9 @@ impl RestState {
         let w_to = i64::try_from(w_to).map_or(n1, |w| w.min(n1));
         while self.w.end() < w_to {
             let m = self.w.end();
-            let (w, far) = self.window(m as f64 * period_s);
+            let (w, wm, far) = self.window(m as f64 * period_s);
             self.w.buf.push(w);
+            self.w_moment.buf.push(wm);
             if far {
                 // The distance to the last rest only grows, so w stays 1 (exactly, as
                 // `window` would give) while the next rest is a ramp or more ahead.
@@ -363,10 +412,12 @@ impl RestState {
                         }
                     }
                     self.w.buf.push(1.0);
+                    // (1 − w)·w_m is 0 whatever w_m is.
+                    self.w_moment.buf.push(1.0);
                 }
             }
         }
-        let (ahead, trail, w) = (&self.ahead, self.trail, &self.w);
+        let (ahead, trail, w, wml) = (&self.ahead, self.trail, &self.w, &self.w_moment);
         // Appends the FIR of `src` over `from .. to` to `out` (whose end is `from`) and
         // returns where in `out.buf` it starts (its end when `to <= from`).
         let fir = |out: &'_ mut Line, taps: &Taps, src: &Line, to: i64| -> usize {
@@ -381,16 +432,22 @@ impl RestState {
         };
         for ax in self.axes.iter_mut().flatten() {
             ax.y.close_at(n1, trail);
-            // d₀(m) = w(m)·y(m + τ)
+            // d₀(m) = w(m)·y(m + τ) + (1 − w(m))·w_m(m)·m(m)
             let d0 = &mut ax.d[0];
             let from = d0.end();
-            let to = n1.min(w.end()).min(ax.y.end() - ahead.hi);
+            let to = n1.min(w.end()).min(ax.y.end() - ahead.hi).min(ax.dm.end());
             let start = fir(d0, ahead, &ax.y, to);
             let new = &mut d0.buf[start..];
-            for (v, &w) in new.iter_mut().zip(w.from(from)) {
-                *v *= w;
+            for (((v, &w), &wm), &m) in new
+                .iter_mut()
+                .zip(w.from(from))
+                .zip(wml.from(from))
+                .zip(ax.dm.from(from))
+            {
+                *v = *v * w + (1.0 - w) * wm * m;
             }
             d0.close_at(n1, trail);
+            ax.dm.drop_below(d0.end());
             for k in 0..ax.r.len() {
                 // r(n) = y(n) − (S * d_k)(n)
                 let (dk, rest) = ax.d.split_at_mut(k + 1);
@@ -431,6 +488,7 @@ impl RestState {
             }
         }
         self.w.drop_below(w_need);
+        self.w_moment.drop_below(w_need);
     }
 
     /// Rows from `n` on whose correction is ready on every axis: up to this index
@@ -853,6 +911,9 @@ impl<'s> RunRender<'s> {
             for (i, t) in times[..len].iter_mut().enumerate() {
                 *t = (n0 + i) as f64 * period;
             }
+            if self.rest.is_some() {
+                self.push_moments(&times[..len]);
+            }
             for q in 0..nq {
                 let (ti, shift, mut cur) = self.queries[q];
                 let mask = masks[q];
@@ -967,8 +1028,35 @@ impl<'s> RunRender<'s> {
                 // The cached interval may have been the first piece's (lo = −∞).
                 q.2.lo = f64::INFINITY;
             }
+            if let Some(rs) = self.rest.as_mut() {
+                rs.moment_cursor = QueryCursor::default();
+            }
         }
         capped
+    }
+
+    /// The rest-exact form's moment correction ([`RestState::moment`]) at the profile
+    /// times `ts` (the next samples, in order).
+    fn push_moments(&mut self, ts: &[f64]) {
+        let mut rs = self.rest.take().expect("rest-exact form");
+        let mut cursor = rs.moment_cursor;
+        for &t in ts {
+            let m = if rs.moment_ramp_s > 0.0 && t > 0.0 && t < self.t {
+                let (b, _) = self.locate(t, &mut cursor);
+                let p = &self.pieces[b];
+                let dir = std::array::from_fn(|a| p.span_mm[a] / p.length_mm);
+                rs.moment(dir, p.phases.accel_at(t - p.start_s))
+            } else {
+                [0.0; 3]
+            };
+            for (a, ax) in rs.axes.iter_mut().enumerate() {
+                if let Some(ax) = ax {
+                    ax.dm.buf.push(m[a]);
+                }
+            }
+        }
+        rs.moment_cursor = cursor;
+        self.rest = Some(rs);
     }
 
     /// Backward pass over forward outputs `from .. stop` (indices in input terms) from
