@@ -1510,15 +1510,16 @@ impl<'a> Interp<'a> {
         r
     }
 
-    fn block_inner(
-        &mut self,
+    /// The G and M codes of a line (into `gs` and `ms`, with their word's index) and every
+    /// other letter's word index (NONE: absent).
+    fn classify_words(
+        &self,
         line: &[u8],
         no: usize,
         words: &[Word],
         gs: &mut Vec<(G, usize)>,
         ms: &mut Vec<(M, usize)>,
-        out: &mut Vec<Command>,
-    ) -> Result<Flow, ParseError> {
+    ) -> Result<[usize; 26], ParseError> {
         let mut slot = [NONE; 26];
         for (k, w) in words.iter().enumerate() {
             match w.letter {
@@ -1575,11 +1576,20 @@ impl<'a> Interp<'a> {
                 }
             }
         }
-        let has_m = |pred: &dyn Fn(M) -> bool| ms.iter().find(|(m, _)| pred(*m)).map(|&(_, k)| k);
-        // M66/M67/M68 use E as an input/output number, not an axis.
-        let e_is_port = has_m(&|m| matches!(m, M::WaitInput | M::Analog)).is_some();
+        Ok(slot)
+    }
 
-        // Axes the machine lacks.
+    /// Axes the machine lacks (A B C U V W, and E unless it numbers a port of M66/M67/M68):
+    /// carried, dropped with a warning, or an error; whether any word was taken out of
+    /// `slot`.
+    fn extra_axes(
+        &mut self,
+        line: &[u8],
+        no: usize,
+        words: &[Word],
+        slot: &mut [usize; 26],
+        e_is_port: bool,
+    ) -> Result<bool, ParseError> {
         let mut dropped_extra = false;
         for &letter in b"ABCUVWE" {
             let s = slot_of(letter);
@@ -1639,44 +1649,75 @@ impl<'a> Interp<'a> {
             slot[s] = NONE;
             dropped_extra = true;
         }
+        Ok(dropped_extra)
+    }
 
-        // Two codes from one modal group.
+    /// Two codes from one modal group on a line: the word indices of the first and the
+    /// second, and the group's name.
+    fn one_per_group(
+        gs: &[(G, usize)],
+        ms: &[(M, usize)],
+    ) -> Result<(), (usize, usize, &'static str)> {
         let mut seen_g = [NONE; 18];
         for &(g, k) in gs.iter() {
             let (grp, gname) = g.group();
             if seen_g[grp] != NONE {
-                let w = &words[k];
-                let first = &words[seen_g[grp]];
-                return Err(self.error_word(
-                    line,
-                    no,
-                    w,
-                    format!(
-                        "{} and {} on one line are both in modal group {gname}: keep one of them",
-                        lex::compact(&line[first.start..first.end]),
-                        lex::compact(&line[w.start..w.end])
-                    ),
-                ));
+                return Err((seen_g[grp], k, gname));
             }
             seen_g[grp] = k;
         }
         for (i, &(m, k)) in ms.iter().enumerate() {
             let (grp, gname) = m.group();
             if let Some(&(_, k0)) = ms[..i].iter().find(|(m0, _)| m0.group().0 == grp) {
-                let w = &words[k];
-                let first = &words[k0];
-                return Err(self.error_word(
-                    line,
-                    no,
-                    w,
-                    format!(
-                        "{} and {} on one line are both in modal group {gname}: keep one of them",
-                        lex::compact(&line[first.start..first.end]),
-                        lex::compact(&line[w.start..w.end])
-                    ),
-                ));
+                return Err((k0, k, gname));
             }
         }
+        Ok(())
+    }
+
+    /// "`first` and `second` on one line `why`", at the second word.
+    fn on_one_line(
+        &self,
+        line: &[u8],
+        no: usize,
+        first: &Word,
+        second: &Word,
+        why: &str,
+    ) -> ParseError {
+        let text = |w: &Word| lex::compact(&line[w.start..w.end]);
+        self.error_word(
+            line,
+            no,
+            second,
+            format!("{} and {} on one line {why}", text(first), text(second)),
+        )
+    }
+
+    fn block_inner(
+        &mut self,
+        line: &[u8],
+        no: usize,
+        words: &[Word],
+        gs: &mut Vec<(G, usize)>,
+        ms: &mut Vec<(M, usize)>,
+        out: &mut Vec<Command>,
+    ) -> Result<Flow, ParseError> {
+        let mut slot = self.classify_words(line, no, words, gs, ms)?;
+        let has_m = |pred: &dyn Fn(M) -> bool| ms.iter().find(|(m, _)| pred(*m)).map(|&(_, k)| k);
+        // M66/M67/M68 use E as an input/output number, not an axis.
+        let e_is_port = has_m(&|m| matches!(m, M::WaitInput | M::Analog)).is_some();
+
+        let dropped_extra = self.extra_axes(line, no, words, &mut slot, e_is_port)?;
+
+        Self::one_per_group(gs, ms).map_err(|(first, w, gname)| {
+            self.on_one_line(
+                line,
+                no,
+                &words[first],
+                &words[w],
+                &format!("are both in modal group {gname}: keep one of them"),
+            )
+        })?;
 
         let has_g = |pred: &dyn Fn(G) -> bool| gs.iter().find(|(g, _)| pred(*g)).map(|&(_, k)| k);
         let motion_word = has_g(&|g| matches!(g, G::Motion(_)));
@@ -1712,16 +1753,12 @@ impl<'a> Interp<'a> {
         let has_axes = axis_slots.iter().any(|&s| s != NONE);
         if let (Some((_, k)), Some(m)) = (axis_user, motion_word) {
             if has_axes {
-                let (a, b) = (&words[m], &words[k]);
-                return Err(self.error_word(
+                return Err(self.on_one_line(
                     line,
                     no,
-                    a,
-                    format!(
-                        "{} and {} on one line both use the axis words: put them on separate lines",
-                        lex::compact(&line[b.start..b.end]),
-                        lex::compact(&line[a.start..a.end])
-                    ),
+                    &words[k],
+                    &words[m],
+                    "both use the axis words: put them on separate lines",
                 ));
             }
         }
