@@ -7,11 +7,13 @@
 //!
 //!     cargo run --release --example tolerance_compare [D] [FILES…]
 //!
-//! With `--search` first, it compares instead the windowed mm search with the
-//! whole-program one it replaced (every pass renders everything): passes, samples rendered
-//! over all passes, wall time, the largest measured deviation of each, and the largest
-//! difference of a junction speed between them in units of the search's bracket there
-//! (max(1 % of the speed, 0.5 mm/s)):
+//! With `--search` first, it compares instead the streamed mm search (a sliding window of
+//! blocks, at its default round size and at 128 blocks a round, so that even short
+//! programs are searched in several windows) with the whole-program oracle (every pass
+//! renders everything): passes, samples rendered over all passes, wall time, the largest
+//! measured deviation of each, and the largest difference of a junction speed between
+//! them, relative and in units of the search's bracket there (max(1 % of the speed,
+//! 0.5 mm/s)):
 //!
 //!     cargo run --release --example tolerance_compare -- --search [D] [FILES…]
 //!
@@ -24,7 +26,8 @@ use cornerplan::parse::ParseOptions;
 use cornerplan::pipeline::{self, Output};
 use cornerplan::plan::{build_path, Planner};
 use cornerplan::shape::AxisShaping;
-use cornerplan::tolerance_mm::{self, Rendering, MIN_SPEED_MM_S, SPEED_RESOLUTION};
+use cornerplan::tolerance_mm::{self, oracle, streamed, Rendering};
+use cornerplan::tolerance_mm::{MIN_SPEED_MM_S, SPEED_RESOLUTION};
 use std::time::Instant;
 
 fn plan(text: &[u8], machine: &Machine) -> Output {
@@ -153,15 +156,16 @@ fn strip_g64_p(src: &str) -> String {
         .join("\n")
 }
 
-/// The windowed search against the whole-program one on every file.
+/// The streamed search against the whole-program oracle on every file.
 fn compare_search(d: f64, files: &[String]) {
     let mut machine = Machine::paper();
     machine.tolerance_mm = Some(d);
-    println!("D = {d} mm; windowed search against the whole-program one");
+    println!("D = {d} mm; streamed search (rounds of {} and of 128 blocks) against the whole-program oracle", streamed::ROUND_BLOCKS);
     println!(
-        "| file | junctions | whole: passes | samples | s | windowed: passes | samples | s | max dev whole | windowed | worst speed diff / bracket |"
+        "| file | junctions | oracle: passes | samples | s | streamed: passes | samples | s | 128-block rounds: passes | s | max dev oracle | streamed | worst speed diff: relative | / bracket |"
     );
-    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    println!("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|");
+    let (mut worst_rel, mut worst_bracket) = (0.0f64, 0.0f64);
     for file in files {
         let text = std::fs::read(file).expect("reads the program");
         let opts = ParseOptions::default();
@@ -174,38 +178,50 @@ fn compare_search(d: f64, files: &[String]) {
             shaping.safety_pause_s(),
         );
         let planner = Planner::new(&machine, &shaping);
-        let mut outs = Vec::new();
-        for rendering in [Rendering::Whole, Rendering::Windowed] {
+        let timed = |f: &dyn Fn() -> tolerance_mm::Outcome| {
             let t0 = Instant::now();
-            let out =
-                tolerance_mm::plan_rendering(&planner, path.clone(), &machine, &shaping, rendering);
-            outs.push((out, t0.elapsed().as_secs_f64()));
+            let out = f();
+            (out, t0.elapsed().as_secs_f64())
+        };
+        let whole = timed(&|| {
+            oracle::plan_whole(&planner, path.clone(), &machine, &shaping, Rendering::Whole)
+        });
+        let rounds = [streamed::ROUND_BLOCKS, 128].map(|r| {
+            timed(&|| streamed::plan_in_memory(&planner, path.clone(), &machine, &shaping, r))
+        });
+        let (mut rel, mut bracket) = (0.0f64, 0.0f64);
+        for (out, _) in &rounds {
+            for (&a, &b) in whole.0.plan.speeds.iter().zip(&out.plan.speeds) {
+                let top = a.max(b);
+                if top > 0.0 {
+                    rel = rel.max((a - b).abs() / top);
+                }
+                bracket = bracket.max((a - b).abs() / (SPEED_RESOLUTION * top).max(MIN_SPEED_MM_S));
+            }
         }
-        let (whole, windowed) = (&outs[0].0, &outs[1].0);
-        let worst = whole
-            .plan
-            .speeds
-            .iter()
-            .zip(&windowed.plan.speeds)
-            .map(|(&a, &b)| (a - b).abs() / (SPEED_RESOLUTION * a.max(b)).max(MIN_SPEED_MM_S))
-            .fold(0.0, f64::max);
+        worst_rel = worst_rel.max(rel);
+        worst_bracket = worst_bracket.max(bracket);
         let dev = |o: &tolerance_mm::Outcome| o.measured_mm.iter().copied().fold(0.0, f64::max);
         println!(
-            "| {} | {} | {} | {} | {:.2} | {} | {} | {:.2} | {:.4} | {:.4} | {:.2} |",
+            "| {} | {} | {} | {} | {:.2} | {} | {} | {:.2} | {} | {:.2} | {:.4} | {:.4} | {:.4} | {:.2} |",
             std::path::Path::new(file)
                 .file_name()
                 .unwrap()
                 .to_string_lossy(),
-            whole.plan.speeds.len(),
-            whole.passes,
-            whole.rendered_samples,
-            outs[0].1,
-            windowed.passes,
-            windowed.rendered_samples,
-            outs[1].1,
-            dev(whole),
-            dev(windowed),
-            worst
+            whole.0.plan.speeds.len(),
+            whole.0.passes,
+            whole.0.rendered_samples,
+            whole.1,
+            rounds[0].0.passes,
+            rounds[0].0.rendered_samples,
+            rounds[0].1,
+            rounds[1].0.passes,
+            rounds[1].1,
+            dev(&whole.0),
+            dev(&rounds[0].0),
+            rel,
+            bracket
         );
     }
+    println!("worst over all files: relative {worst_rel:.4}, {worst_bracket:.2} brackets");
 }

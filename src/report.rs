@@ -575,7 +575,7 @@ impl<W: Write> ReportSink<W> {
             limits: self.limits.clone(),
             regulation_passes: 1 + t.regulation_ops,
             tolerance_mm: self.tolerance_mm,
-            tolerance_passes: 0,
+            tolerance_passes: t.tolerance_passes,
             max_measured_deviation_mm: self.max_measured,
             warnings: t.warnings.len(),
         }

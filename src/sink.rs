@@ -141,6 +141,9 @@ pub struct Totals {
     /// The program's start and end points, mm.
     pub start_mm: [f64; 3],
     pub end_mm: [f64; 3],
+    /// Passes (plan + render + measure) of the mm search, over all its windows (0 in
+    /// the default mode).
+    pub tolerance_passes: usize,
 }
 
 /// Where a planned program goes (see the module's documentation for the order of calls).

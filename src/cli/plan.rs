@@ -11,12 +11,13 @@ use cornerplan::batch::{self, Job, Row, SummaryFormat};
 use cornerplan::compensate::Butterworth;
 use cornerplan::machine::Machine;
 use cornerplan::parse::ParseOptions;
-use cornerplan::pipeline::{self, Output};
+use cornerplan::pipeline;
 use cornerplan::plan::PlanWarning;
 use cornerplan::report::{MeasureSetup, ReportFormat, ReportHead, ReportSink};
 use cornerplan::shape::AxisShaping;
 use cornerplan::stream::{Assume, Broken};
-use cornerplan::write::{write_trajectory, Format, Layout};
+use cornerplan::tolerance_mm::streamed::MmRun;
+use cornerplan::write::{Format, Layout};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use rayon::prelude::*;
 use std::io::{self, IsTerminal, Write};
@@ -94,30 +95,12 @@ impl FormatArg {
     }
 }
 
-/// Writes a planned trajectory in the chosen format.
-fn write_samples(
-    w: &mut dyn Write,
-    out: &Output,
-    format: Format,
-    precision: usize,
-) -> io::Result<()> {
-    let layout = Layout::new(
-        format,
-        out.plan.path.moves_z,
-        precision,
-        out.trajectory.period_s,
-    )
-    .with_carried(out.trajectory.carried_axes);
-    write_trajectory(w, &out.trajectory, layout)
-}
-
 /// Commands read before a file output starts streaming (see [`run_streaming`]).
 const FIRST_LOOK: usize = 20_000;
 
-/// One file: streamed (see [`stream_file`]), with its report and summary. Returns None
-/// when the program needs the in-memory pipeline (a corner tolerance in mm), else its
-/// summary row and exit.
-fn run_streaming(args: &PlanArgs, s: &Settings) -> Result<Option<(Row, Exit)>> {
+/// One file: streamed (see [`stream_file`]), with its report and summary: its summary row
+/// and exit.
+fn run_streaming(args: &PlanArgs, s: &Settings) -> Result<(Row, Exit)> {
     let input = &args.inputs[0];
     let file = input.display().to_string();
     let output = args.output.clone().unwrap_or_else(|| PathBuf::from("-"));
@@ -128,25 +111,21 @@ fn run_streaming(args: &PlanArgs, s: &Settings) -> Result<Option<(Row, Exit)>> {
     // A summary needs the whole program even when standard output closes early.
     let keep_going = args.summary.is_some();
     match stream_file(input, &file, &output, s, report, keep_going)? {
-        Streamed::InMemory => Ok(None),
         Streamed::Done(summary) => {
             print_warnings(&file, &summary.warnings, s.quiet, &mut |m| eprint!("{m}"));
-            Ok(Some((streamed_row(file, &summary), Exit::Ok)))
+            Ok((streamed_row(file, &summary), Exit::Ok))
         }
         // Standard output closed early (`| head`): not an error.
         Streamed::Failed(cornerplan::stream::Error::Write(e))
             if e.kind() == io::ErrorKind::BrokenPipe =>
         {
-            Ok(Some((
-                Row::failed(file, "standard output closed", 0),
-                Exit::Ok,
-            )))
+            Ok((Row::failed(file, "standard output closed", 0), Exit::Ok))
         }
         Streamed::Failed(e @ cornerplan::stream::Error::Write(_)) => Err(e.into()),
         Streamed::Failed(e) => {
             let message = e.to_string();
             eprintln!("{message}");
-            Ok(Some((Row::failed(file, &message, 0), Exit::InputFailed)))
+            Ok((Row::failed(file, &message, 0), Exit::InputFailed))
         }
     }
 }
@@ -173,8 +152,6 @@ fn streamed_row(file: String, summary: &cornerplan::stream::Summary) -> Row {
 /// How a streamed file ended.
 enum Streamed {
     Done(cornerplan::stream::Summary),
-    /// The program asks for a corner tolerance in mm: plan it in memory.
-    InMemory,
     Failed(cornerplan::stream::Error),
 }
 
@@ -192,8 +169,10 @@ pub fn rewindable(output: &Path) -> bool {
 /// A target that cannot be rewound ([`rewindable`]) is never restarted: the whole program
 /// is read first, so that a G-code error is reported before any row and the z column is
 /// known. A file is written under a temporary name, so a look at the program's start is
-/// enough: if Z or a G64 P shows up later, the run stops and starts again knowing. A
-/// report reads the whole program first too (its measurement needs the fastest feed).
+/// enough: if Z shows up later, the run stops and starts again knowing. A report, and
+/// the mm mode (`--tolerance-mm`, or a `G64 P` in the look), read the whole program
+/// first too (their measurement needs the fastest feed); a `G64 P` past the look starts
+/// the run again in mm mode after a scan of the whole program.
 fn stream_file(
     input: &Path,
     file: &str,
@@ -208,8 +187,12 @@ fn stream_file(
     } else {
         usize::MAX
     };
-    let scan = match super::stream_out::prescan(input, file, &s.machine, &s.opts, look) {
-        Ok(p) if p.mm_tolerance => return Ok(Streamed::InMemory),
+    let prescan = |look| super::stream_out::prescan(input, file, &s.machine, &s.opts, look);
+    let scan = match prescan(look) {
+        Ok(p) if p.mm_tolerance && !p.whole => prescan(usize::MAX),
+        other => other,
+    };
+    let mut scan = match scan {
         Ok(p) => p,
         Err(e) => return Ok(Streamed::Failed(e.into())),
     };
@@ -224,20 +207,23 @@ fn stream_file(
     loop {
         let layout = Layout::new(s.format, with_z, s.precision, s.machine.sample_period_s)
             .with_carried(carried);
+        let mm = scan.mm_tolerance.then_some(MmRun {
+            fastest_feed_mm_s: scan.fastest_feed_mm_s,
+            tolerance_flag: super::warnings::tolerance_flag(),
+        });
         let assume = Assume {
             z_still: !with_z,
-            no_mm_tolerance: true,
+            no_mm_tolerance: mm.is_none(),
         };
+        let run = Run { layout, assume, mm };
         let out = match report {
-            Some(target) => {
-                stream_with_report(input, file, output, s, layout, assume, target, &scan)?
-            }
+            Some(target) => stream_with_report(input, file, output, s, run, target, &scan)?,
             None if keep_going => {
                 let mut summary = cornerplan::report::SummarySink::default();
                 let extra: &mut dyn cornerplan::sink::Sink = &mut summary;
-                super::stream_out::run(input, file, output, s, layout, assume, Some(extra))?
+                run.stream(input, file, output, s, Some(extra))?
             }
-            None => super::stream_out::run(input, file, output, s, layout, assume, None)?,
+            None => run.stream(input, file, output, s, None)?,
         };
         match out {
             Ok(summary) => return Ok(Streamed::Done(summary)),
@@ -256,22 +242,47 @@ fn stream_file(
             Err(cornerplan::stream::Error::Assumption {
                 what: Broken::MmTolerance,
                 ..
-            }) => return Ok(Streamed::InMemory),
+            }) => match prescan(usize::MAX) {
+                Ok(p) => scan = p,
+                Err(e) => return Ok(Streamed::Failed(e.into())),
+            },
             Err(e) => return Ok(Streamed::Failed(e)),
         }
     }
 }
 
+/// How one streamed run lays out its rows and plans.
+#[derive(Clone, Copy)]
+struct Run {
+    layout: Layout,
+    assume: Assume,
+    /// The mm mode's needs, when the program plans in it.
+    mm: Option<MmRun>,
+}
+
+impl Run {
+    /// [`super::stream_out::run`] with these settings.
+    fn stream(
+        self,
+        input: &Path,
+        file: &str,
+        output: &Path,
+        s: &Settings,
+        extra: Option<&mut dyn cornerplan::sink::Sink>,
+    ) -> Result<Result<cornerplan::stream::Summary, cornerplan::stream::Error>> {
+        let Run { layout, assume, mm } = self;
+        super::stream_out::run(input, file, output, s, layout, assume, mm, extra)
+    }
+}
+
 /// [`super::stream_out::run`] with the report written beside the samples as the stream
 /// goes, under a temporary name renamed once both are complete (or to standard output).
-#[allow(clippy::too_many_arguments)]
 fn stream_with_report(
     input: &Path,
     file: &str,
     output: &Path,
     s: &Settings,
-    layout: Layout,
-    assume: Assume,
+    run: Run,
     target: ReportTarget,
     scan: &super::stream_out::Prescan,
 ) -> Result<Result<cornerplan::stream::Summary, cornerplan::stream::Error>> {
@@ -289,7 +300,7 @@ fn stream_with_report(
     let stream = |w: &mut dyn Write, spool: PathBuf| {
         let mut sink = ReportSink::new(w, target.format, head.clone(), machine, setup, spool);
         let extra: &mut dyn cornerplan::sink::Sink = &mut sink;
-        super::stream_out::run(input, file, output, s, layout, assume, Some(extra))
+        run.stream(input, file, output, s, Some(extra))
     };
     if target.path.as_os_str() == "-" {
         let stdout = io::stdout();
@@ -433,17 +444,12 @@ pub fn run(args: PlanArgs) -> Result<Exit> {
             "the samples and the report cannot both go to standard output: give -o FILE or --report FILE",
         );
     }
-    // One file streams, its report and summary too, unless it asks for a corner tolerance
-    // in mm (planned in memory).
-    let streamed = if !batch_mode {
-        run_streaming(&args, &settings)?
-    } else {
-        None
-    };
+    // One file streams, its report and summary too, in every mode.
     let mut table = Ok(());
-    let (rows, exit) = if let Some((row, exit)) = streamed {
+    let (rows, exit) = if !batch_mode {
+        let (row, exit) = run_streaming(&args, &settings)?;
         (vec![row], exit)
-    } else if batch_mode {
+    } else {
         match run_batch(&args, &settings)? {
             Ok(rows) => {
                 // Written after the summary: a closed table reader does not lose it.
@@ -453,12 +459,6 @@ pub fn run(args: PlanArgs) -> Result<Exit> {
             }
             Err(exit) => return Ok(exit),
         }
-    } else {
-        let (row, exit) = run_single(&args, &settings)?;
-        if exit == Exit::Usage {
-            return Ok(exit);
-        }
-        (vec![row], exit)
     };
     if let (Some(path), Some(format)) = (&args.summary, summary_format) {
         write_atomically(path, |w| match format {
@@ -470,91 +470,11 @@ pub fn run(args: PlanArgs) -> Result<Exit> {
     Ok(exit)
 }
 
-/// One input, as the command always worked: `-o FILE`, or `-` (the default) for stdout.
-fn run_single(args: &PlanArgs, s: &Settings) -> Result<(Row, Exit)> {
-    let input = &args.inputs[0];
-    let file = input.display().to_string();
-    let output = args.output.clone().unwrap_or_else(|| PathBuf::from("-"));
-    let planned = match plan_file(input, &file, s) {
-        Ok(o) => o,
-        Err(e) => {
-            eprintln!("{e}");
-            return Ok((Row::failed(file, &e, 0), Exit::InputFailed));
-        }
-    };
-    print_warnings(&file, &planned.warnings, s.quiet, &mut |m| eprint!("{m}"));
-    let row = summary_row(&file, &planned, &s.machine);
-    let write = |w: &mut dyn Write| write_samples(w, &planned, s.format, s.precision);
-    if output.as_os_str() == "-" {
-        let stdout = io::stdout();
-        let mut lock = io::BufWriter::with_capacity(1 << 20, stdout.lock());
-        if let Err(e) = write(&mut lock).and_then(|_| lock.flush()) {
-            if e.kind() != io::ErrorKind::BrokenPipe {
-                return Err(e).context("cannot write to standard output");
-            }
-        }
-    } else {
-        write_atomically(&output, write)?;
-    }
-    if let Some(path) = &args.report {
-        if let Err(e) = write_report(path, args.report_format(path), &planned, &file, &s.machine) {
-            // A failed run leaves no output of its own behind.
-            if output.as_os_str() != "-" {
-                let _ = std::fs::remove_file(&output);
-            }
-            return Err(e);
-        }
-    }
-    Ok((row, Exit::Ok))
-}
-
-/// Reads and plans one file; the error is the message to show (possibly several lines).
-fn plan_file(input: &Path, file: &str, s: &Settings) -> Result<Output, String> {
-    let src = super::output::open_input(input)
-        .and_then(|mut f| {
-            let mut v = Vec::new();
-            io::Read::read_to_end(&mut f, &mut v).map(|_| v)
-        })
-        .map_err(|e| format!("{file}: cannot read: {e}"))?;
-    let mut out = pipeline::run(&src, file, &s.machine, &s.opts).map_err(|e| e.to_string())?;
-    super::warnings::add_tolerance_note(&mut out);
-    Ok(out)
-}
-
 fn print_warnings(file: &str, warnings: &[PlanWarning], quiet: bool, emit: &mut dyn FnMut(&str)) {
     if quiet || warnings.is_empty() {
         return;
     }
     emit(&super::warnings::render(file, warnings));
-}
-
-fn summary_row(file: &str, out: &Output, machine: &Machine) -> Row {
-    let report = pipeline::report(out, file, machine);
-    Row::ok(
-        file.to_string(),
-        report.totals.blocks,
-        report.totals.samples,
-        report.totals.cycle_time_programmed_s,
-        report.totals.max_delta_mm2,
-        out.warnings.len(),
-    )
-}
-
-fn write_report(
-    path: &Path,
-    format: ReportFormat,
-    out: &Output,
-    file: &str,
-    machine: &Machine,
-) -> Result<()> {
-    let report = pipeline::report(out, file, machine);
-    write_atomically(path, |w| match format {
-        ReportFormat::Json => {
-            serde_json::to_writer_pretty(&mut *w, &report)?;
-            w.write_all(b"\n")
-        }
-        ReportFormat::Jsonl => cornerplan::report::write_jsonl(w, &report),
-    })
 }
 
 /// Several inputs or a folder. `Err(exit)` when the run cannot start (the message is shown).
@@ -695,56 +615,28 @@ fn run_job(
         };
         (dir.join(batch::output_rel(&job.rel, ext)), format)
     });
-    {
-        // Stream, in memory that does not grow with the file, the report beside it.
-        let parents = create_parent(&csv_path).and_then(|_| match &report_path {
-            Some((p, _)) => create_parent(p),
-            None => Ok(()),
-        });
-        if let Err(e) = parents {
-            return fail(format!("{file}: {e:#}"), 0);
-        }
-        let report = report_path.as_ref().map(|(path, format)| ReportTarget {
-            path,
-            format: *format,
-        });
-        match stream_file(&job.input, &file, &csv_path, s, report, false) {
-            Err(e) => return fail(format!("{file}: {e:#}"), 0),
-            Ok(Streamed::Failed(e)) => return fail(e.to_string(), 0),
-            Ok(Streamed::Done(summary)) => {
-                print_warnings(&file, &summary.warnings, s.quiet, &mut |m| {
-                    bar.suspend(|| eprint!("{m}"))
-                });
-                return streamed_row(file, &summary);
-            }
-            Ok(Streamed::InMemory) => {}
-        }
-    }
-    let planned = match plan_file(&job.input, &file, s) {
-        Ok(o) => o,
-        Err(e) => return fail(e, 0),
-    };
-    print_warnings(&file, &planned.warnings, s.quiet, &mut |m| {
-        bar.suspend(|| eprint!("{m}"))
+    // Stream, in memory that does not grow with the file, the report beside it.
+    let parents = create_parent(&csv_path).and_then(|_| match &report_path {
+        Some((p, _)) => create_parent(p),
+        None => Ok(()),
     });
-    let n_warn = planned.warnings.len();
-    let written = create_parent(&csv_path).and_then(|_| {
-        write_atomically(&csv_path, |w| {
-            write_samples(w, &planned, s.format, s.precision)
-        })
-    });
-    if let Err(e) = written {
-        return fail(format!("{file}: {e:#}"), n_warn);
+    if let Err(e) = parents {
+        return fail(format!("{file}: {e:#}"), 0);
     }
-    if let Some((path, format)) = &report_path {
-        let r = write_report(path, *format, &planned, &file, &s.machine);
-        if let Err(e) = r {
-            // A failed file leaves no output of this run behind.
-            let _ = std::fs::remove_file(&csv_path);
-            return fail(format!("{file}: {e:#}"), n_warn);
+    let report = report_path.as_ref().map(|(path, format)| ReportTarget {
+        path,
+        format: *format,
+    });
+    match stream_file(&job.input, &file, &csv_path, s, report, false) {
+        Err(e) => fail(format!("{file}: {e:#}"), 0),
+        Ok(Streamed::Failed(e)) => fail(e.to_string(), 0),
+        Ok(Streamed::Done(summary)) => {
+            print_warnings(&file, &summary.warnings, s.quiet, &mut |m| {
+                bar.suspend(|| eprint!("{m}"))
+            });
+            streamed_row(file, &summary)
         }
     }
-    summary_row(&file, &planned, &s.machine)
 }
 
 fn create_parent(path: &Path) -> Result<()> {

@@ -9,6 +9,7 @@ use cornerplan::plan::{Block, Junction, PathBuilder};
 use cornerplan::shape::AxisShaping;
 use cornerplan::sink::{Discard, Sink, Tee};
 use cornerplan::stream::{self, Assume, Summary};
+use cornerplan::tolerance_mm::streamed::{self, MmRun};
 use cornerplan::write::{npy_header, with_parallel_writer, Format, Layout};
 use std::fs::File;
 use std::io::{self, BufReader, Seek, SeekFrom, Write};
@@ -19,8 +20,10 @@ pub struct Prescan {
     /// Any block moves Z (the output gets a z column).
     pub moves_z: bool,
     /// Some junction has a corner tolerance in mm (G64 P, or the machine's): that mode
-    /// renders the command in its search, so it runs in memory, not streamed.
+    /// measures with the whole program's fastest feed, so it is scanned to the end first.
     pub mm_tolerance: bool,
+    /// The whole program was scanned (not only its first commands).
+    pub whole: bool,
     /// The carried axes the program names (`--extra-axes carry`), bit i for `CARRIED[i]`.
     pub carried_axes: u8,
     /// The fastest programmed feed of the blocks seen, mm/s (the measured deviation's
@@ -96,6 +99,7 @@ pub fn prescan(
     let mut scan = Prescan {
         moves_z: false,
         mm_tolerance: machine.tolerance_mm.is_some(),
+        whole: false,
         carried_axes: 0,
         fastest_feed_mm_s: 0.0,
         rows_at_least: 0.0,
@@ -127,6 +131,7 @@ pub fn prescan(
             }
             scan.moves_z = builder.moves_z();
             scan.carried_axes = builder.carried_axes();
+            scan.whole = ended || !more;
             return Ok(scan);
         }
     }
@@ -146,6 +151,7 @@ pub fn run(
     settings: &super::plan::Settings,
     layout: Layout,
     assume: Assume,
+    mm: Option<MmRun>,
     extra: Option<&mut dyn Sink>,
 ) -> Result<Result<Summary, stream::Error>> {
     let keep = extra.is_some();
@@ -169,7 +175,7 @@ pub fn run(
         let src = open()?;
         let ((result, closed), rows, written) = with_parallel_writer(w, layout, threads, |sink| {
             let mut tee = Tee::new(sink, &mut *extra, keep);
-            let result = stream::run_assuming(src, file, machine, opts, assume, &mut tee);
+            let result = run_mode(src, file, machine, opts, assume, mm, &mut tee);
             (result, tee.a_failed())
         });
         if let (Ok(summary), Some(_)) = (&result, closed) {
@@ -201,7 +207,7 @@ pub fn run(
         let src = open()?;
         let (result, rows, written) = with_parallel_writer(w, layout, threads, |sink| {
             let mut tee = Tee::new(sink, &mut *extra, false);
-            stream::run_assuming(src, file, machine, opts, assume, &mut tee)
+            run_mode(src, file, machine, opts, assume, mm, &mut tee)
         });
         let mut w = written.with_context(|| format!("cannot write {}", output.display()))?;
         let Ok(summary) = result else {
@@ -227,6 +233,23 @@ pub fn run(
             staged.abandon();
             other
         }
+    }
+}
+
+/// The streaming pipeline in the default mode, or in mm mode (`mm`: what it needs of the
+/// whole program).
+fn run_mode<R: io::BufRead + Send, S: Sink>(
+    src: R,
+    file: &str,
+    machine: &Machine,
+    opts: &ParseOptions,
+    assume: Assume,
+    mm: Option<MmRun>,
+    sink: &mut S,
+) -> Result<Summary, stream::Error> {
+    match mm {
+        Some(mm) => streamed::run(src, file, machine, opts, assume, mm, sink),
+        None => stream::run_assuming(src, file, machine, opts, assume, sink),
     }
 }
 

@@ -1,47 +1,24 @@
 //! Warnings as a person reads them: one kind repeated over many lines is shown a few
 //! times and then counted, with a hint where one helps.
 
-use cornerplan::pipeline::Output;
 use cornerplan::plan::PlanWarning;
 use std::sync::OnceLock;
 
 /// The δ̂ tolerance given with `--tolerance`, if it was.
 static TOLERANCE_FLAG: OnceLock<f64> = OnceLock::new();
 
-/// Remembers the `--tolerance` of this run (for [`add_tolerance_note`]).
+/// Remembers the `--tolerance` of this run (for [`tolerance_flag`]).
 pub fn note_tolerance_flag(v: Option<f64>) {
     if let Some(v) = v {
         let _ = TOLERANCE_FLAG.set(v);
     }
 }
 
-/// With `--tolerance` given, a program whose own `G64 P` sets a corner tolerance in mm
-/// gets a warning at the first junction under it saying which one wins there (the
-/// program's, from that line on), kept with the plan's warnings (the report lists it).
-pub fn add_tolerance_note(out: &mut Output) {
-    let Some(&flag) = TOLERANCE_FLAG.get() else {
-        return;
-    };
-    let Some(j) = out
-        .plan
-        .path
-        .junctions
-        .iter()
-        .find(|j| j.tolerance_mm.is_some())
-    else {
-        return;
-    };
-    let p = j.tolerance_mm.unwrap_or_default();
-    let note = PlanWarning {
-        line: j.line,
-        message: format!(
-            "the program's G64 P{p} (a corner tolerance of {p} mm) wins over --tolerance \
-             {flag} mm² from here on; --tolerance applies only where no G64 P is in force \
-             (--tolerance-mm MM sets one mm tolerance everywhere, over the program's)"
-        ),
-    };
-    let at = out.warnings.partition_point(|w| w.line <= note.line);
-    out.warnings.insert(at, note);
+/// The `--tolerance` of this run, if it was given: a program whose own `G64 P` sets a
+/// corner tolerance in mm gets a note at the first junction under it saying which one
+/// wins there (`tolerance_mm::streamed::flag_note`).
+pub fn tolerance_flag() -> Option<f64> {
+    TOLERANCE_FLAG.get().copied()
 }
 
 /// Warnings of one kind shown before the rest are counted.

@@ -177,6 +177,11 @@ impl<'p> Regulator<'p> {
         }
     }
 
+    /// S of the module notes: the braking distance from Vmax and a margin, mm.
+    pub fn settle_mm(&self) -> f64 {
+        self.settle_mm
+    }
+
     /// How far behind the lowest junction that can still change a junction is final, mm.
     pub fn lag_mm(&self) -> f64 {
         4.0 * (self.settle_mm + self.reach_mm) + 1.0

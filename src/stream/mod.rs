@@ -30,6 +30,7 @@ use crate::shape::AxisShaping;
 use crate::sink::BlockInfo;
 pub use assemble::{Final, Renderer, Stop, BATCH_ROWS};
 use std::io::{self, BufRead};
+use std::sync::mpsc::SyncSender;
 
 /// The sink interface under its former name.
 pub use crate::sink::Sink as RowSink;
@@ -59,7 +60,8 @@ pub enum Error {
 pub struct Assume {
     /// No block moves Z (the rows are laid out without a z column).
     pub z_still: bool,
-    /// No `G64 P` asks for a corner tolerance in mm (that mode runs in memory).
+    /// No `G64 P` asks for a corner tolerance in mm (that mode plans with the mm search,
+    /// `tolerance_mm::streamed`, which needs to know the whole program's fastest feed).
     pub no_mm_tolerance: bool,
 }
 
@@ -76,7 +78,7 @@ pub enum Broken {
 pub type Summary = crate::sink::Totals;
 
 /// What the planning thread sends: the blocks a chunk made final, then the end.
-enum Planned {
+pub(crate) enum Planned {
     Blocks(Vec<(Final, Box<JunctionRecord>)>),
     /// The program has ended; the dwell at its last junction, s.
     End {
@@ -86,15 +88,33 @@ enum Planned {
 }
 
 /// What the planning thread found besides the blocks.
-struct PlanTotals {
-    blocks: usize,
-    moves_z: bool,
-    regulation_ops: usize,
-    max_window_blocks: usize,
-    warnings: Vec<PlanWarning>,
-    max_delta_mm2: f64,
-    start_mm: [f64; 3],
-    end_mm: [f64; 3],
+pub(crate) struct PlanTotals {
+    pub(crate) blocks: usize,
+    pub(crate) moves_z: bool,
+    pub(crate) regulation_ops: usize,
+    pub(crate) max_window_blocks: usize,
+    pub(crate) warnings: Vec<PlanWarning>,
+    pub(crate) max_delta_mm2: f64,
+    pub(crate) start_mm: [f64; 3],
+    pub(crate) end_mm: [f64; 3],
+    /// Passes of the mm search (0 in the default mode).
+    pub(crate) tolerance_passes: usize,
+}
+
+impl PlanTotals {
+    pub(crate) fn new(start_mm: [f64; 3]) -> Self {
+        PlanTotals {
+            blocks: 0,
+            moves_z: false,
+            regulation_ops: 0,
+            max_window_blocks: 0,
+            warnings: Vec::new(),
+            max_delta_mm2: 0.0,
+            start_mm,
+            end_mm: start_mm,
+            tolerance_passes: 0,
+        }
+    }
 }
 
 /// Streams one program from `src` to `sink`.
@@ -123,6 +143,34 @@ pub fn run_assuming<R: BufRead + Send, S: RowSink>(
     assume: Assume,
     sink: &mut S,
 ) -> Result<Summary, Error> {
+    run_planned(
+        src,
+        file,
+        machine,
+        opts,
+        !assume.z_still,
+        sink,
+        |chunks, shaping, tx| plan_chunks(chunks, file, machine, opts, assume, shaping, tx),
+    )
+}
+
+/// [`run`] with the planning half given: it takes the reader's chunks and sends the
+/// blocks whose speeds are final (the default mode's [`plan_chunks`], or the mm mode's
+/// search in `tolerance_mm::streamed`); this thread renders them into `sink`.
+pub(crate) fn run_planned<R, S, P>(
+    src: R,
+    file: &str,
+    machine: &Machine,
+    opts: &ParseOptions,
+    with_z: bool,
+    sink: &mut S,
+    plan_half: P,
+) -> Result<Summary, Error>
+where
+    R: BufRead + Send,
+    S: RowSink,
+    P: FnOnce(&mut Chunks, &AxisShaping, SyncSender<Planned>) -> Result<PlanTotals, Error> + Send,
+{
     let shaping = AxisShaping::for_machine(machine);
     let filter = Butterworth::for_machine(machine, &shaping);
     let period = machine.sample_period_s;
@@ -130,19 +178,18 @@ pub fn run_assuming<R: BufRead + Send, S: RowSink>(
     let overlap = assemble::overlap(filter.as_ref(), &shaping, vfast);
     let (tx, rx) = std::sync::mpsc::sync_channel::<Planned>(4);
     std::thread::scope(|scope| {
-        let planner = scope.spawn(|| {
+        let shaping = &shaping;
+        let planner = scope.spawn(move || {
             let reader = Reader::new(src, file, opts).map_err(ReadError::from)?;
-            with_reader_thread(reader, |chunks| {
-                plan_chunks(chunks, file, machine, opts, assume, &shaping, tx)
-            })
+            with_reader_thread(reader, |chunks| plan_half(chunks, shaping, tx))
         });
         let rendered = (|| -> io::Result<Option<assemble::Rendered>> {
             sink.begin(&Header {
-                with_z: !assume.z_still,
+                with_z,
                 period_s: period,
                 rows: None,
             })?;
-            let mut renderer = Renderer::new(sink, &shaping, filter.as_ref(), period, overlap);
+            let mut renderer = Renderer::new(sink, shaping, filter.as_ref(), period, overlap);
             for msg in rx.iter() {
                 match msg {
                     Planned::Blocks(blocks) => {
@@ -178,6 +225,7 @@ pub fn run_assuming<R: BufRead + Send, S: RowSink>(
             max_delta_mm2: totals.max_delta_mm2,
             start_mm: totals.start_mm,
             end_mm: totals.end_mm,
+            tolerance_passes: totals.tolerance_passes,
         };
         sink.finish(&summary)?;
         Ok(summary)
@@ -194,21 +242,12 @@ fn plan_chunks(
     opts: &ParseOptions,
     assume: Assume,
     shaping: &AxisShaping,
-    tx: std::sync::mpsc::SyncSender<Planned>,
+    tx: SyncSender<Planned>,
 ) -> Result<PlanTotals, Error> {
     let planner = Planner::new(machine, shaping);
     let mut builder = PathBuilder::new(opts.start_mm, machine, shaping.safety_pause_s());
     let mut reg = Regulator::new(&planner);
-    let mut totals = PlanTotals {
-        blocks: 0,
-        moves_z: false,
-        regulation_ops: 0,
-        max_window_blocks: 0,
-        warnings: Vec::new(),
-        max_delta_mm2: 0.0,
-        start_mm: opts.start_mm,
-        end_mm: opts.start_mm,
-    };
+    let mut totals = PlanTotals::new(opts.start_mm);
     // Speed and block of the junction before the next one handed out (for V2).
     let mut before: Option<(f64, f64)> = None;
     let mut commands: Vec<Command> = Vec::new();
@@ -303,6 +342,16 @@ fn plan_chunks(
     totals.blocks = builder.len();
     totals.moves_z = builder.moves_z();
     totals.regulation_ops = reg.ops();
+    totals.warnings = all_warnings(reader, &mut builder, warnings);
+    Ok(totals)
+}
+
+/// The reader's, the block cutter's and the planner's warnings, in line order.
+pub(crate) fn all_warnings(
+    reader: &mut Chunks,
+    builder: &mut PathBuilder,
+    planner: Vec<PlanWarning>,
+) -> Vec<PlanWarning> {
     let mut all: Vec<PlanWarning> = std::mem::take(&mut reader.warnings)
         .into_iter()
         .map(|w| PlanWarning {
@@ -311,10 +360,9 @@ fn plan_chunks(
         })
         .collect();
     all.extend(builder.take_warnings());
-    all.extend(warnings);
+    all.extend(planner);
     all.sort_by_key(|w| w.line);
-    totals.warnings = all;
-    Ok(totals)
+    all
 }
 
 /// Junction `g`'s record from the window; `before` is the speed at junction g − 1 and
@@ -399,7 +447,7 @@ fn plan_only_chunks(
 /// Reads the next chunk of commands into the block cutter and takes what it cut: the
 /// blocks, their junctions (with the final one once the program has ended), whether it
 /// has, and whether a command it took asks for a corner tolerance in mm (`G64 P`).
-fn next_chunk(
+pub(crate) fn next_chunk(
     reader: &mut Chunks,
     builder: &mut PathBuilder,
     commands: &mut Vec<Command>,
@@ -448,7 +496,7 @@ fn regulate(
 type Chunk = Result<(Vec<Command>, bool, Vec<crate::parse::Warning>), ReadError>;
 
 /// The chunks of commands a reader thread reads ahead, in order.
-struct Chunks {
+pub(crate) struct Chunks {
     rx: std::sync::mpsc::Receiver<Chunk>,
     spare: std::sync::mpsc::Sender<Vec<Command>>,
     /// Warnings of the chunks taken so far (those of chunks read ahead but never taken
@@ -526,7 +574,8 @@ pub fn stop_at(index: usize, j: &Junction) -> Option<Stop> {
     })
 }
 
-fn exceeds(line: usize, delta: f64, tol: f64) -> PlanWarning {
+/// The warning of a junction whose δ̂ exceeds the tolerance even at rest.
+pub(crate) fn exceeds(line: usize, delta: f64, tol: f64) -> PlanWarning {
     PlanWarning {
         line,
         message: format!(

@@ -496,51 +496,101 @@ fn cli_flag_and_report() {
     assert_eq!(bad.status.code(), Some(2));
 }
 
-/// The windowed search (only the neighbourhoods of the junctions a pass's changes reach
-/// re-rendered) against the whole-program search it replaced (every pass renders
-/// everything, `Rendering::Whole`): on star, π and μ at D = 0.05 and 0.02 on the paper's
-/// machine the junction speeds agree within the search's bracket (max(1 % of the speed,
-/// 0.5 mm/s)), and the windowed plan's written command stays in the band, checked by the
-/// bucket grid on the whole output.
+/// A random walk of `n` segments of 0.1–0.5 mm turning up to ±12° a segment at F6000
+/// (the shape of `examples/bench_large`'s programs), with a plunge and retract every 1000
+/// segments: long enough that the streamed search works on several windows.
+fn random_walk(n: usize) -> String {
+    let mut g = String::from("G21 G90 G94\nG0 X0 Y0 Z1\nG1 Z0 F6000\n");
+    let mut seed = 0x9E37_79B9_7F4A_7C15u64;
+    let mut next = || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let (mut x, mut y, mut h, mut turn) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
+    for i in 0..n {
+        turn = (turn + (next() - 0.5) * 4.0).clamp(-12.0, 12.0);
+        h += turn.to_radians();
+        let len = 0.1 + 0.4 * next();
+        x += len * h.cos();
+        y += len * h.sin();
+        g.push_str(&format!("G1 X{x:.4} Y{y:.4}\n"));
+        if i % 1000 == 999 {
+            g.push_str("G1 Z1\nG1 Z0\n");
+        }
+    }
+    g.push_str("M2\n");
+    g
+}
+
+/// The streamed search (a sliding window of blocks; at its default round size, and at
+/// 128 blocks a round, so that every program is searched in several windows) against the
+/// whole-program oracle (one window, every pass renders everything): on star, π, μ and a
+/// 6000-segment random walk at D = 0.05 and 0.02 on the paper's machine the junction
+/// speeds agree within the search's bracket (max(1 % of the speed, 0.5 mm/s)), and the
+/// streamed plan's written command stays in the band, checked by the bucket grid on the
+/// whole output.
 #[test]
-fn windowed_search_matches_the_whole_program_search() {
-    for name in ["star.nc", "pi.nc", "mu.nc"] {
-        let text = read(&shipped_path(name));
+fn streamed_search_matches_the_whole_program_search() {
+    let mut programs: Vec<(String, String)> = ["star.nc", "pi.nc", "mu.nc"]
+        .iter()
+        .map(|n| (n.to_string(), read(&shipped_path(n))))
+        .collect();
+    programs.push(("walk".into(), random_walk(6000)));
+    for (name, text) in &programs {
         for d in [0.05, 0.02] {
             let mut machine = Machine::paper();
             machine.tolerance_mm = Some(d);
             let opts = ParseOptions::default();
-            let (program, shaping, path) = parsed_path(&text, name, &machine);
+            let (program, shaping, path) = parsed_path(text, name, &machine);
             let planner = Planner::new(&machine, &shaping);
-            let [whole, windowed] = [
+            let whole = tolerance_mm::oracle::plan_whole(
+                &planner,
+                path.clone(),
+                &machine,
+                &shaping,
                 tolerance_mm::Rendering::Whole,
-                tolerance_mm::Rendering::Windowed,
-            ]
-            .map(|r| tolerance_mm::plan_rendering(&planner, path.clone(), &machine, &shaping, r));
-            for (j, (&a, &b)) in whole
-                .plan
-                .speeds
-                .iter()
-                .zip(&windowed.plan.speeds)
-                .enumerate()
-            {
-                let bracket =
-                    (tolerance_mm::SPEED_RESOLUTION * a.max(b)).max(tolerance_mm::MIN_SPEED_MM_S);
+            );
+            let band = Band::new(programmed(&program.commands, opts.start_mm), d);
+            for rounds in [tolerance_mm::streamed::ROUND_BLOCKS, 128] {
+                let streamed = tolerance_mm::streamed::plan_in_memory(
+                    &planner,
+                    path.clone(),
+                    &machine,
+                    &shaping,
+                    rounds,
+                );
+                assert_eq!(whole.plan.speeds.len(), streamed.plan.speeds.len());
+                let mut worst = 0.0f64;
+                for (j, (&a, &b)) in whole
+                    .plan
+                    .speeds
+                    .iter()
+                    .zip(&streamed.plan.speeds)
+                    .enumerate()
+                {
+                    let bracket = (tolerance_mm::SPEED_RESOLUTION * a.max(b))
+                        .max(tolerance_mm::MIN_SPEED_MM_S);
+                    worst = worst.max((a - b).abs() / bracket);
+                    assert!(
+                        (a - b).abs() <= bracket,
+                        "{name} D={d} rounds of {rounds}: junction {j}: whole {a} mm/s, streamed {b} mm/s"
+                    );
+                }
+                let (far, i) = band.worst(&streamed.trajectory);
                 assert!(
-                    (a - b).abs() <= bracket,
-                    "{name} D={d} junction {j}: whole {a} mm/s, windowed {b} mm/s"
+                    far <= d + SLACK_MM,
+                    "{name} D={d} rounds of {rounds}: sample {i} is {far} mm out"
+                );
+                // What the search measured is what the band sees, at most.
+                let measured = streamed.measured_mm.iter().copied().fold(0.0, f64::max);
+                assert!(far <= measured + SLACK_MM, "{far} {measured}");
+                eprintln!(
+                    "{name} D={d} rounds of {rounds}: passes whole {} streamed {}, samples rendered {} / {}, worst speed difference {worst:.2} brackets",
+                    whole.passes, streamed.passes, whole.rendered_samples, streamed.rendered_samples
                 );
             }
-            let band = Band::new(programmed(&program.commands, opts.start_mm), d);
-            let (worst, i) = band.worst(&windowed.trajectory);
-            assert!(
-                worst <= d + SLACK_MM,
-                "{name} D={d}: sample {i} is {worst} mm out"
-            );
-            eprintln!(
-                "{name} D={d}: passes whole {} windowed {}, samples rendered {} / {}",
-                whole.passes, windowed.passes, whole.rendered_samples, windowed.rendered_samples
-            );
         }
     }
 }

@@ -1,0 +1,310 @@
+//! Corner tolerance in millimetres (issue 7; LinuxCNC's `G64 P`): every junction that
+//! carries a tolerance D gets the largest speed for which the command that is actually
+//! written (shaped and, if on, compensated) stays within D of the programmed polyline near
+//! that corner — measured on the output, not estimated.
+//!
+//! The search, per pass: plan (caps and look-ahead, no Eq. 17 regulation at these
+//! junctions), render the written command, measure every sample's distance to the
+//! programmed polyline, and attribute it to the junction nearest along the path. A
+//! violating junction, together with its neighbours passed within one shaper window of it
+//! (their corners overlap in the command, so they are settled together), has its cap
+//! lowered to [`LOWER_FACTOR`] × its speed; once a cap holds, it is raised again by
+//! bisection between the last speed that held and the lowest that failed, to within
+//! [`SPEED_RESOLUTION`]. The deviation grows with the junction speed, so this converges
+//! in a few passes. A junction already at rest that still violates (the shaper spreads the
+//! braking into the next block's start) becomes a stop with a pause: doubled from
+//! [`FIRST_PAUSE_SAMPLES`] samples until it holds, then bisected to one sample. The first
+//! and the last pass render the whole window, the passes between only the neighbourhoods
+//! the last pass's changes reach (`search::Windowing`); passes are capped at
+//! [`MAX_PASSES`], after which the junctions still out of the band are warned about, with
+//! their G-code line.
+//!
+//! The search runs on a sliding window of blocks ([`streamed`]): a junction's written
+//! command depends only on the blocks within the shaper span and the compensation's
+//! overlap around it, and its speed only on the caps within a braking distance, so once a
+//! junction lies far enough behind the window's open end it is final and handed to the
+//! one streaming renderer, and the window moves on: memory does not grow with the
+//! program. [`oracle`] is the whole-program search (one window holding everything), kept
+//! as the reference the streamed one is tested against.
+//!
+//! The distance is the nearest point among the segments within a path-length window
+//! around the sample's programmed position p(t − τ) (the local search of
+//! [`crate::geom::NearSearch`]): a minimum over fewer segments than the whole path,
+//! so an upper bound of the true distance — holding it holds the band.
+
+pub mod oracle;
+mod search;
+pub mod streamed;
+
+use crate::compensate::Butterworth;
+use crate::geom::{point_segment_distance, Clock, NearSearch, Polyline};
+use crate::machine::Machine;
+use crate::plan::{Path, Plan, PlanOptions, Planner};
+use crate::profile::runs;
+use crate::shape::AxisShaping;
+use crate::trajectory::Trajectory;
+use search::Search;
+
+/// A violating junction's cap becomes this fraction of its speed.
+pub const LOWER_FACTOR: f64 = 0.7;
+/// The speed bisection stops when the bracket is within this fraction of the failed
+/// speed (or [`MIN_SPEED_MM_S`], whichever is larger).
+pub const SPEED_RESOLUTION: f64 = 0.01;
+/// Below this a lowered junction becomes a stop, mm/s.
+pub const MIN_SPEED_MM_S: f64 = 0.5;
+/// The first pause tried at a stop that cannot hold the tolerance, in samples.
+pub const FIRST_PAUSE_SAMPLES: f64 = 2.0;
+/// The longest pause tried, s.
+pub const MAX_PAUSE_S: f64 = 2.0;
+/// Passes (plan + render + measure) before giving up.
+pub const MAX_PASSES: usize = 80;
+/// Distances below this are recorded from the three segments around the sample without
+/// the wider search, mm (0.1 µm: far below any tolerance).
+const FLOOR_MM: f64 = 1e-4;
+
+/// Measured deviation of the written command near every junction: the largest distance
+/// from a sample attributed to junction j (nearest along the path) to the programmed
+/// polyline, mm. Local search, an upper bound of the true distance.
+pub fn measure(plan: &Plan, traj: &Trajectory, shaping: &AxisShaping) -> Vec<f64> {
+    measure_in(plan, traj, shaping, half_window_mm(&plan.path, shaping))
+}
+
+/// Half-width of the path-length window searched for the nearest segment, mm: the
+/// command lags p(t − τ) by at most about a shaper's span (and the compensation filter's
+/// smoothing): two spans at the fastest feed, and at least 1 mm.
+fn half_window_mm(path: &Path, shaping: &AxisShaping) -> f64 {
+    half_window_for(fastest_feed(path), shaping)
+}
+
+/// [`half_window_mm`] of a program whose fastest feed is `fastest_mm_s`.
+fn half_window_for(fastest_mm_s: f64, shaping: &AxisShaping) -> f64 {
+    1.0 + 2.0 * fastest_mm_s * shaping.settle_s()
+}
+
+/// [`measure`] with the nearest-segment search over ±`half_window` mm of path.
+pub(crate) fn measure_in(
+    plan: &Plan,
+    traj: &Trajectory,
+    shaping: &AxisShaping,
+    half_window: f64,
+) -> Vec<f64> {
+    let n_j = plan.path.junctions.len();
+    let mut out = vec![0.0; n_j];
+    if plan.path.blocks.is_empty() || traj.rows.is_empty() {
+        return out;
+    }
+    let line = Polyline::of_plan(plan);
+    let all_runs = runs(plan);
+    let delay = if shaping.is_shaped() {
+        shaping.tau_s
+    } else {
+        0.0
+    };
+    let mut clock = Clock::new(plan, &all_runs, &line, traj, delay);
+    let mut search = NearSearch::new(&line, half_window);
+    let s = &line.s_mm;
+    let n_seg = line.segments();
+    let mut b = 0usize;
+    for (i, p) in traj.rows.iter().enumerate() {
+        let (_, s_ref) = clock.at(traj.first_index + i as i64);
+        while b + 1 < n_seg && s[b + 1] <= s_ref {
+            b += 1;
+        }
+        let j = if s_ref - s[b] <= s[b + 1] - s_ref {
+            b
+        } else {
+            b + 1
+        };
+        let mut d0 = f64::INFINITY;
+        for k in b.saturating_sub(1)..=(b + 1).min(n_seg - 1) {
+            d0 = d0.min(point_segment_distance(*p, line.points[k], line.points[k + 1]).0);
+        }
+        // The wider search can only lower the distance: it matters only when it could
+        // raise the junction's maximum.
+        let d = if d0 > out[j] && d0 > FLOOR_MM {
+            search.nearest(*p, s_ref).distance_mm.min(d0)
+        } else {
+            d0
+        };
+        if d > out[j] {
+            out[j] = d;
+        }
+    }
+    out
+}
+
+/// The outcome of planning in mm mode.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    pub plan: Plan,
+    pub trajectory: Trajectory,
+    /// Measured deviation near every junction, mm ([`measure`]).
+    pub measured_mm: Vec<f64>,
+    /// Passes run (plan + render + measure), over all windows.
+    pub passes: usize,
+    /// Junctions given a stop and a pause to hold their tolerance.
+    pub pauses: usize,
+    /// Samples rendered over all passes (whole passes and windows).
+    pub rendered_samples: u64,
+    /// The extra cap the search settled on at every junction, mm/s (infinite where it
+    /// lowered nothing); with `plan.path` and [`Outcome::options`] it re-plans the same.
+    pub caps_mm_s: Vec<f64>,
+    /// The pause the search added at every junction, s (already in `plan.path`).
+    pub extra_pause_s: Vec<f64>,
+}
+
+impl Outcome {
+    /// The options the final plan was made with.
+    pub fn options(&self) -> PlanOptions {
+        PlanOptions {
+            extra_caps: Some(self.caps_mm_s.clone()),
+            regulated: Some(
+                self.plan
+                    .path
+                    .junctions
+                    .iter()
+                    .map(|j| j.tolerance_mm.is_none())
+                    .collect(),
+            ),
+        }
+    }
+}
+
+/// How the search renders the command on its passes after the first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Rendering {
+    /// Only the windows of blocks around the junctions whose measurement the last pass's
+    /// changes can reach, the whole command again once the search has converged.
+    Windowed,
+    /// The whole command on every pass (the search before windows: the oracle's).
+    Whole,
+}
+
+impl<'a> Search<'a> {
+    /// The search's settings for a program whose fastest programmed feed is
+    /// `fastest_feed_mm_s` (it sets the nearest-segment window and the compensation's
+    /// overlap, as in [`measure`]).
+    pub(crate) fn new(
+        planner: &'a Planner,
+        shaping: &'a AxisShaping,
+        filter: Option<&'a Butterworth>,
+        fastest_feed_mm_s: f64,
+        rendering: Rendering,
+    ) -> Self {
+        let period = planner.machine.sample_period_s;
+        let overlap = crate::stream::assemble::overlap(filter, shaping, fastest_feed_mm_s);
+        Search {
+            planner,
+            shaping,
+            filter,
+            period_s: period,
+            margin_s: shaping.settle_s() + shaping.tau_s + (overlap + 4) as f64 * period,
+            half_window_mm: half_window_for(fastest_feed_mm_s, shaping),
+            group_window_s: shaping.settle_s(),
+            rendering,
+        }
+    }
+}
+
+/// The fastest programmed feed of a path, mm/s.
+pub fn fastest_feed(path: &Path) -> f64 {
+    path.blocks.iter().map(|b| b.feed_mm_s).fold(0.0, f64::max)
+}
+
+/// Plans a path whose junctions carry a tolerance in mm (the others follow the Eq. 17
+/// regulation), rendering and measuring the written command until every such junction
+/// holds its tolerance at the largest speed that does: the streaming search
+/// ([`streamed::Driver`]) fed the path held in memory, its output collected.
+pub fn plan(planner: &Planner, path: Path, machine: &Machine, shaping: &AxisShaping) -> Outcome {
+    streamed::plan_in_memory(planner, path, machine, shaping, streamed::ROUND_BLOCKS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::search::{Timeline, Windowing};
+    use super::*;
+    use crate::parse::{parse, ParseOptions};
+    use crate::plan::build_path;
+    use crate::trajectory::render;
+
+    /// A zigzag of `n` 1 mm segments turning ±40° at F1200 (20 mm/s, 50 ms a segment).
+    fn zigzag(n: usize) -> String {
+        let mut g = String::from("G21 G90 G94\nG0 X0 Y0\nG1 F1200\n");
+        let (mut x, mut y, mut h) = (0.0f64, 0.0f64, 0.0f64);
+        for i in 0..n {
+            h += if i % 2 == 0 { 40f64 } else { -40.0 }.to_radians();
+            x += h.cos();
+            y += h.sin();
+            g.push_str(&format!("G1 X{x:.4} Y{y:.4}\n"));
+        }
+        g
+    }
+
+    /// A window's own render measures the junctions it was made for as the whole
+    /// command does (to 1e-9 mm): the margin covers the shapers and the compensation's
+    /// decay, and the window's samples fall on the whole command's grid.
+    #[test]
+    fn a_window_measures_as_the_whole_command() {
+        let mut machine = Machine::paper();
+        machine.tolerance_mm = Some(0.05);
+        let program = parse(zigzag(400).as_bytes(), "z.nc", &ParseOptions::default()).unwrap();
+        let shaping = AxisShaping::for_machine(&machine);
+        let path = build_path(
+            &program.commands,
+            [0.0; 3],
+            &machine,
+            shaping.safety_pause_s(),
+        );
+        let planner = Planner::new(&machine, &shaping);
+        let plan = planner.plan(path);
+        let filter = Butterworth::for_machine(&machine, &shaping);
+        let period = machine.sample_period_s;
+        let hw = half_window_mm(&plan.path, &shaping);
+        let whole = measure_in(
+            &plan,
+            &render(&plan, &shaping, filter.as_ref(), period),
+            &shaping,
+            hw,
+        );
+        let fastest = plan
+            .path
+            .blocks
+            .iter()
+            .map(|b| b.feed_mm_s)
+            .fold(0.0, f64::max);
+        let overlap = crate::stream::assemble::overlap(filter.as_ref(), &shaping, fastest);
+        let margin_s = shaping.settle_s() + shaping.tau_s + (overlap + 4) as f64 * period;
+        let w = Windowing {
+            shaping: &shaping,
+            filter: filter.as_ref(),
+            period_s: period,
+            margin_s,
+            half_window_mm: hw,
+            s_mm: Polyline::of_plan(&plan).s_mm,
+        };
+        let tl = Timeline::new(&plan, 1e3);
+        for (ja, jb) in [(0, 3), (150, 160), (251, 251), (395, 400)] {
+            let (first, last) = w.blocks_for(&tl, ja, jb);
+            assert!(
+                ja == 0 || first > 0,
+                "window ({first}, {last}) is the whole program"
+            );
+            assert!(
+                jb == 400 || last < 400,
+                "window ({first}, {last}) is the whole program"
+            );
+            let mut measured = vec![f64::NAN; 401];
+            let samples = w.measure_window(&plan, &tl, (first, last, ja, jb), &mut measured);
+            assert!(samples > 0);
+            for j in ja..=jb {
+                assert!(
+                    (measured[j] - whole[j]).abs() < 1e-9,
+                    "junction {j}: window {} whole {}",
+                    measured[j],
+                    whole[j]
+                );
+            }
+            assert!(measured.iter().filter(|m| !m.is_nan()).count() == jb - ja + 1);
+        }
+    }
+}
