@@ -142,8 +142,9 @@ pub const WRITE_BUFFER: usize = 1 << 14;
 
 /// Streams `input` to `output` (`-` for standard output) in `layout`, and to `extra` (the
 /// report, or nothing) beside it, stopping if what `assume` says fails to hold (see
-/// [`stream::run_assuming`]). When standard output closes early, `extra` still gets the
-/// whole program (the run ends as if all was written).
+/// [`stream::run_assuming`]), in mm mode when `mm` is given. When standard output closes
+/// early, `extra` still gets the whole program (the run ends as if all was written).
+#[allow(clippy::too_many_arguments)]
 pub fn run(
     input: &Path,
     file: &str,
