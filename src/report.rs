@@ -521,6 +521,9 @@ pub struct ReportSink<W: Write> {
     speeds: (usize, f64, f64, f64),
     max_delta_mm2: f64,
     max_measured: Option<f64>,
+    /// The largest predicted-response deviation of the mm search (`tolerance_on: machine`).
+    max_response: Option<f64>,
+    tolerance_on: crate::machine::ToleranceOn,
     tolerance_mm: Option<f64>,
     samples: u64,
     first_index: Option<i64>,
@@ -554,6 +557,8 @@ impl<W: Write> ReportSink<W> {
             speeds: (0, 0.0, f64::INFINITY, 0.0),
             max_delta_mm2: 0.0,
             max_measured: None,
+            max_response: None,
+            tolerance_on: machine.tolerance_on,
             tolerance_mm: None,
             samples: 0,
             first_index: None,
@@ -578,13 +583,17 @@ impl<W: Write> ReportSink<W> {
             debug_assert_eq!(r.index, index);
             let (index, line, p) = (r.index, r.line, r.plan);
             self.max_measured = Some(self.max_measured.map_or(measured, |m| m.max(measured)));
-            let jr = JunctionReport::new(
+            let mut jr = JunctionReport::new(
                 index,
                 line,
                 &p,
                 (r.tolerance_mm, r.pause_s, r.stop),
                 Some(measured),
             );
+            if let Some(d) = r.response_mm {
+                jr.response_deviation_mm = Some(d);
+                self.max_response = Some(self.max_response.map_or(d, |m| m.max(d)));
+            }
             match self.format {
                 ReportFormat::Jsonl => self.line("junction", &jr)?,
                 ReportFormat::Json => {
@@ -630,10 +639,10 @@ impl<W: Write> ReportSink<W> {
             limits: self.limits.clone(),
             regulation_passes: 1 + t.regulation_ops,
             tolerance_mm: self.tolerance_mm,
-            tolerance_passes: 0,
+            tolerance_passes: t.tolerance_passes,
             max_measured_deviation_mm: self.max_measured,
-            tolerance_on: None,
-            max_response_deviation_mm: None,
+            tolerance_on: self.tolerance_mm.map(|_| self.tolerance_on),
+            max_response_deviation_mm: self.max_response,
             warnings: t.warnings.len(),
         }
     }

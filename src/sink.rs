@@ -104,6 +104,9 @@ pub struct JunctionRecord {
     pub stop: Option<StopReason>,
     /// The block that leaves the junction (None at the program's last junction).
     pub block: Option<BlockInfo>,
+    /// With `tolerance_on: machine`, the mm search's measured deviation of the axis
+    /// models' predicted response near this junction, mm (src/response.rs).
+    pub response_mm: Option<f64>,
 }
 
 /// What the renderer and the planner tell a sink besides rows.
@@ -141,6 +144,9 @@ pub struct Totals {
     /// The program's start and end points, mm.
     pub start_mm: [f64; 3],
     pub end_mm: [f64; 3],
+    /// Passes (plan + render + measure) of the mm search, over all its windows (0 in
+    /// the default mode).
+    pub tolerance_passes: usize,
 }
 
 /// Where a planned program goes (see the module's documentation for the order of calls).

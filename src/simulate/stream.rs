@@ -314,6 +314,7 @@ fn feed_plan<S: Sink>(
             pause_s: jn.pause_s,
             stop: jn.stop,
             block,
+            response_mm: None,
         }))
     };
     let mut renderer = Renderer::new(sink, shaping, filter, period_s, overlap);
