@@ -160,6 +160,7 @@ impl Measure {
     }
 
     /// A junction's record: its block joins the path.
+    #[allow(clippy::needless_range_loop)]
     fn junction(&mut self, r: &JunctionRecord) {
         if self.points.is_empty() {
             let start = r.block.map_or([0.0; 3], |b| b.start_mm);

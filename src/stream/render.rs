@@ -332,11 +332,6 @@ impl RestState {
         }
     }
 
-    /// First index of the window not yet computed.
-    fn w_end(&self) -> usize {
-        self.w.end().max(0) as usize
-    }
-
     /// The moment correction at a time where the profile accelerates at `accel_mm_s2`
     /// along the unit direction `dir`. Inside a phase of constant acceleration the shaped
     /// axis is exactly p(t − τ) + ½·Vₐ·p̈ₐ (Vₐ its shaping's second central moment about
@@ -786,6 +781,7 @@ impl<'s> RunRender<'s> {
     /// times n·T − tᵢ − Δ, which the steps take as exactly T): below 1e-10 mm for
     /// coordinates under 10 m and runs under 10⁴ s.
     #[inline(always)]
+    #[allow(clippy::needless_range_loop)]
     fn fill_piece<const MASK: u8>(
         p: &Piece,
         ts: &[f64],
@@ -1115,7 +1111,6 @@ impl<'s> RunRender<'s> {
         let mut rs = self.rest.take().expect("rest-exact form");
         self.first.get_or_insert(0);
         let finished = self.ended && self.comp.iter().flatten().all(|c| c.total.is_some());
-        let mut y_came = false;
         while !rs.y_done {
             let (keep_to, last) = if finished {
                 (usize::MAX, true)
@@ -1124,7 +1119,6 @@ impl<'s> RunRender<'s> {
             } else {
                 break;
             };
-            y_came = true;
             for (c, ax) in self.comp.iter_mut().zip(rs.axes.iter_mut()) {
                 let (Some(c), Some(ax)) = (c.as_mut(), ax.as_mut()) else {
                     continue;
@@ -1156,15 +1150,13 @@ impl<'s> RunRender<'s> {
         let w_to = if self.ended {
             usize::MAX
         } else {
-            // w(mT) needs every rest within ramp_s after mT: the blocks known reach t.
-            ((self.t - rs.ramp_s) / self.period_s).floor().max(0.0) as usize
+            // w(mT) and w_m(mT) need every rest within their ramps after mT: the blocks
+            // known reach t.
+            ((self.t - rs.ramp_s.max(rs.moment_ramp_s)) / self.period_s)
+                .floor()
+                .max(0.0) as usize
         };
-        // The stages in steps of at least a few thousand samples (w_to grows a block at a
-        // time), unless the run has ended or the rows held wait for them.
-        let held = self.n_next - self.from;
-        if self.ended || held >= HELD || w_to >= rs.w_end() + 4096 || y_came {
-            rs.advance(w_to, self.n_end, self.period_s);
-        }
+        rs.advance(w_to, self.n_end, self.period_s);
         let n1 = i64::try_from(self.n_end).map_or(i64::MAX, |n| n + 1);
         let to = (self.n_next as i64).min(n1).min(rs.rows_ready());
         if to > self.from as i64 {

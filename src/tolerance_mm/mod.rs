@@ -309,6 +309,8 @@ mod tests {
             margin_s,
             half_window_mm: hw,
             s_mm: Polyline::of_plan(&plan).s_mm,
+            plants: None,
+            lead_s: margin_s,
         };
         let tl = Timeline::new(&plan, 1e3);
         for (ja, jb) in [(0, 3), (150, 160), (251, 251), (395, 400)] {
@@ -334,5 +336,116 @@ mod tests {
             }
             assert!(measured.iter().filter(|m| !m.is_nan()).count() == jb - ja + 1);
         }
+    }
+}
+
+#[cfg(test)]
+mod response_tests {
+    use super::search::{Timeline, Windowing};
+    use super::*;
+    use crate::machine::ShaperKind;
+    use crate::parse::{parse, ParseOptions};
+    use crate::plan::build_path;
+    use crate::trajectory::render;
+
+    /// A window's response, started at rest at the window's own start with the plants'
+    /// memory as extra lead, measures its junctions as the whole program's response
+    /// (simulated from the program's start) does, within 1e-5 mm (a fifth of a percent of
+    /// the 0.05 mm band), on the random walk at full speed: ZVD compensated (whose margin,
+    /// the compensation's decay, is long already), EI (vibration V = 5 % at f0) without
+    /// compensation, and no shaper. Without the extra lead the EI and unshaped windows
+    /// miss by far more: the plant's ringing from before the window is lost.
+    #[test]
+    fn a_window_response_measures_as_the_whole_response() {
+        let mut ei = Machine::paper();
+        ei.shaper = ShaperKind::Ei;
+        ei.compensation.enabled = false;
+        let mut unshaped = Machine::paper();
+        unshaped.shaper = ShaperKind::None;
+        for (name, machine, memory_matters) in [
+            ("zvd", Machine::paper(), false),
+            ("ei", ei, true),
+            ("none", unshaped, true),
+        ] {
+            let [with, without] = window_errors(machine);
+            eprintln!(
+                "{name}: window vs whole response, with the memory lead {with:.3e} mm, \
+                 without {without:.3e} mm"
+            );
+            assert!(with < 1e-5, "{name}: {with}");
+            if memory_matters {
+                assert!(without > 10.0 * with.max(1e-7), "{name}: {with} {without}");
+            }
+        }
+    }
+
+    /// The largest |window − whole| of the held measure (where the response is the
+    /// larger) over four windows of the random walk, with and without the memory lead.
+    fn window_errors(mut machine: Machine) -> [f64; 2] {
+        machine.tolerance_mm = Some(0.05);
+        machine.normal_accel_mm_s2 = Some(1e5);
+        machine.tolerance_on = ToleranceOn::Machine;
+        let text = include_str!("../../data/paths/random.nc");
+        let program = parse(text.as_bytes(), "random.nc", &ParseOptions::default()).unwrap();
+        let shaping = AxisShaping::for_machine(&machine);
+        let path = build_path(
+            &program.commands,
+            [0.0; 3],
+            &machine,
+            shaping.safety_pause_s(),
+        );
+        let n_j = path.junctions.len();
+        let planner = Planner::new(&machine, &shaping);
+        let plan = planner.plan_with(
+            path,
+            &PlanOptions {
+                extra_caps: None,
+                regulated: Some(vec![false; n_j]),
+            },
+        );
+        let filter = Butterworth::for_machine(&machine, &shaping);
+        let plants = Plants::for_machine(&machine, &shaping).unwrap();
+        let period = machine.sample_period_s;
+        let hw = half_window_mm(&plan.path, &shaping);
+        let traj = render(&plan, &shaping, filter.as_ref(), period);
+        let whole = measure_held(&plan, &traj, &shaping, hw, Some(&plants));
+        let command = measure_in(&plan, &traj, &shaping, hw);
+        let tl = Timeline::new(&plan, 1e3);
+        let fastest = fastest_feed(&plan.path);
+        let overlap = crate::stream::assemble::overlap(filter.as_ref(), &shaping, fastest);
+        let margin_s = shaping.settle_s() + shaping.tau_s + (overlap + 4) as f64 * period;
+        let mut worst = [0.0f64; 2];
+        for (k, worst) in worst.iter_mut().enumerate() {
+            let w = Windowing {
+                shaping: &shaping,
+                filter: filter.as_ref(),
+                period_s: period,
+                margin_s,
+                half_window_mm: hw,
+                s_mm: Polyline::of_plan(&plan).s_mm,
+                plants: Some(&plants),
+                lead_s: if k == 0 {
+                    margin_s + plants.memory_s()
+                } else {
+                    margin_s
+                },
+            };
+            for (ja, jb) in [(300, 320), (1000, 1000), (1500, 1540), (1990, 2000)] {
+                let (first, last) = w.blocks_for(&tl, ja, jb);
+                assert!(
+                    first > 0,
+                    "window ({first}, {last}) starts at the program start"
+                );
+                let mut measured = vec![f64::NAN; n_j];
+                w.measure_window(&plan, &tl, (first, last, ja, jb), &mut measured);
+                for j in ja..=jb {
+                    // Where the response is the larger, the window's error is the response's.
+                    if whole[j] > command[j] {
+                        *worst = worst.max((measured[j] - whole[j]).abs());
+                    }
+                }
+            }
+        }
+        worst
     }
 }
