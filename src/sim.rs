@@ -146,28 +146,75 @@ impl AxisModel {
         let n = u.len() + extra;
         let last = u[u.len() - 1];
         let command = |i: usize| if i < u.len() { u[i] } else { last };
-        let w0 = self.omega0();
-        let (w0_sq, damp) = (w0 * w0, 2.0 * self.zeta * w0);
-        // Work relative to the first command value: the model is linear, a constant
-        // command then stays exactly at rest (no rounding from large absolute positions),
-        // and micrometre vibrations keep their precision far from the origin.
-        let mut x = Vector2::new(y0 - u_ref, v0);
+        let mut stepper = self.stepper_from(y0, v0, u_ref);
         let mut out = Response {
             position: Vec::with_capacity(n),
             velocity: Vec::with_capacity(n),
             acceleration: Vec::with_capacity(n),
         };
         for i in 0..n {
-            let du = command(i) - u_ref;
-            out.position.push(u_ref + x[0]);
-            out.velocity.push(x[1]);
-            out.acceleration.push(w0_sq * (du - x[0]) - damp * x[1]);
+            let (y, v, a) = stepper.output();
+            out.position.push(y);
+            out.velocity.push(v);
+            out.acceleration.push(a);
             if i + 1 < n {
-                let du_next = command(i + 1) - u_ref;
-                x = self.phi * x + self.gamma0 * du + self.gamma1 * du_next;
+                stepper.step(command(i + 1));
             }
         }
         out
+    }
+
+    /// The model at the state (y0, v0) under the command value `u0`, to be stepped one
+    /// sample at a time ([`Stepper::step`]): the same arithmetic as [`AxisModel::simulate_from`],
+    /// which is this stepper run over a whole vector.
+    pub fn stepper_from(&self, y0: f64, v0: f64, u0: f64) -> Stepper<'_> {
+        let w0 = self.omega0();
+        Stepper {
+            model: self,
+            w0_sq: w0 * w0,
+            damp: 2.0 * self.zeta * w0,
+            // Work relative to the first command value: the model is linear, a constant
+            // command then stays exactly at rest (no rounding from large absolute
+            // positions), and micrometre vibrations keep their precision far from the
+            // origin.
+            u_ref: u0,
+            x: Vector2::new(y0 - u0, v0),
+            du: 0.0,
+        }
+    }
+}
+
+/// [`AxisModel`] stepped sample by sample: x_{n+1} = Φ·x_n + Γ0·u_n + Γ1·u_{n+1}, in bounded
+/// memory whatever the length of the command.
+#[derive(Debug, Clone)]
+pub struct Stepper<'a> {
+    model: &'a AxisModel,
+    w0_sq: f64,
+    damp: f64,
+    u_ref: f64,
+    /// State relative to `u_ref`.
+    x: Vector2<f64>,
+    /// The current command value relative to `u_ref`.
+    du: f64,
+}
+
+impl Stepper<'_> {
+    /// (y, y', y'') at the current sample; y'' = ω0²(u − y) − 2ζω0·y'.
+    pub fn output(&self) -> (f64, f64, f64) {
+        let x = &self.x;
+        (
+            self.u_ref + x[0],
+            x[1],
+            self.w0_sq * (self.du - x[0]) - self.damp * x[1],
+        )
+    }
+
+    /// One sample on, to the command value `u_next`.
+    pub fn step(&mut self, u_next: f64) {
+        let m = self.model;
+        let du_next = u_next - self.u_ref;
+        self.x = m.phi * self.x + m.gamma0 * self.du + m.gamma1 * du_next;
+        self.du = du_next;
     }
 }
 
@@ -267,6 +314,115 @@ pub fn spectrum(signal: &[f64], period_s: f64) -> Spectrum {
         out.magnitude.push(one_sided * x.norm() / window_sum);
     }
     out
+}
+
+/// Welch's averaged spectrum of a real signal handed on one sample at a time, in memory
+/// that does not grow with the signal: periodic Hann segments of `L` samples (a power of
+/// two), 50 % overlap, |X_k|² averaged over the segments, then amplitude-corrected as
+/// [`spectrum`] (a steady sinusoid of amplitude a at a bin frequency reads a; bins are
+/// k/(L·T)). Segments lie on the global sample grid: segment k covers global samples
+/// [k·L/2, k·L/2 + L); samples never handed on count as 0, so signals that start at
+/// different samples of one grid share their segments.
+pub struct Welch {
+    len: usize,
+    ring: Vec<f64>,
+    /// Global index of the next sample.
+    next: Option<i64>,
+    window: Vec<f64>,
+    window_sum: f64,
+    power: Vec<f64>,
+    buf: Vec<Complex<f64>>,
+    fft: std::sync::Arc<dyn rustfft::Fft<f64>>,
+    /// Segments transformed (those holding at least one sample handed on).
+    pub segments: usize,
+}
+
+impl Welch {
+    /// # Panics
+    /// If `len` is not a power of two ≥ 4.
+    pub fn new(len: usize) -> Self {
+        assert!(len.is_power_of_two() && len >= 4, "segment length {len}");
+        let window: Vec<f64> = (0..len)
+            .map(|i| 0.5 - 0.5 * (2.0 * std::f64::consts::PI * i as f64 / len as f64).cos())
+            .collect();
+        Welch {
+            len,
+            ring: vec![0.0; len],
+            next: None,
+            window_sum: window.iter().sum(),
+            window,
+            power: vec![0.0; len / 2 + 1],
+            buf: vec![Complex::new(0.0, 0.0); len],
+            fft: FftPlanner::new().plan_fft_forward(len),
+            segments: 0,
+        }
+    }
+
+    fn hop(&self) -> i64 {
+        (self.len / 2) as i64
+    }
+
+    /// Global sample `n` (one more than the last one handed on, or any for the first).
+    pub fn push(&mut self, n: i64, x: f64) {
+        debug_assert!(self.next.is_none_or(|m| m == n), "samples in order");
+        let l = self.len as i64;
+        self.ring[n.rem_euclid(l) as usize] = x;
+        self.next = Some(n + 1);
+        if (n + 1).rem_euclid(self.hop()) == 0 {
+            self.segment(n + 1 - l);
+        }
+    }
+
+    /// Transforms the segment starting at global sample `start` (its samples in the ring).
+    fn segment(&mut self, start: i64) {
+        let l = self.len as i64;
+        for i in 0..self.len {
+            let x = self.ring[(start + i as i64).rem_euclid(l) as usize];
+            self.buf[i] = Complex::new(x * self.window[i], 0.0);
+        }
+        self.fft.process(&mut self.buf);
+        for (p, x) in self.power.iter_mut().zip(&self.buf) {
+            *p += x.norm_sqr();
+        }
+        self.segments += 1;
+    }
+
+    /// Number of segments that overlap the global samples `lo ..= hi`.
+    pub fn segments_over(&self, lo: i64, hi: i64) -> usize {
+        let h = self.hop();
+        // k·h ≤ hi and k·h + L − 1 ≥ lo
+        let first = -(-(lo - self.len as i64 + 1)).div_euclid(h);
+        let last = hi.div_euclid(h);
+        (last - first + 1).max(0) as usize
+    }
+
+    /// The spectrum of the signal on the grid `lo ..= hi` (every sample handed on lies in
+    /// it; the ones after the last handed on count as 0): the segments still open are
+    /// completed with zeros, and the power is averaged over every segment overlapping the
+    /// grid (those without a sample handed on add 0).
+    pub fn finish(mut self, lo: i64, hi: i64, period_s: f64) -> Spectrum {
+        let count = self.segments_over(lo, hi).max(1);
+        if let Some(mut n) = self.next {
+            let last_start = hi.div_euclid(self.hop()) * self.hop();
+            let l = self.len as i64;
+            while n < last_start + l {
+                self.push(n, 0.0);
+                n += 1;
+            }
+        }
+        let half = self.len / 2;
+        let mut out = Spectrum {
+            freq_hz: Vec::with_capacity(half + 1),
+            magnitude: Vec::with_capacity(half + 1),
+        };
+        for (k, p) in self.power.iter().enumerate() {
+            let one_sided = if k == 0 || k == half { 1.0 } else { 2.0 };
+            out.freq_hz.push(k as f64 / (self.len as f64 * period_s));
+            out.magnitude
+                .push(one_sided * (p / count as f64).sqrt() / self.window_sum);
+        }
+        out
+    }
 }
 
 /// Ratio in dB: 20·log10(a / b).
@@ -499,6 +655,83 @@ mod tests {
         assert!((fp - 23.9).abs() <= 1000.0 / 4096.0, "{fp}");
         assert!((1.7 * 0.85..=1.7 * 1.0001).contains(&mp), "{mp}");
         assert_eq!(s.band_peak(600.0, 700.0), 0.0);
+    }
+
+    /// Welch's segment count and bins against closed forms, and its magnitudes against a
+    /// direct DFT of the zero-filled segments (no FFT) for a signal that starts and stops
+    /// inside the grid.
+    #[test]
+    fn welch_reads_a_steady_sinusoid_and_matches_a_direct_dft() {
+        let l = 1024usize;
+        let h = (l / 2) as i64;
+        let (lo, hi) = (0i64, 9 * h + 100);
+        let k0 = 37usize;
+        let x = |n: i64| 1.5 * (2.0 * PI * k0 as f64 * n as f64 / l as f64 + 0.4).sin();
+        // The grid from h on: the ten segments overlapping it are full of the sinusoid
+        // and each reads 1.5 at its bin; the samples from 0 on also complete segment −1
+        // (half zeros), which is transformed though it lies before the grid.
+        let (lo, hi) = (lo + h, hi);
+        let mut w = Welch::new(l);
+        let last_start = hi.div_euclid(h) * h;
+        for n in 0..last_start + l as i64 {
+            w.push(n, x(n));
+        }
+        let count = w.segments_over(lo, hi);
+        assert_eq!(count, 10, "segments k = 0 … 9 overlap 512 … 9·512 + 100");
+        // Segment −1 ([−512, 511], half zeros) was transformed too: 11 transformed.
+        assert_eq!(w.segments, 11);
+        let s = w.finish(lo, hi, T);
+        assert!(
+            s.magnitude[k0] > 1.5,
+            "the half segment adds power: {}",
+            s.magnitude[k0]
+        );
+        assert_relative_eq!(
+            s.freq_hz[k0],
+            k0 as f64 / (l as f64 * T),
+            max_relative = 1e-15
+        );
+
+        // A burst from sample 300 to 2000 on the grid 0 … 3000: direct DFT at bin k of
+        // every segment overlapping the grid, samples outside the burst 0.
+        let burst = |n: i64| {
+            if (300..=2000).contains(&n) {
+                (0.013 * n as f64).sin() * n as f64
+            } else {
+                0.0
+            }
+        };
+        let (lo, hi) = (0i64, 3000i64);
+        let mut w = Welch::new(l);
+        for n in 300..=2000 {
+            w.push(n, burst(n));
+        }
+        let segments = w.segments_over(lo, hi);
+        let s = w.finish(lo, hi, T);
+        let window = |i: usize| 0.5 - 0.5 * (2.0 * PI * i as f64 / l as f64).cos();
+        let wsum: f64 = (0..l).map(window).sum();
+        for k in [0usize, 2, 40, 511] {
+            let mut power = 0.0;
+            let first = -(-(lo - l as i64 + 1)).div_euclid(h);
+            for seg in first..=hi.div_euclid(h) {
+                let (mut re, mut im) = (0.0, 0.0);
+                for i in 0..l {
+                    let v = burst(seg * h + i as i64) * window(i);
+                    let ph = -2.0 * PI * (k * i) as f64 / l as f64;
+                    re += v * ph.cos();
+                    im += v * ph.sin();
+                }
+                power += re * re + im * im;
+            }
+            let one_sided = if k == 0 || k == l / 2 { 1.0 } else { 2.0 };
+            let expected = one_sided * (power / segments as f64).sqrt() / wsum;
+            assert_relative_eq!(
+                s.magnitude[k],
+                expected,
+                max_relative = 1e-9,
+                epsilon = 1e-12
+            );
+        }
     }
 
     #[test]

@@ -48,30 +48,35 @@ pub fn run(args: SimulateArgs) -> Result<Exit> {
         }
     };
     let file = args.input.display().to_string();
-    let src = match std::fs::read(&args.input) {
+    let opts = args.planning.parse_options(&machine);
+    // The figures come from the stream (each variant streamed once more from the file),
+    // in memory that does not grow with the program.
+    let mut open = || std::fs::File::open(&args.input).map(io::BufReader::new);
+    let sim = match simulate::simulate_stream(&mut open, &file, &machine, &opts) {
         Ok(s) => s,
-        Err(e) => {
-            eprintln!("cornerplan: cannot read {file}: {e}");
+        Err(simulate::Error::Open { source, .. }) => {
+            eprintln!("cornerplan: cannot read {file}: {source}");
             return Ok(Exit::InputFailed);
         }
-    };
-    let out = match pipeline::run(
-        &src,
-        &file,
-        &machine,
-        &args.planning.parse_options(&machine),
-    ) {
-        Ok(o) => o,
         Err(e) => {
             eprintln!("{e}");
             return Ok(Exit::InputFailed);
         }
     };
-    eprint!("{}", super::warnings::render(&file, &out.warnings));
-    let sim = simulate::simulate(&out.plan, &machine, &out.shaping, &file);
+    eprint!("{}", super::warnings::render(&file, &sim.warnings));
     if let Some(dir) = &args.plot {
+        // The charts still draw from the whole program held in memory.
+        let src = std::fs::read(&args.input).with_context(|| format!("cannot read {file}"))?;
+        let out = match pipeline::run(&src, &file, &machine, &opts) {
+            Ok(o) => o,
+            Err(e) => {
+                eprintln!("{e}");
+                return Ok(Exit::InputFailed);
+            }
+        };
+        let held = simulate::simulate(&out.plan, &machine, &out.shaping, &file);
         let window = args.window.or(args.junctions).unwrap_or_default();
-        let charts = match plot::charts_in(&sim, &out.plan, window) {
+        let charts = match plot::charts_in(&held, &out.plan, window) {
             Ok(c) => c,
             Err(plot::ChartsError::Window(e)) => {
                 eprintln!("cornerplan: {e}");

@@ -4,12 +4,13 @@
 use super::cli::cornerplan;
 use super::common::{plan_text, read, shipped_path, Rng};
 use cornerplan::machine::Machine;
+use cornerplan::parse::ParseOptions;
 use cornerplan::plot;
 use cornerplan::profile::{runs, Cursor};
 use cornerplan::sim::AxisModel;
 use cornerplan::simulate::{
-    point_segment_distance, simulate, NearSearch, Polyline, Simulation, COMPENSATED, SHAPED,
-    UNSHAPED,
+    point_segment_distance, simulate, simulate_plan, simulate_stream, simulate_stream_with, Limits,
+    NearSearch, Polyline, SimReport, Simulation, COMPENSATED, SHAPED, UNSHAPED,
 };
 
 fn simulate_path(name: &str, machine: &Machine) -> (Simulation, cornerplan::pipeline::Output) {
@@ -111,6 +112,223 @@ fn simulate_meets_the_issue_bar_on_star_pi_and_mu() {
             assert!(c.svg.contains("<text"), "{name} {}: labels", c.file_name);
             assert!(c.svg.contains("<polyline") || c.svg.contains("<circle"));
         }
+    }
+}
+
+/// Whether a streamed figure equals the in-memory one: the streamed rows agree with the
+/// whole-program rows to 1e-9 mm (tests/suite/stream.rs), so lengths within 1e-8 mm plus
+/// a relative 1e-6, and dB within 0.05 dB where the reference is above the residual's
+/// sampling floor (it is a ratio of two figures each within those bounds).
+fn close(what: &str, a: f64, b: f64) {
+    assert!(
+        (a - b).abs() <= 1e-8 + 1e-6 * a.abs().max(b.abs()),
+        "{what}: in memory {a:e}, streamed {b:e}"
+    );
+}
+
+/// Largest difference of a resonance or band reduction between Welch's spectrum and the
+/// whole-grid one allowed by [`welch_moves_the_reductions_by_little`], dB.
+const WELCH_DB: f64 = 2.5;
+
+/// Every figure of the report, streamed against held in memory. `exact`: the streamed
+/// spectrum and percentiles are the exact ones (else Welch's spectrum, whose reductions
+/// may move by [`WELCH_DB`], and the histogram's percentile, within 1.2e-4 relative).
+fn same_report(name: &str, held: &SimReport, streamed: &SimReport, exact: bool) {
+    assert_eq!(held.grid_samples, streamed.grid_samples, "{name}");
+    if exact {
+        assert_eq!(held.spectrum_bins, streamed.spectrum_bins, "{name}");
+    }
+    close("grid", held.grid_first_s, streamed.grid_first_s);
+    close(
+        "settle instant",
+        held.residual_at_settle_s,
+        streamed.residual_at_settle_s,
+    );
+    let p99 = |what: &str, a: f64, b: f64| {
+        if exact {
+            close(what, a, b)
+        } else {
+            assert!((a - b).abs() <= 1e-8 + 1.3e-4 * a, "{what}: {a:e} vs {b:e}");
+        }
+    };
+    for (h, s) in held.variants.iter().zip(&streamed.variants) {
+        let what = format!("{name} {}", h.variant);
+        close(
+            &format!("{what} max"),
+            h.contour_command.max_mm,
+            s.contour_command.max_mm,
+        );
+        p99(
+            &format!("{what} p99"),
+            h.contour_command.p99_mm,
+            s.contour_command.p99_mm,
+        );
+        close(
+            &format!("{what} model max"),
+            h.contour_model.max_mm,
+            s.contour_model.max_mm,
+        );
+        p99(
+            &format!("{what} model p99"),
+            h.contour_model.p99_mm,
+            s.contour_model.p99_mm,
+        );
+        close(
+            &format!("{what} motion"),
+            h.cycle_time_programmed_s,
+            s.cycle_time_programmed_s,
+        );
+        close(
+            &format!("{what} written"),
+            h.cycle_time_written_s,
+            s.cycle_time_written_s,
+        );
+        close(
+            &format!("{what} speed"),
+            h.max_path_speed_mm_s,
+            s.max_path_speed_mm_s,
+        );
+    }
+    for (h, s) in held.axes.iter().zip(&streamed.axes) {
+        for (hv, sv) in h.variants.iter().zip(&s.variants) {
+            let what = format!("{name} {} {}", h.axis, hv.variant);
+            let bound = if exact { 0.05 } else { WELCH_DB };
+            if exact {
+                close(
+                    &format!("{what} peak"),
+                    hv.resonance_peak_mm_s2,
+                    sv.resonance_peak_mm_s2,
+                );
+                close(
+                    &format!("{what} band"),
+                    hv.band_peak_mm_s2,
+                    sv.band_peak_mm_s2,
+                );
+            } else if hv.variant != "unshaped" {
+                eprintln!(
+                    "{what}: resonance {:.2} dB whole grid, {:.2} dB Welch; band {:.2} / {:.2} dB",
+                    hv.resonance_reduction_db,
+                    sv.resonance_reduction_db,
+                    hv.band_reduction_db,
+                    sv.band_reduction_db
+                );
+            }
+            let (dr, db) = (
+                hv.resonance_reduction_db - sv.resonance_reduction_db,
+                hv.band_reduction_db - sv.band_reduction_db,
+            );
+            assert!(
+                dr.abs() < bound && db.abs() < bound,
+                "{what}: {dr:.3} dB, {db:.3} dB"
+            );
+            close(
+                &format!("{what} settle"),
+                hv.residual_at_settle_mm,
+                sv.residual_at_settle_mm,
+            );
+            close(
+                &format!("{what} rest"),
+                hv.residual_at_rest_mm,
+                sv.residual_at_rest_mm,
+            );
+            close(&format!("{what} at rest"), hv.at_rest_s, sv.at_rest_s);
+        }
+        for (hd, sd) in h.distortion.iter().zip(&s.distortion) {
+            let what = format!("{name} {} distortion {}", h.axis, hd.variant);
+            close(&format!("{what} rms"), hd.rms_mm, sd.rms_mm);
+            close(&format!("{what} max"), hd.max_mm, sd.max_mm);
+        }
+    }
+    assert_eq!(held.junctions.len(), streamed.junctions.len(), "{name}");
+    for (h, s) in held.junctions.iter().zip(&streamed.junctions) {
+        let what = format!("{name} junction {}", h.junction);
+        assert_eq!((h.junction, h.line), (s.junction, s.line), "{what}");
+        close(&format!("{what} speed"), h.speed_mm_s, s.speed_mm_s);
+        close(&format!("{what} delta"), h.delta_mm2, s.delta_mm2);
+        for (hm, sm) in [
+            (&h.measured_command, &s.measured_command),
+            (&h.measured_model, &s.measured_model),
+        ] {
+            close(&format!("{what} unshaped"), hm.unshaped_mm, sm.unshaped_mm);
+            close(&format!("{what} shaped"), hm.shaped_mm, sm.shaped_mm);
+            close(
+                &format!("{what} compensated"),
+                hm.compensated_mm,
+                sm.compensated_mm,
+            );
+        }
+    }
+}
+
+/// The shipped paths and the corpus programs that plan (with the default options).
+fn programs() -> Vec<(String, String)> {
+    let mut programs: Vec<(String, String)> = ["star.nc", "pi.nc", "mu.nc"]
+        .iter()
+        .map(|n| (n.to_string(), read(&shipped_path(n))))
+        .collect();
+    let corpus = super::common::root().join("../shared/corpus");
+    if let Ok(dir) = std::fs::read_dir(&corpus) {
+        let mut names: Vec<_> = dir.filter_map(|e| e.ok()).map(|e| e.path()).collect();
+        names.sort();
+        for path in names {
+            let name = path.file_name().unwrap().to_string_lossy().to_string();
+            if name.ends_with(".md") {
+                continue;
+            }
+            if let Ok(text) = std::fs::read_to_string(&path) {
+                programs.push((name, text));
+            }
+        }
+    }
+    programs
+}
+
+/// Welch's spectrum (forced on the shipped paths, each shorter than one segment of 16.4 s,
+/// so the power is averaged over the two or three segments overlapping the grid) moves
+/// the resonance and band reductions by less than [`WELCH_DB`] against the whole-grid
+/// spectrum; every other figure stays (the percentiles within the histogram's error).
+#[test]
+fn welch_moves_the_reductions_by_little() {
+    let m = Machine::paper();
+    let limits = Limits {
+        exact_max: 0,
+        ..Limits::default()
+    };
+    for (name, text) in programs().iter().take(3) {
+        let opts = ParseOptions::default();
+        let out = cornerplan::pipeline::run(text.as_bytes(), name, &m, &opts).unwrap();
+        let held = simulate(&out.plan, &m, &out.shaping, name).report;
+        let mut open = || Ok::<_, std::io::Error>(std::io::Cursor::new(text.as_bytes().to_vec()));
+        let welch = simulate_stream_with(&mut open, name, &m, &opts, limits)
+            .unwrap()
+            .report;
+        assert!(welch.spectrum_method.starts_with("Welch"), "{name}");
+        assert_eq!(welch.spectrum_bins, Limits::default().welch_len / 2 + 1);
+        same_report(name, &held, &welch, false);
+    }
+}
+
+/// The streamed simulation (each variant streamed from the program's text into a
+/// measuring sink, the models stepped sample by sample) gives the figures of the
+/// whole-program simulation held in memory, on star, π and μ and on every corpus program
+/// that plans (all within the exact limit of 2^20 samples); and so does the same measuring
+/// sink fed from a plan held in memory (the route of a corner tolerance in mm).
+#[test]
+fn streamed_figures_equal_the_in_memory_ones() {
+    let m = Machine::paper();
+    for (name, text) in &programs() {
+        let opts = ParseOptions::default();
+        let Ok(out) = cornerplan::pipeline::run(text.as_bytes(), name, &m, &opts) else {
+            continue;
+        };
+        let held = simulate(&out.plan, &m, &out.shaping, name).report;
+        let mut open = || Ok::<_, std::io::Error>(std::io::Cursor::new(text.as_bytes().to_vec()));
+        let streamed = simulate_stream(&mut open, name, &m, &opts).unwrap().report;
+        let exact = held.grid_samples <= cornerplan::simulate::EXACT_MAX_SAMPLES;
+        eprintln!("{name}: {} samples, exact {exact}", held.grid_samples);
+        same_report(name, &held, &streamed, exact);
+        let replayed = simulate_plan(&out.plan, &m, &out.shaping, name);
+        same_report(name, &held, &replayed, exact);
     }
 }
 

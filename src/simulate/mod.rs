@@ -46,6 +46,15 @@
 //! ([`Run::coordinate`]), for p_out the shaped and the compensated command; RMS and max
 //! over the samples from the earliest first row to the latest last row of the three.
 
+mod meter;
+pub mod quantile;
+mod stream;
+
+pub use stream::{
+    simulate_plan, simulate_plan_with, simulate_stream, simulate_stream_with, Error, Limits,
+    Simulated, EXACT_MAX_SAMPLES, WELCH_LEN,
+};
+
 use crate::compensate::Butterworth;
 use crate::geom::Clock;
 pub use crate::geom::{point_segment_distance, NearSearch, Nearest, Polyline};
@@ -180,7 +189,7 @@ pub struct AxisReport {
 }
 
 /// Max and 99th percentile of a distance, mm.
-#[derive(Debug, Clone, Copy, Serialize)]
+#[derive(Debug, Clone, Copy, Default, Serialize)]
 pub struct Spread {
     pub max_mm: f64,
     pub p99_mm: f64,
@@ -243,6 +252,8 @@ pub struct SimReport {
     pub spectrum_bins: usize,
     pub spectrum_resolution_hz: f64,
     pub spectrum_method: &'static str,
+    /// How the 99th percentiles of the contour deviation are computed.
+    pub contour_p99_method: &'static str,
     /// The common instant of the residual at settle (end of motion + settle), s.
     pub residual_at_settle_s: f64,
     pub corner_window_s: f64,
@@ -521,6 +532,7 @@ pub fn simulate(plan: &Plan, machine: &Machine, shaping: &AxisShaping, file: &st
         spectrum_method: "model acceleration over the whole common grid; periodic Hann \
             window; zero-padded to a power of two; one-sided, amplitude-corrected (a sinusoid \
             of amplitude a reads a)",
+        contour_p99_method: "exact (every distance held and sorted)",
         residual_at_settle_s: t_settle,
         corner_window_s: window,
         search_window_mm: SEARCH_MM,
