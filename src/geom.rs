@@ -39,6 +39,67 @@ pub struct Nearest {
     pub segment: usize,
     /// Parameter along the segment, 0 at its start vertex, 1 at its end.
     pub u: f64,
+    /// Path length at the nearest point, mm.
+    pub s_mm: f64,
+}
+
+/// Distances this close are a tie between segments, mm: a path that retraces itself
+/// (a segment over an earlier one) puts a sample at the same distance from both, up to
+/// rounding (1e-15 mm), and rounding must not decide which corner the sample is near.
+pub const TIE_MM: f64 = 1e-9;
+
+/// The nearest of the segments offered, a tie ([`TIE_MM`]) going to the point closer along
+/// the path to the sample's programmed path length `s_ref` (the passage being made now,
+/// not a retrace of it); with `s_ref` NaN, to the first offered.
+#[derive(Debug, Clone, Copy)]
+pub struct Closest {
+    best: Nearest,
+    s_ref: f64,
+}
+
+impl Closest {
+    pub fn new(s_ref_mm: f64, first_segment: usize) -> Self {
+        Closest {
+            best: Nearest {
+                distance_mm: f64::INFINITY,
+                segment: first_segment,
+                u: 0.0,
+                s_mm: f64::NAN,
+            },
+            s_ref: s_ref_mm,
+        }
+    }
+
+    /// Offers segment `segment` from `a` to `b`, starting at path length `s_start_mm`.
+    pub fn offer(
+        &mut self,
+        p: [f64; 3],
+        segment: usize,
+        a: [f64; 3],
+        b: [f64; 3],
+        s_start_mm: f64,
+    ) {
+        let (d, u) = point_segment_distance(p, a, b);
+        let best = &self.best;
+        let nearer = d < best.distance_mm - TIE_MM;
+        let tie = !nearer && d <= best.distance_mm + TIE_MM;
+        if !nearer && !tie {
+            return;
+        }
+        let s = s_start_mm + u * (Vector3::from(b) - Vector3::from(a)).norm();
+        if nearer || (s - self.s_ref).abs() < (best.s_mm - self.s_ref).abs() {
+            self.best = Nearest {
+                distance_mm: d,
+                segment,
+                u,
+                s_mm: s,
+            };
+        }
+    }
+
+    pub fn nearest(&self) -> Nearest {
+        self.best
+    }
 }
 
 impl Nearest {
@@ -79,28 +140,18 @@ impl Polyline {
         self.points.len() - 1
     }
 
-    /// The nearest point among every segment (O(segments); for tests and checks).
+    /// The nearest point among every segment (O(segments); for tests and checks); a tie
+    /// ([`TIE_MM`]) goes to the first segment.
     pub fn nearest_global(&self, p: [f64; 3]) -> Nearest {
-        self.nearest_in(p, 0, self.segments() - 1)
+        self.nearest_in(p, 0, self.segments() - 1, f64::NAN)
     }
 
-    fn nearest_in(&self, p: [f64; 3], lo: usize, hi: usize) -> Nearest {
-        let mut best = Nearest {
-            distance_mm: f64::INFINITY,
-            segment: lo,
-            u: 0.0,
-        };
+    fn nearest_in(&self, p: [f64; 3], lo: usize, hi: usize, s_ref_mm: f64) -> Nearest {
+        let mut closest = Closest::new(s_ref_mm, lo);
         for b in lo..=hi {
-            let (d, u) = point_segment_distance(p, self.points[b], self.points[b + 1]);
-            if d < best.distance_mm {
-                best = Nearest {
-                    distance_mm: d,
-                    segment: b,
-                    u,
-                };
-            }
+            closest.offer(p, b, self.points[b], self.points[b + 1], self.s_mm[b]);
         }
-        best
+        closest.nearest()
     }
 }
 
@@ -125,7 +176,8 @@ impl<'a> NearSearch<'a> {
     }
 
     /// The nearest point to `p` among the segments within ±half window of path length
-    /// `s_ref_mm`. `s_ref_mm` must not decrease from one call to the next.
+    /// `s_ref_mm` (a tie going to the point closer along the path to `s_ref_mm`, see
+    /// [`Closest`]). `s_ref_mm` must not decrease from one call to the next.
     pub fn nearest(&mut self, p: [f64; 3], s_ref_mm: f64) -> Nearest {
         let s = &self.line.s_mm;
         let n = self.line.segments();
@@ -140,7 +192,7 @@ impl<'a> NearSearch<'a> {
         while self.hi + 1 < n && s[self.hi + 1] <= to {
             self.hi += 1;
         }
-        self.line.nearest_in(p, self.lo, self.hi)
+        self.line.nearest_in(p, self.lo, self.hi, s_ref_mm)
     }
 }
 

@@ -4,7 +4,7 @@
 //! documentation of [`crate::simulate`] for each figure and its method).
 
 use super::quantile::Distances;
-use crate::geom::{point_segment_distance, Nearest};
+use crate::geom::{Closest, Nearest};
 use crate::profile::Phases;
 use crate::sim::{spectrum, AxisModel, Spectrum, Stepper, Welch};
 use crate::sink::{Event, JunctionRecord, RunInfo, Sink, Totals};
@@ -127,26 +127,47 @@ impl PathWindow {
         self.runs[run].offset.map(|o| o as f64 * period_s + delay_s)
     }
 
-    /// (arrival, departure) of the delayed programmed motion at junction j, as far as
-    /// known: None when the motion there has not been laid yet (it lies further ahead than
-    /// any sample measured now), a departure of +∞ when the block leaving j is not known.
-    fn passage(&self, j: usize, period_s: f64, delay_s: f64) -> Option<(f64, f64)> {
+    /// The delayed programmed passage of junction j as far as the stream has told it
+    /// (see [`Passage`]).
+    fn passage(&self, j: usize, period_s: f64, delay_s: f64) -> Passage {
+        let t0 = |b: &BlockRec| self.t0(b.run, period_s, delay_s);
         if let Some(b) = self.block(j).filter(|b| b.first_of_run) {
-            let t0 = self.t0(b.run, period_s, delay_s)?;
-            return Some((t0 + b.start_s, t0 + b.start_s));
+            return match t0(b) {
+                Some(t0) => Passage::Known(t0 + b.start_s, t0 + b.start_s),
+                None => Passage::NotYet,
+            };
         }
-        let before = self.block(j.checked_sub(1)?)?;
-        let arrive =
-            self.t0(before.run, period_s, delay_s)? + before.start_s + before.phases.duration();
-        let leave = match self.block(j) {
-            Some(b) => match self.t0(b.run, period_s, delay_s) {
-                Some(t0) => t0 + b.start_s,
-                None => f64::INFINITY,
-            },
-            None => f64::INFINITY,
+        let Some(before) = j.checked_sub(1).and_then(|i| self.block(i)) else {
+            return Passage::NotYet;
         };
-        Some((arrive, leave))
+        let Some(t0_before) = t0(before) else {
+            return Passage::NotYet;
+        };
+        let arrive = t0_before + before.start_s + before.phases.duration();
+        match self.block(j) {
+            Some(b) => match t0(b) {
+                Some(t0) => Passage::Known(arrive, t0 + b.start_s),
+                None => Passage::NotYet,
+            },
+            None => Passage::Open(arrive),
+        }
     }
+}
+
+/// What a meter knows of a junction's delayed programmed passage when it measures a
+/// sample one corner window (plus two samples) behind the stream's last row.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Passage {
+    /// (arrival, departure), final: a run's first junction passes at its start.
+    Known(f64, f64),
+    /// The junction's run has not started: it starts after the stream's last row, so
+    /// more than a corner window after the sample, which therefore does not count.
+    NotYet,
+    /// The block leaving the junction has not been handed on (it is handed on before any
+    /// row that depends on it, so the departure lies after the sample): the arrival is
+    /// known, but not yet whether the junction starts a run (then only the departure's
+    /// window counts, and it lies more than a corner window after the sample).
+    Open(f64),
 }
 
 /// p(t − delay) and the path length there, at samples n that do not decrease.
@@ -214,23 +235,12 @@ impl Search {
         while self.hi + 1 < n && s_vertex(self.hi + 1) <= to {
             self.hi += 1;
         }
-        let mut best = Nearest {
-            distance_mm: f64::INFINITY,
-            segment: self.lo,
-            u: 0.0,
-        };
+        let mut closest = Closest::new(s_ref, self.lo);
         for b in self.lo..=self.hi {
             let blk = path.block(b).expect("kept");
-            let (d, u) = point_segment_distance(p, blk.start_mm, blk.end_mm);
-            if d < best.distance_mm {
-                best = Nearest {
-                    distance_mm: d,
-                    segment: b,
-                    u,
-                };
-            }
+            closest.offer(p, b, blk.start_mm, blk.end_mm, blk.s_start);
         }
-        best
+        closest.nearest()
     }
 }
 
@@ -322,6 +332,8 @@ pub(crate) struct Meter<'m> {
     lag: i64,
     contour: [Distances; 2],
     measured: Vec<[f64; 2]>,
+    /// The junction whose passage is [`Passage::Open`] and its measurements so far.
+    undecided: Option<(usize, [f64; 2])>,
     stats: StatsOnStream,
     spreads: [super::Spread; 2],
     first: Option<i64>,
@@ -369,6 +381,7 @@ impl<'m> Meter<'m> {
                 Distances::new(setup.exact_max),
             ],
             measured: Vec::new(),
+            undecided: None,
             stats: StatsOnStream::new(setup.period_s),
             spreads: [super::Spread::default(); 2],
             first: None,
@@ -414,6 +427,17 @@ impl<'m> Meter<'m> {
         if let Some(b) = &rec.block {
             self.path.push(b);
         }
+        if self.measured.len() <= rec.index {
+            self.measured.resize(rec.index + 1, [0.0; 2]);
+        }
+        // The samples measured while this junction's leaving block was unknown count
+        // unless it starts a run (see [`Passage::Open`]).
+        if let Some((j, m)) = self.undecided.take_if(|u| u.0 == rec.index) {
+            if !rec.block.is_some_and(|b| b.new_run) {
+                let to = &mut self.measured[j];
+                *to = [to[0].max(m[0]), to[1].max(m[1])];
+            }
+        }
         let corner = rec.block.map_or(
             self.path.blocks.back().map_or([0.0; 3], |b| b.end_mm),
             |b| b.start_mm,
@@ -426,9 +450,6 @@ impl<'m> Meter<'m> {
                 delta_mm2: rec.plan.delta_mm2,
                 corner_mm: corner,
             });
-        }
-        if self.measured.len() <= rec.index {
-            self.measured.resize(rec.index + 1, [0.0; 2]);
         }
     }
 
@@ -483,13 +504,16 @@ impl<'m> Meter<'m> {
     }
 
     /// Measures the pending samples the stream is far enough past at sample `n`: one
-    /// corner window behind it, and with the path known ±[`Setup::search_mm`] around
-    /// them — or, after [`PENDING_MAX`] samples, whatever is known (a very slow stretch).
+    /// corner window behind it (always: [`Passage`] relies on it), and with the path known
+    /// ±[`Setup::search_mm`] around them — or, after [`PENDING_MAX`] samples, against the
+    /// path known so far (a very slow stretch).
     fn measure_ready(&mut self, n: i64) {
         let ahead = self.path.s_end - self.setup.search_mm;
         while let Some(q) = self.pending.front() {
-            let ready = q.n <= n - self.lag && q.s_ref <= ahead;
-            if !ready && self.pending.len() <= PENDING_MAX {
+            if q.n > n - self.lag {
+                break;
+            }
+            if q.s_ref > ahead && self.pending.len() <= PENDING_MAX {
                 break;
             }
             let q = q.n;
@@ -515,12 +539,19 @@ impl<'m> Meter<'m> {
                 if self.measured.len() <= j {
                     self.measured.resize(j + 1, [0.0; 2]);
                 }
-                if let Some((arrive, leave)) = self.path.passage(j, st.period_s, st.delay_s) {
-                    let w = st.corner_window_s;
-                    if t >= arrive - w && t <= leave + w {
+                let w = st.corner_window_s;
+                let d = near.distance_mm;
+                match self.path.passage(j, st.period_s, st.delay_s) {
+                    Passage::Known(arrive, leave) if t >= arrive - w && t <= leave + w => {
                         let m = &mut self.measured[j][k];
-                        *m = m.max(near.distance_mm);
+                        *m = m.max(d);
                     }
+                    Passage::Open(arrive) if t >= arrive - w => {
+                        let u = self.undecided.get_or_insert((j, [0.0; 2]));
+                        debug_assert_eq!(u.0, j, "only the junction ahead is open");
+                        u.1[k] = u.1[k].max(d);
+                    }
+                    _ => {}
                 }
             }
         }

@@ -3,6 +3,7 @@
 
 use super::cli::cornerplan;
 use super::common::{plan_text, read, shipped_path, Rng};
+use cornerplan::geom::TIE_MM;
 use cornerplan::machine::Machine;
 use cornerplan::parse::ParseOptions;
 use cornerplan::plot;
@@ -438,13 +439,14 @@ fn windowed_search_is_the_search_over_the_window() {
                 .filter(|&k| line.s_mm[k + 1] >= s - w && line.s_mm[k] <= s + w)
                 .map(|k| point_segment_distance(p, line.points[k], line.points[k + 1]).0)
                 .fold(f64::INFINITY, f64::min);
+            // A tie within TIE_MM goes to the passage nearer along the path.
             assert!(
-                (local.distance_mm - brute).abs() < 1e-12,
+                (local.distance_mm - brute).abs() <= TIE_MM,
                 "{name} at s = {s}: {local:?} vs {brute}"
             );
             let global = line.nearest_global(p);
-            assert!(global.distance_mm <= local.distance_mm + 1e-12);
-            if (global.distance_mm - local.distance_mm).abs() > 1e-12 {
+            assert!(global.distance_mm <= local.distance_mm + TIE_MM);
+            if (global.distance_mm - local.distance_mm).abs() > TIE_MM {
                 differ += 1;
                 if !retraces {
                     let r = (p[0].powi(2) + (p[1] - 50.0).powi(2)).sqrt();
@@ -458,6 +460,71 @@ fn windowed_search_is_the_search_over_the_window() {
             "{name}: the path comes back near itself somewhere"
         );
     }
+}
+
+/// A path that retraces itself puts a sample at the same distance from a segment and its
+/// retrace, up to rounding: which one is nearest, and so which corner the sample is near,
+/// must not hang on rounding (π's junction 52 took the retrace of its bar in one route and
+/// not in the other, 1e-15 mm apart). Out over corners at (2, 0) and (4, 1) and back over
+/// the same points: a point 1 µm off the second segment, moved by 1e-13 mm at random, goes
+/// to the passage whose programmed path length is nearer the sample's — the second
+/// segment and corner 1 going out, its retrace (segment 4) and corner 5 coming back.
+#[test]
+fn a_retraced_path_is_attributed_to_the_passage_not_to_rounding() {
+    let pts = [
+        [0.0, 0.0],
+        [2.0, 0.0],
+        [4.0, 1.0],
+        [6.0, 1.0],
+        [4.0, 1.0],
+        [2.0, 0.0],
+        [0.0, 0.0],
+    ];
+    let line = Polyline::new(pts.iter().map(|p| [p[0], p[1], 0.0]).collect());
+    let mut rng = Rng(11);
+    let (out_s, back_s) = (line.s_mm[1] + 0.3, line.s_mm[5] - 0.3);
+    for _ in 0..500 {
+        let u = rng.range(0.05, 0.45);
+        let p = [
+            2.0 + 2.0 * u - 1e-3 / 5f64.sqrt() + rng.range(-1e-13, 1e-13),
+            u + 2e-3 / 5f64.sqrt() + rng.range(-1e-13, 1e-13),
+            0.0,
+        ];
+        for (s_ref, segment, junction) in [(out_s, 1, 1), (back_s, 4, 5)] {
+            let n = NearSearch::new(&line, 10.0).nearest(p, s_ref);
+            assert!((n.distance_mm - 1e-3).abs() < 1e-9, "{n:?}");
+            assert_eq!(
+                (n.segment, n.junction()),
+                (segment, junction),
+                "{p:?} at {s_ref}"
+            );
+        }
+    }
+}
+
+/// A program out and back over its own corners (a random walk of 60 segments, then the
+/// same points in reverse): the streamed simulation gives the in-memory figures, every
+/// junction's measured deviation included.
+#[test]
+fn streamed_figures_equal_the_in_memory_ones_on_a_retraced_path() {
+    let m = Machine::paper();
+    let walk = super::common::random_path(5, 60, 40.0);
+    let points: Vec<&str> = walk.lines().filter(|l| l.starts_with("G1 X")).collect();
+    let mut text = walk.trim_end().trim_end_matches("M2").to_string();
+    for l in points.iter().rev().skip(1) {
+        text.push_str(l);
+        text.push('\n');
+    }
+    text.push_str("G1 X0 Y0\nM2\n");
+    let opts = ParseOptions::default();
+    let out = cornerplan::pipeline::run(text.as_bytes(), "retrace.nc", &m, &opts).unwrap();
+    let held = simulate(&out.plan, &m, &out.shaping, "retrace.nc").report;
+    let mut open = || Ok::<_, std::io::Error>(std::io::Cursor::new(text.as_bytes().to_vec()));
+    let streamed = simulate_stream(&mut open, "retrace.nc", &m, &opts)
+        .unwrap()
+        .report;
+    assert!(held.junctions.len() > 100);
+    same_report("retrace.nc", &held, &streamed, true);
 }
 
 /// `cornerplan simulate --json --plot DIR` writes one JSON object and nine SVG charts; the
