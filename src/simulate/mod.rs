@@ -311,43 +311,74 @@ fn free_amplitude(resp: &Response, u: &[f64], i: usize, f0: f64, zeta: f64, t: f
     (e * e + ((v + sigma * e) / wd).powi(2)).sqrt()
 }
 
-/// Simulates a plan: the three commands, the models of the shaped axes, and the report.
-pub fn simulate(plan: &Plan, machine: &Machine, shaping: &AxisShaping, file: &str) -> Simulation {
-    let period = machine.sample_period_s;
-    let trajectories = variants(plan, machine, shaping);
-    let n_lo = trajectories.iter().map(|t| t.first_index).min().unwrap();
-    let n_rows_hi = trajectories.iter().map(last_index).max().unwrap();
-    let n_hi = n_rows_hi + (EXTRA_S / period).ceil() as i64;
-    let len = (n_hi - n_lo + 1) as usize;
-    let commands: [Vec<[f64; 3]>; 3] = std::array::from_fn(|v| {
+/// The common grid of a simulation held in memory: samples `n_lo ..= n_hi`, the rows of
+/// the variants ending at the latest `n_rows_hi`.
+#[derive(Debug, Clone, Copy)]
+struct Grid {
+    period: f64,
+    n_lo: i64,
+    n_rows_hi: i64,
+    n_hi: i64,
+    len: usize,
+}
+
+impl Grid {
+    fn of(trajectories: &[Trajectory; 3], period: f64) -> Self {
+        let n_lo = trajectories.iter().map(|t| t.first_index).min().unwrap();
+        let n_rows_hi = trajectories.iter().map(last_index).max().unwrap();
+        let n_hi = n_rows_hi + (EXTRA_S / period).ceil() as i64;
+        Grid {
+            period,
+            n_lo,
+            n_rows_hi,
+            n_hi,
+            len: (n_hi - n_lo + 1) as usize,
+        }
+    }
+
+    fn samples(&self) -> std::ops::RangeInclusive<i64> {
+        self.n_lo..=self.n_hi
+    }
+}
+
+/// What the in-memory simulation's steps share: the plan, its runs and polyline, the three
+/// commands and the grid.
+struct Held<'a> {
+    plan: &'a Plan,
+    shaping: &'a AxisShaping,
+    all_runs: Vec<Run>,
+    polyline: Polyline,
+    trajectories: &'a [Trajectory; 3],
+    grid: Grid,
+}
+
+/// Each command on the common grid, held at its first row before it and its last after.
+fn held_commands(trajectories: &[Trajectory; 3], grid: Grid) -> [Vec<[f64; 3]>; 3] {
+    std::array::from_fn(|v| {
         let t = &trajectories[v];
-        (n_lo..=n_hi)
+        grid.samples()
             .map(|n| {
                 let k = (n - t.first_index).clamp(0, t.rows.len() as i64 - 1);
                 t.rows[k as usize]
             })
             .collect()
-    });
-    let all_runs = runs(plan);
-    let polyline = Polyline::of_plan(plan);
-    let delays = [0.0, shaping.tau_s, shaping.tau_s];
+    })
+}
 
-    // The programmed path, undelayed (on the shaped variant's clock, whose runs are laid
-    // as the compensated one's would be only for a single run; the plots use it).
-    let programmed: Vec<[f64; 3]> = {
-        let mut clock = Clock::new(plan, &all_runs, &polyline, &trajectories[UNSHAPED], 0.0);
-        (n_lo..=n_hi).map(|n| clock.at(n).0).collect()
-    };
-
-    // Models of the shaped axes.
+/// The models of the shaped axes under the three commands, and the model outputs (other
+/// axes as commanded).
+fn held_axes(
+    h: &Held,
+    machine: &Machine,
+    commands: &[Vec<[f64; 3]>; 3],
+) -> (Vec<AxisSim>, [Vec<[f64; 3]>; 3]) {
     let dynamics = machine.axes.as_array();
-    let is_modelled = crate::response::modelled_axes(machine, shaping);
-    let modelled: Vec<usize> = (0..3).filter(|&a| is_modelled[a]).collect();
+    let is_modelled = crate::response::modelled_axes(machine, h.shaping);
     let mut outputs = commands.clone();
     let mut axes = Vec::new();
-    for &a in &modelled {
+    for a in (0..3).filter(|&a| is_modelled[a]) {
         let d = dynamics[a].unwrap();
-        let model = AxisModel::new(d.f0_hz, d.zeta, period);
+        let model = AxisModel::new(d.f0_hz, d.zeta, h.grid.period);
         let responses: [Response; 3] = std::array::from_fn(|v| {
             let u: Vec<f64> = commands[v].iter().map(|r| r[a]).collect();
             model.simulate(&u, 0)
@@ -357,11 +388,13 @@ pub fn simulate(plan: &Plan, machine: &Machine, shaping: &AxisShaping, file: &st
                 row[a] = *y;
             }
         }
-        let spectra = std::array::from_fn(|v| spectrum(&responses[v].acceleration, period));
+        let spectra = std::array::from_fn(|v| spectrum(&responses[v].acceleration, h.grid.period));
         let distortion: [Vec<f64>; 2] = std::array::from_fn(|k| {
             let v = [SHAPED, COMPENSATED][k];
-            let mut clock = Clock::new(plan, &all_runs, &polyline, &trajectories[v], shaping.tau_s);
-            (n_lo..=n_hi)
+            let traj = &h.trajectories[v];
+            let mut clock = Clock::new(h.plan, &h.all_runs, &h.polyline, traj, h.shaping.tau_s);
+            h.grid
+                .samples()
                 .zip(&commands[v])
                 .map(|(n, row)| clock.at(n).0[a] - row[a])
                 .collect()
@@ -375,117 +408,140 @@ pub fn simulate(plan: &Plan, machine: &Machine, shaping: &AxisShaping, file: &st
             distortion,
         });
     }
+    (axes, outputs)
+}
 
-    // Contour deviation and corners.
-    let n_junctions = plan.path.junctions.len();
-    let window = corner_window_s(shaping);
-    let mut contour_command_mm: [Vec<f64>; 3] = Default::default();
-    let mut contour_model_mm: [Vec<f64>; 3] = Default::default();
-    let mut measured = vec![[[0.0f64; 3]; 2]; n_junctions]; // [command|model][variant]
+/// Contour distances of the commands and model outputs on the common grid, and each
+/// junction's measured deviation `[command | model][variant]`.
+struct Contours {
+    command: [Vec<f64>; 3],
+    model: [Vec<f64>; 3],
+    measured: Vec<[[f64; 3]; 2]>,
+}
+
+fn held_contours(h: &Held, points: [&[Vec<[f64; 3]>; 3]; 2]) -> Contours {
+    let n_junctions = h.plan.path.junctions.len();
+    let window = corner_window_s(h.shaping);
+    let delays = [0.0, h.shaping.tau_s, h.shaping.tau_s];
+    let mut c = Contours {
+        command: Default::default(),
+        model: Default::default(),
+        measured: vec![[[0.0f64; 3]; 2]; n_junctions],
+    };
     for v in 0..3 {
-        let traj = &trajectories[v];
-        let times = passage_times(plan, &all_runs, traj, delays[v]);
-        let mut clock = Clock::new(plan, &all_runs, &polyline, traj, delays[v]);
-        let mut search_cmd = NearSearch::new(&polyline, SEARCH_MM);
-        let mut search_out = NearSearch::new(&polyline, SEARCH_MM);
-        let (mut dc, mut dm) = (Vec::with_capacity(len), Vec::with_capacity(len));
-        for (i, n) in (n_lo..=n_hi).enumerate() {
+        let traj = &h.trajectories[v];
+        let times = passage_times(h.plan, &h.all_runs, traj, delays[v]);
+        let mut clock = Clock::new(h.plan, &h.all_runs, &h.polyline, traj, delays[v]);
+        let mut searches = [
+            NearSearch::new(&h.polyline, SEARCH_MM),
+            NearSearch::new(&h.polyline, SEARCH_MM),
+        ];
+        let mut dist: [Vec<f64>; 2] = [
+            Vec::with_capacity(h.grid.len),
+            Vec::with_capacity(h.grid.len),
+        ];
+        for (i, n) in h.grid.samples().enumerate() {
             let (_, s_ref) = clock.at(n);
-            let t = n as f64 * period;
-            for (k, (p, search, out)) in [
-                (commands[v][i], &mut search_cmd, &mut dc),
-                (outputs[v][i], &mut search_out, &mut dm),
-            ]
-            .into_iter()
-            .enumerate()
-            {
-                let near = search.nearest(p, s_ref);
-                out.push(near.distance_mm);
+            let t = n as f64 * h.grid.period;
+            for k in 0..2 {
+                let near = searches[k].nearest(points[k][v][i], s_ref);
+                dist[k].push(near.distance_mm);
                 let j = near.junction();
                 if j > 0 && j + 1 < n_junctions {
                     let (arrive, leave) = times[j];
                     if t >= arrive - window && t <= leave + window {
-                        measured[j][k][v] = measured[j][k][v].max(near.distance_mm);
+                        let m = &mut c.measured[j][k][v];
+                        *m = m.max(near.distance_mm);
                     }
                 }
             }
         }
-        contour_command_mm[v] = dc;
-        contour_model_mm[v] = dm;
+        let [dc, dm] = dist;
+        c.command[v] = dc;
+        c.model[v] = dm;
     }
+    c
+}
 
-    // The report.
-    let t_end = {
-        let t = &trajectories[SHAPED];
-        let run = t.runs.last().unwrap();
-        t.time(run.offset) + run.motion_s
-    };
-    let t_settle = t_end + shaping.settle_s();
+/// Peaks, residuals and distortion per modelled axis.
+fn held_axis_reports(
+    h: &Held,
+    axes: &[AxisSim],
+    commands: &[Vec<[f64; 3]>; 3],
+    t_settle: f64,
+) -> Vec<AxisReport> {
+    let Grid {
+        period,
+        n_lo,
+        n_rows_hi,
+        len,
+        ..
+    } = h.grid;
     let i_settle = (((t_settle / period - 1e-9).ceil() as i64 + 1 - n_lo) as usize).min(len - 2);
-    let axis_reports: Vec<AxisReport> = axes
-        .iter()
-        .map(|ax| {
-            let (f0, z) = (ax.f0_hz, ax.zeta);
-            let res_peak =
-                |v: usize| ax.spectra[v].band_peak(RESONANCE_BAND.0 * f0, RESONANCE_BAND.1 * f0);
-            let band_peak = |v: usize| ax.spectra[v].band_peak(WIDE_BAND.0 * f0, WIDE_BAND.1 * f0);
-            let u = |v: usize| -> Vec<f64> { commands[v].iter().map(|r| r[ax.axis]).collect() };
-            let at_settle =
-                |v: usize| free_amplitude(&ax.responses[v], &u(v), i_settle, f0, z, period);
-            let rest_index =
-                |v: usize| ((last_index(&trajectories[v]) - n_lo) as usize).min(len - 2);
-            let at_rest =
-                |v: usize| free_amplitude(&ax.responses[v], &u(v), rest_index(v), f0, z, period);
-            let base = (res_peak(0), band_peak(0), at_settle(0), at_rest(0));
-            let variants = (0..3)
-                .map(|v| {
-                    let (rp, bp, rs, rr) = (res_peak(v), band_peak(v), at_settle(v), at_rest(v));
-                    AxisVariantReport {
-                        variant: VARIANT_NAMES[v],
-                        resonance_peak_mm_s2: rp,
-                        band_peak_mm_s2: bp,
-                        resonance_reduction_db: db(rp, base.0),
-                        band_reduction_db: db(bp, base.1),
-                        residual_at_settle_mm: rs,
-                        residual_at_settle_db: db(rs, base.2),
-                        residual_at_rest_mm: rr,
-                        residual_at_rest_db: db(rr, base.3),
-                        at_rest_s: (n_lo + rest_index(v) as i64) as f64 * period,
-                    }
-                })
-                .collect();
-            let rows = ((n_rows_hi - n_lo + 1) as usize).min(len);
-            let distortion = (0..2)
-                .map(|k| {
-                    let d = &ax.distortion[k][..rows];
-                    let rms = (d.iter().map(|x| x * x).sum::<f64>() / d.len() as f64).sqrt();
-                    DistortionReport {
-                        variant: VARIANT_NAMES[[SHAPED, COMPENSATED][k]],
-                        rms_mm: rms,
-                        max_mm: d.iter().fold(0.0, |m, x| m.max(x.abs())),
-                    }
-                })
-                .collect();
-            AxisReport {
-                axis: AXIS_NAMES[ax.axis],
-                f0_hz: f0,
-                zeta: z,
-                variants,
-                distortion,
-            }
-        })
-        .collect();
-    let variant_reports = (0..3)
+    let report = |ax: &AxisSim| {
+        let (f0, z) = (ax.f0_hz, ax.zeta);
+        let res_peak =
+            |v: usize| ax.spectra[v].band_peak(RESONANCE_BAND.0 * f0, RESONANCE_BAND.1 * f0);
+        let band_peak = |v: usize| ax.spectra[v].band_peak(WIDE_BAND.0 * f0, WIDE_BAND.1 * f0);
+        let u = |v: usize| -> Vec<f64> { commands[v].iter().map(|r| r[ax.axis]).collect() };
+        let at_settle = |v: usize| free_amplitude(&ax.responses[v], &u(v), i_settle, f0, z, period);
+        let rest_index = |v: usize| ((last_index(&h.trajectories[v]) - n_lo) as usize).min(len - 2);
+        let at_rest =
+            |v: usize| free_amplitude(&ax.responses[v], &u(v), rest_index(v), f0, z, period);
+        let base = (res_peak(0), band_peak(0), at_settle(0), at_rest(0));
+        let variants = (0..3)
+            .map(|v| {
+                let (rp, bp, rs, rr) = (res_peak(v), band_peak(v), at_settle(v), at_rest(v));
+                AxisVariantReport {
+                    variant: VARIANT_NAMES[v],
+                    resonance_peak_mm_s2: rp,
+                    band_peak_mm_s2: bp,
+                    resonance_reduction_db: db(rp, base.0),
+                    band_reduction_db: db(bp, base.1),
+                    residual_at_settle_mm: rs,
+                    residual_at_settle_db: db(rs, base.2),
+                    residual_at_rest_mm: rr,
+                    residual_at_rest_db: db(rr, base.3),
+                    at_rest_s: (n_lo + rest_index(v) as i64) as f64 * period,
+                }
+            })
+            .collect();
+        let rows = ((n_rows_hi - n_lo + 1) as usize).min(len);
+        let distortion = (0..2)
+            .map(|k| {
+                let d = &ax.distortion[k][..rows];
+                let rms = (d.iter().map(|x| x * x).sum::<f64>() / d.len() as f64).sqrt();
+                DistortionReport {
+                    variant: VARIANT_NAMES[[SHAPED, COMPENSATED][k]],
+                    rms_mm: rms,
+                    max_mm: d.iter().fold(0.0, |m, x| m.max(x.abs())),
+                }
+            })
+            .collect();
+        AxisReport {
+            axis: AXIS_NAMES[ax.axis],
+            f0_hz: f0,
+            zeta: z,
+            variants,
+            distortion,
+        }
+    };
+    axes.iter().map(report).collect()
+}
+
+/// Contour spreads, cycle times and speeds per variant.
+fn held_variant_reports(h: &Held, c: &Contours) -> Vec<VariantReport> {
+    (0..3)
         .map(|v| {
-            let t = &trajectories[v];
+            let t = &h.trajectories[v];
             let (lo, hi) = (
-                (t.first_index - n_lo) as usize,
-                (last_index(t) - n_lo) as usize,
+                (t.first_index - h.grid.n_lo) as usize,
+                (last_index(t) - h.grid.n_lo) as usize,
             );
             VariantReport {
                 variant: VARIANT_NAMES[v],
-                contour_command: spread(&contour_command_mm[v][lo..=hi]),
-                contour_model: spread(&contour_model_mm[v][lo..=hi]),
+                contour_command: spread(&c.command[v][lo..=hi]),
+                contour_model: spread(&c.model[v][lo..=hi]),
                 cycle_time_programmed_s: t_end_programmed(t),
                 cycle_time_written_s: t.written_s(),
                 first_row_s: t.time(t.first_index),
@@ -493,8 +549,13 @@ pub fn simulate(plan: &Plan, machine: &Machine, shaping: &AxisShaping, file: &st
                 max_path_speed_mm_s: t.stats().max_path_speed_mm_s,
             }
         })
-        .collect();
-    let junctions = (1..n_junctions.saturating_sub(1))
+        .collect()
+}
+
+/// Every junction but the first and the last: the planner's figures and the measured ones.
+fn held_corner_reports(h: &Held, measured: &[[[f64; 3]; 2]]) -> Vec<CornerReport> {
+    let plan = h.plan;
+    (1..measured.len().saturating_sub(1))
         .map(|j| {
             let jp = &plan.junctions[j];
             let m = |k: usize| Measured {
@@ -509,13 +570,37 @@ pub fn simulate(plan: &Plan, machine: &Machine, shaping: &AxisShaping, file: &st
                 speed_mm_s: plan.speeds[j],
                 delta_mm2: jp.delta_mm2,
                 sqrt_delta_mm: jp.delta_mm2.sqrt(),
-                corner_mm: polyline.points[j],
+                corner_mm: h.polyline.points[j],
                 measured_command: m(0),
                 measured_model: m(1),
             }
         })
-        .collect();
-    let spectrum_bins = axes.first().map_or(0, |a| a.spectra[0].freq_hz.len());
+        .collect()
+}
+
+/// Simulates a plan: the three commands, the models of the shaped axes, and the report.
+pub fn simulate(plan: &Plan, machine: &Machine, shaping: &AxisShaping, file: &str) -> Simulation {
+    let period = machine.sample_period_s;
+    let trajectories = variants(plan, machine, shaping);
+    let grid = Grid::of(&trajectories, period);
+    let commands = held_commands(&trajectories, grid);
+    let h = Held {
+        plan,
+        shaping,
+        all_runs: runs(plan),
+        polyline: Polyline::of_plan(plan),
+        trajectories: &trajectories,
+        grid,
+    };
+    // The programmed path, undelayed (on the unshaped variant's clock; the plots use it).
+    let programmed: Vec<[f64; 3]> = {
+        let traj = &trajectories[UNSHAPED];
+        let mut clock = Clock::new(plan, &h.all_runs, &h.polyline, traj, 0.0);
+        grid.samples().map(|n| clock.at(n).0).collect()
+    };
+    let (axes, outputs) = held_axes(&h, machine, &commands);
+    let contours = held_contours(&h, [&commands, &outputs]);
+    let t_settle = t_end_programmed(&trajectories[SHAPED]) + shaping.settle_s();
     let report = SimReport {
         file: file.to_string(),
         machine: machine.name.clone(),
@@ -524,35 +609,36 @@ pub fn simulate(plan: &Plan, machine: &Machine, shaping: &AxisShaping, file: &st
         sample_period_s: period,
         tau_s: shaping.tau_s,
         settle_s: shaping.settle_s(),
-        grid_first_s: n_lo as f64 * period,
-        grid_last_s: n_hi as f64 * period,
-        grid_samples: len,
-        spectrum_bins,
-        spectrum_resolution_hz: 1.0 / (len.next_power_of_two() as f64 * period),
+        grid_first_s: grid.n_lo as f64 * period,
+        grid_last_s: grid.n_hi as f64 * period,
+        grid_samples: grid.len,
+        spectrum_bins: axes.first().map_or(0, |a| a.spectra[0].freq_hz.len()),
+        spectrum_resolution_hz: 1.0 / (grid.len.next_power_of_two() as f64 * period),
         spectrum_method: "model acceleration over the whole common grid; periodic Hann \
             window; zero-padded to a power of two; one-sided, amplitude-corrected (a sinusoid \
             of amplitude a reads a)",
         contour_p99_method: "exact (every distance held and sorted)",
         residual_at_settle_s: t_settle,
-        corner_window_s: window,
+        corner_window_s: corner_window_s(shaping),
         search_window_mm: SEARCH_MM,
         compensation_enabled_in_machine: machine.compensation.enabled,
         compensation_cutoff_hz: machine.compensation_cutoff_hz(),
-        variants: variant_reports,
-        axes: axis_reports,
-        junctions,
+        variants: held_variant_reports(&h, &contours),
+        axes: held_axis_reports(&h, &axes, &commands, t_settle),
+        junctions: held_corner_reports(&h, &contours.measured),
     };
+    let polyline = h.polyline;
     Simulation {
         period_s: period,
-        n_lo,
+        n_lo: grid.n_lo,
         trajectories,
         commands,
         outputs,
         programmed,
         polyline,
         axes,
-        contour_command_mm,
-        contour_model_mm,
+        contour_command_mm: contours.command,
+        contour_model_mm: contours.model,
         tau_s: shaping.tau_s,
         report,
     }
@@ -634,8 +720,8 @@ fn db_cell(v: f64, is_reference: bool) -> String {
     }
 }
 
-/// The readable table of a simulation.
-pub fn write_table(w: &mut dyn Write, r: &SimReport) -> io::Result<()> {
+/// The file, machine, shaping and grid.
+fn write_heading(w: &mut dyn Write, r: &SimReport) -> io::Result<()> {
     writeln!(
         w,
         "{}: simulated on {} ({}, tolerance {} mm²)",
@@ -658,7 +744,11 @@ pub fn write_table(w: &mut dyn Write, r: &SimReport) -> io::Result<()> {
             "note: the machine turns compensation off; the compensated variant shows what it would do"
         )?;
     }
-    writeln!(w)?;
+    Ok(())
+}
+
+/// Peaks and residuals per axis and variant.
+fn write_vibration(w: &mut dyn Write, r: &SimReport) -> io::Result<()> {
     writeln!(
         w,
         "Vibration of the axis model (acceleration spectrum, Hann window, {:.3} Hz bins; dB against unshaped)",
@@ -711,7 +801,11 @@ pub fn write_table(w: &mut dyn Write, r: &SimReport) -> io::Result<()> {
         "residual: free-vibration amplitude against the command; at settle = every variant at t = {:.3} s (end of motion + settle); at rest = each at its own last row",
         r.residual_at_settle_s
     )?;
-    writeln!(w)?;
+    Ok(())
+}
+
+/// Contour deviation and cycle time per variant.
+fn write_contour(w: &mut dyn Write, r: &SimReport) -> io::Result<()> {
     writeln!(
         w,
         "Contour deviation from the programmed polyline, and cycle time"
@@ -746,7 +840,11 @@ pub fn write_table(w: &mut dyn Write, r: &SimReport) -> io::Result<()> {
         ],
         &rows,
     )?;
-    writeln!(w)?;
+    Ok(())
+}
+
+/// Distortion per axis, shaped and compensated.
+fn write_distortion(w: &mut dyn Write, r: &SimReport) -> io::Result<()> {
     writeln!(w, "Distortion p(t − τ) − p_out(t)")?;
     let mut rows = Vec::new();
     for ax in &r.axes {
@@ -770,7 +868,11 @@ pub fn write_table(w: &mut dyn Write, r: &SimReport) -> io::Result<()> {
         ],
         &rows,
     )?;
-    writeln!(w)?;
+    Ok(())
+}
+
+/// The junctions turning at least [`TABLE_MIN_TURN_DEG`].
+fn write_corners(w: &mut dyn Write, r: &SimReport) -> io::Result<()> {
     let listed: Vec<&CornerReport> = r
         .junctions
         .iter()
@@ -821,4 +923,17 @@ pub fn write_table(w: &mut dyn Write, r: &SimReport) -> io::Result<()> {
         r.corner_window_s * 1e3
     )?;
     Ok(())
+}
+
+/// The readable table of a simulation.
+pub fn write_table(w: &mut dyn Write, r: &SimReport) -> io::Result<()> {
+    write_heading(w, r)?;
+    writeln!(w)?;
+    write_vibration(w, r)?;
+    writeln!(w)?;
+    write_contour(w, r)?;
+    writeln!(w)?;
+    write_distortion(w, r)?;
+    writeln!(w)?;
+    write_corners(w, r)
 }
