@@ -18,6 +18,24 @@ const PENDING_MAX: usize = 1 << 16;
 /// Samples of model state kept for an instant told after it passed.
 const HISTORY: usize = 16;
 
+/// Most samples a simulation's grid may span (116 days at 1 kHz): issue 11's "enormous"
+/// output. Beyond, the program is refused as soon as a block or a run start shows it.
+pub const MAX_SIM_SAMPLES: f64 = 1e10;
+
+/// A program whose simulation would span more than [`MAX_SIM_SAMPLES`] samples: the line
+/// of the block (or of the run start) that takes it past, and the samples so far.
+#[derive(Debug, Clone, Copy, thiserror::Error)]
+#[error(
+    "the simulation would run past {samples:.3e} samples ({days:.0} days at the sample period), \
+     more than the {MAX_SIM_SAMPLES:.0e} it simulates; the block or dwell near line {line} takes it past: \
+     check for a tiny feed or a huge G4 dwell"
+)]
+pub struct TooLong {
+    pub line: usize,
+    pub samples: f64,
+    pub days: f64,
+}
+
 /// What a meter is told before its variant's stream.
 #[derive(Debug, Clone)]
 pub(crate) struct Setup {
@@ -332,6 +350,10 @@ pub(crate) struct Meter<'m> {
     lag: i64,
     contour: [Distances; 2],
     measured: Vec<[f64; 2]>,
+    /// Programmed motion and pauses told so far (dwells not counted), s, and the line of
+    /// the last junction told.
+    motion_s: f64,
+    last_line: usize,
     /// The junction whose passage is [`Passage::Open`] and its measurements so far.
     undecided: Option<(usize, [f64; 2])>,
     stats: StatsOnStream,
@@ -382,6 +404,8 @@ impl<'m> Meter<'m> {
             ],
             measured: Vec::new(),
             undecided: None,
+            motion_s: 0.0,
+            last_line: 0,
             stats: StatsOnStream::new(setup.period_s),
             spreads: [super::Spread::default(); 2],
             first: None,
@@ -423,9 +447,25 @@ impl<'m> Meter<'m> {
         }
     }
 
-    fn junction(&mut self, rec: &JunctionRecord) {
+    /// Refuses a grid past [`MAX_SIM_SAMPLES`] (`samples` reached by line `line`).
+    fn check_length(&self, samples: f64, line: usize) -> io::Result<()> {
+        if samples <= MAX_SIM_SAMPLES {
+            return Ok(());
+        }
+        let days = samples * self.setup.period_s / 86_400.0;
+        Err(io::Error::other(TooLong {
+            line,
+            samples,
+            days,
+        }))
+    }
+
+    fn junction(&mut self, rec: &JunctionRecord) -> io::Result<()> {
         if let Some(b) = &rec.block {
             self.path.push(b);
+            self.motion_s += b.pause_s + b.phases.duration();
+            self.last_line = rec.line;
+            self.check_length(self.motion_s / self.setup.period_s, rec.line)?;
         }
         if self.measured.len() <= rec.index {
             self.measured.resize(rec.index + 1, [0.0; 2]);
@@ -451,6 +491,7 @@ impl<'m> Meter<'m> {
                 corner_mm: corner,
             });
         }
+        Ok(())
     }
 
     /// One sample of the common grid: a row of the command (`in_rows`) or the command held
@@ -659,8 +700,9 @@ impl Sink for Meter<'_> {
 
     fn event(&mut self, event: &Event) -> io::Result<()> {
         match event {
-            Event::Junction(rec) => self.junction(rec),
+            Event::Junction(rec) => self.junction(rec)?,
             Event::RunStart { offset, first } => {
+                self.check_length(*offset as f64, self.last_line)?;
                 let r = &mut self.path.runs[self.path.run_starts];
                 r.offset = Some(*offset);
                 r.first = Some(*first);

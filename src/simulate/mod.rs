@@ -50,6 +50,7 @@ mod meter;
 pub mod quantile;
 mod stream;
 
+pub use meter::{TooLong, MAX_SIM_SAMPLES};
 pub use stream::{
     simulate_plan, simulate_plan_with, simulate_stream, simulate_stream_with, Error, Limits,
     Simulated, EXACT_MAX_SAMPLES, WELCH_LEN,

@@ -52,6 +52,21 @@ pub enum Error {
     Pipeline(#[from] crate::pipeline::Error),
     #[error("cannot read {file}: {source}")]
     Open { file: String, source: io::Error },
+    #[error("{file}: {0}", file = .1)]
+    TooLong(super::meter::TooLong, String),
+}
+
+/// A stream's error, the meter's refusal of a too long program taken out of it.
+fn stream_error(e: stream::Error, file: &str) -> Error {
+    if let stream::Error::Write(io) = &e {
+        if let Some(t) = io
+            .get_ref()
+            .and_then(|x| x.downcast_ref::<super::meter::TooLong>())
+        {
+            return Error::TooLong(*t, file.to_string());
+        }
+    }
+    Error::Stream(e)
 }
 
 /// The report and the planner's warnings (of the first pass).
@@ -203,7 +218,7 @@ pub fn simulate_stream_with<R: BufRead + Send>(
                 what: Broken::MmTolerance,
                 ..
             }) => return simulate_in_memory(open, file, machine, opts, limits),
-            Err(e) => return Err(e.into()),
+            Err(e) => return Err(stream_error(e, file)),
         }
         if v == SHAPED {
             warnings = sink.warnings;

@@ -460,12 +460,21 @@ fn absurdly_long_commands_are_refused_in_memory() {
         );
         assert!(msg.contains("line 1"), "{msg}");
     }
+    // `simulate` streams (no in-memory cap): it refuses a grid past 1e10 samples as soon
+    // as the block that takes it past is planned. 1 mm at F0.000001 is 6e7 s, 6e10 samples.
     let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join("slow.nc"), "G1 X1 F0.0001\n").unwrap();
+    std::fs::write(dir.path().join("slow.nc"), "G1 X1 F0.000001\n").unwrap();
     let args = ["simulate", "slow.nc"];
     let out = cornerplan(dir.path(), &args);
     assert_eq!(out.status.code(), Some(1), "{}", describe(&args, &out));
-    no_panic(&String::from_utf8_lossy(&out.stderr));
+    let err = String::from_utf8_lossy(&out.stderr);
+    no_panic(&err);
+    assert!(
+        err.contains("slow.nc: the simulation would run past 6.000e10 samples")
+            && err.contains("line 1"),
+        "{err}"
+    );
+    assert!(out.stdout.is_empty());
 }
 
 /// Every numeric flag at a tiny, a huge, a not-a-number and a negative value (and 0):
