@@ -3,13 +3,15 @@
 
 use super::cli::cornerplan;
 use super::common::{plan_text, read, shipped_path, Rng};
+use cornerplan::geom::TIE_MM;
 use cornerplan::machine::Machine;
+use cornerplan::parse::ParseOptions;
 use cornerplan::plot;
 use cornerplan::profile::{runs, Cursor};
 use cornerplan::sim::AxisModel;
 use cornerplan::simulate::{
-    point_segment_distance, simulate, NearSearch, Polyline, Simulation, COMPENSATED, SHAPED,
-    UNSHAPED,
+    point_segment_distance, simulate, simulate_plan, simulate_stream, simulate_stream_with, Limits,
+    NearSearch, Polyline, SimReport, Simulation, COMPENSATED, SHAPED, UNSHAPED,
 };
 
 fn simulate_path(name: &str, machine: &Machine) -> (Simulation, cornerplan::pipeline::Output) {
@@ -111,6 +113,223 @@ fn simulate_meets_the_issue_bar_on_star_pi_and_mu() {
             assert!(c.svg.contains("<text"), "{name} {}: labels", c.file_name);
             assert!(c.svg.contains("<polyline") || c.svg.contains("<circle"));
         }
+    }
+}
+
+/// Whether a streamed figure equals the in-memory one: the streamed rows agree with the
+/// whole-program rows to 1e-9 mm (tests/suite/stream.rs), so lengths within 1e-8 mm plus
+/// a relative 1e-6, and dB within 0.05 dB where the reference is above the residual's
+/// sampling floor (it is a ratio of two figures each within those bounds).
+fn close(what: &str, a: f64, b: f64) {
+    assert!(
+        (a - b).abs() <= 1e-8 + 1e-6 * a.abs().max(b.abs()),
+        "{what}: in memory {a:e}, streamed {b:e}"
+    );
+}
+
+/// Largest difference of a resonance or band reduction between Welch's spectrum and the
+/// whole-grid one allowed by [`welch_moves_the_reductions_by_little`], dB.
+const WELCH_DB: f64 = 2.5;
+
+/// Every figure of the report, streamed against held in memory. `exact`: the streamed
+/// spectrum and percentiles are the exact ones (else Welch's spectrum, whose reductions
+/// may move by [`WELCH_DB`], and the histogram's percentile, within 1.2e-4 relative).
+fn same_report(name: &str, held: &SimReport, streamed: &SimReport, exact: bool) {
+    assert_eq!(held.grid_samples, streamed.grid_samples, "{name}");
+    if exact {
+        assert_eq!(held.spectrum_bins, streamed.spectrum_bins, "{name}");
+    }
+    close("grid", held.grid_first_s, streamed.grid_first_s);
+    close(
+        "settle instant",
+        held.residual_at_settle_s,
+        streamed.residual_at_settle_s,
+    );
+    let p99 = |what: &str, a: f64, b: f64| {
+        if exact {
+            close(what, a, b)
+        } else {
+            assert!((a - b).abs() <= 1e-8 + 1.3e-4 * a, "{what}: {a:e} vs {b:e}");
+        }
+    };
+    for (h, s) in held.variants.iter().zip(&streamed.variants) {
+        let what = format!("{name} {}", h.variant);
+        close(
+            &format!("{what} max"),
+            h.contour_command.max_mm,
+            s.contour_command.max_mm,
+        );
+        p99(
+            &format!("{what} p99"),
+            h.contour_command.p99_mm,
+            s.contour_command.p99_mm,
+        );
+        close(
+            &format!("{what} model max"),
+            h.contour_model.max_mm,
+            s.contour_model.max_mm,
+        );
+        p99(
+            &format!("{what} model p99"),
+            h.contour_model.p99_mm,
+            s.contour_model.p99_mm,
+        );
+        close(
+            &format!("{what} motion"),
+            h.cycle_time_programmed_s,
+            s.cycle_time_programmed_s,
+        );
+        close(
+            &format!("{what} written"),
+            h.cycle_time_written_s,
+            s.cycle_time_written_s,
+        );
+        close(
+            &format!("{what} speed"),
+            h.max_path_speed_mm_s,
+            s.max_path_speed_mm_s,
+        );
+    }
+    for (h, s) in held.axes.iter().zip(&streamed.axes) {
+        for (hv, sv) in h.variants.iter().zip(&s.variants) {
+            let what = format!("{name} {} {}", h.axis, hv.variant);
+            let bound = if exact { 0.05 } else { WELCH_DB };
+            if exact {
+                close(
+                    &format!("{what} peak"),
+                    hv.resonance_peak_mm_s2,
+                    sv.resonance_peak_mm_s2,
+                );
+                close(
+                    &format!("{what} band"),
+                    hv.band_peak_mm_s2,
+                    sv.band_peak_mm_s2,
+                );
+            } else if hv.variant != "unshaped" {
+                eprintln!(
+                    "{what}: resonance {:.2} dB whole grid, {:.2} dB Welch; band {:.2} / {:.2} dB",
+                    hv.resonance_reduction_db,
+                    sv.resonance_reduction_db,
+                    hv.band_reduction_db,
+                    sv.band_reduction_db
+                );
+            }
+            let (dr, db) = (
+                hv.resonance_reduction_db - sv.resonance_reduction_db,
+                hv.band_reduction_db - sv.band_reduction_db,
+            );
+            assert!(
+                dr.abs() < bound && db.abs() < bound,
+                "{what}: {dr:.3} dB, {db:.3} dB"
+            );
+            close(
+                &format!("{what} settle"),
+                hv.residual_at_settle_mm,
+                sv.residual_at_settle_mm,
+            );
+            close(
+                &format!("{what} rest"),
+                hv.residual_at_rest_mm,
+                sv.residual_at_rest_mm,
+            );
+            close(&format!("{what} at rest"), hv.at_rest_s, sv.at_rest_s);
+        }
+        for (hd, sd) in h.distortion.iter().zip(&s.distortion) {
+            let what = format!("{name} {} distortion {}", h.axis, hd.variant);
+            close(&format!("{what} rms"), hd.rms_mm, sd.rms_mm);
+            close(&format!("{what} max"), hd.max_mm, sd.max_mm);
+        }
+    }
+    assert_eq!(held.junctions.len(), streamed.junctions.len(), "{name}");
+    for (h, s) in held.junctions.iter().zip(&streamed.junctions) {
+        let what = format!("{name} junction {}", h.junction);
+        assert_eq!((h.junction, h.line), (s.junction, s.line), "{what}");
+        close(&format!("{what} speed"), h.speed_mm_s, s.speed_mm_s);
+        close(&format!("{what} delta"), h.delta_mm2, s.delta_mm2);
+        for (hm, sm) in [
+            (&h.measured_command, &s.measured_command),
+            (&h.measured_model, &s.measured_model),
+        ] {
+            close(&format!("{what} unshaped"), hm.unshaped_mm, sm.unshaped_mm);
+            close(&format!("{what} shaped"), hm.shaped_mm, sm.shaped_mm);
+            close(
+                &format!("{what} compensated"),
+                hm.compensated_mm,
+                sm.compensated_mm,
+            );
+        }
+    }
+}
+
+/// The shipped paths and the corpus programs that plan (with the default options).
+fn programs() -> Vec<(String, String)> {
+    let mut programs: Vec<(String, String)> = ["star.nc", "pi.nc", "mu.nc"]
+        .iter()
+        .map(|n| (n.to_string(), read(&shipped_path(n))))
+        .collect();
+    let corpus = super::common::root().join("../shared/corpus");
+    if let Ok(dir) = std::fs::read_dir(&corpus) {
+        let mut names: Vec<_> = dir.filter_map(|e| e.ok()).map(|e| e.path()).collect();
+        names.sort();
+        for path in names {
+            let name = path.file_name().unwrap().to_string_lossy().to_string();
+            if name.ends_with(".md") {
+                continue;
+            }
+            if let Ok(text) = std::fs::read_to_string(&path) {
+                programs.push((name, text));
+            }
+        }
+    }
+    programs
+}
+
+/// Welch's spectrum (forced on the shipped paths, each shorter than one segment of 16.4 s,
+/// so the power is averaged over the two or three segments overlapping the grid) moves
+/// the resonance and band reductions by less than [`WELCH_DB`] against the whole-grid
+/// spectrum; every other figure stays (the percentiles within the histogram's error).
+#[test]
+fn welch_moves_the_reductions_by_little() {
+    let m = Machine::paper();
+    let limits = Limits {
+        exact_max: 0,
+        ..Limits::default()
+    };
+    for (name, text) in programs().iter().take(3) {
+        let opts = ParseOptions::default();
+        let out = cornerplan::pipeline::run(text.as_bytes(), name, &m, &opts).unwrap();
+        let held = simulate(&out.plan, &m, &out.shaping, name).report;
+        let mut open = || Ok::<_, std::io::Error>(std::io::Cursor::new(text.as_bytes().to_vec()));
+        let welch = simulate_stream_with(&mut open, name, &m, &opts, limits)
+            .unwrap()
+            .report;
+        assert!(welch.spectrum_method.starts_with("Welch"), "{name}");
+        assert_eq!(welch.spectrum_bins, Limits::default().welch_len / 2 + 1);
+        same_report(name, &held, &welch, false);
+    }
+}
+
+/// The streamed simulation (each variant streamed from the program's text into a
+/// measuring sink, the models stepped sample by sample) gives the figures of the
+/// whole-program simulation held in memory, on star, π and μ and on every corpus program
+/// that plans (all within the exact limit of 2^20 samples); and so does the same measuring
+/// sink fed from a plan held in memory (the route of a corner tolerance in mm).
+#[test]
+fn streamed_figures_equal_the_in_memory_ones() {
+    let m = Machine::paper();
+    for (name, text) in &programs() {
+        let opts = ParseOptions::default();
+        let Ok(out) = cornerplan::pipeline::run(text.as_bytes(), name, &m, &opts) else {
+            continue;
+        };
+        let held = simulate(&out.plan, &m, &out.shaping, name).report;
+        let mut open = || Ok::<_, std::io::Error>(std::io::Cursor::new(text.as_bytes().to_vec()));
+        let streamed = simulate_stream(&mut open, name, &m, &opts).unwrap().report;
+        let exact = held.grid_samples <= cornerplan::simulate::EXACT_MAX_SAMPLES;
+        eprintln!("{name}: {} samples, exact {exact}", held.grid_samples);
+        same_report(name, &held, &streamed, exact);
+        let replayed = simulate_plan(&out.plan, &m, &out.shaping, name);
+        same_report(name, &held, &replayed, exact);
     }
 }
 
@@ -220,13 +439,14 @@ fn windowed_search_is_the_search_over_the_window() {
                 .filter(|&k| line.s_mm[k + 1] >= s - w && line.s_mm[k] <= s + w)
                 .map(|k| point_segment_distance(p, line.points[k], line.points[k + 1]).0)
                 .fold(f64::INFINITY, f64::min);
+            // A tie within TIE_MM goes to the passage nearer along the path.
             assert!(
-                (local.distance_mm - brute).abs() < 1e-12,
+                (local.distance_mm - brute).abs() <= TIE_MM,
                 "{name} at s = {s}: {local:?} vs {brute}"
             );
             let global = line.nearest_global(p);
-            assert!(global.distance_mm <= local.distance_mm + 1e-12);
-            if (global.distance_mm - local.distance_mm).abs() > 1e-12 {
+            assert!(global.distance_mm <= local.distance_mm + TIE_MM);
+            if (global.distance_mm - local.distance_mm).abs() > TIE_MM {
                 differ += 1;
                 if !retraces {
                     let r = (p[0].powi(2) + (p[1] - 50.0).powi(2)).sqrt();
@@ -240,6 +460,71 @@ fn windowed_search_is_the_search_over_the_window() {
             "{name}: the path comes back near itself somewhere"
         );
     }
+}
+
+/// A path that retraces itself puts a sample at the same distance from a segment and its
+/// retrace, up to rounding: which one is nearest, and so which corner the sample is near,
+/// must not hang on rounding (π's junction 52 took the retrace of its bar in one route and
+/// not in the other, 1e-15 mm apart). Out over corners at (2, 0) and (4, 1) and back over
+/// the same points: a point 1 µm off the second segment, moved by 1e-13 mm at random, goes
+/// to the passage whose programmed path length is nearer the sample's — the second
+/// segment and corner 1 going out, its retrace (segment 4) and corner 5 coming back.
+#[test]
+fn a_retraced_path_is_attributed_to_the_passage_not_to_rounding() {
+    let pts = [
+        [0.0, 0.0],
+        [2.0, 0.0],
+        [4.0, 1.0],
+        [6.0, 1.0],
+        [4.0, 1.0],
+        [2.0, 0.0],
+        [0.0, 0.0],
+    ];
+    let line = Polyline::new(pts.iter().map(|p| [p[0], p[1], 0.0]).collect());
+    let mut rng = Rng(11);
+    let (out_s, back_s) = (line.s_mm[1] + 0.3, line.s_mm[5] - 0.3);
+    for _ in 0..500 {
+        let u = rng.range(0.05, 0.45);
+        let p = [
+            2.0 + 2.0 * u - 1e-3 / 5f64.sqrt() + rng.range(-1e-13, 1e-13),
+            u + 2e-3 / 5f64.sqrt() + rng.range(-1e-13, 1e-13),
+            0.0,
+        ];
+        for (s_ref, segment, junction) in [(out_s, 1, 1), (back_s, 4, 5)] {
+            let n = NearSearch::new(&line, 10.0).nearest(p, s_ref);
+            assert!((n.distance_mm - 1e-3).abs() < 1e-9, "{n:?}");
+            assert_eq!(
+                (n.segment, n.junction()),
+                (segment, junction),
+                "{p:?} at {s_ref}"
+            );
+        }
+    }
+}
+
+/// A program out and back over its own corners (a random walk of 60 segments, then the
+/// same points in reverse): the streamed simulation gives the in-memory figures, every
+/// junction's measured deviation included.
+#[test]
+fn streamed_figures_equal_the_in_memory_ones_on_a_retraced_path() {
+    let m = Machine::paper();
+    let walk = super::common::random_path(5, 60, 40.0);
+    let points: Vec<&str> = walk.lines().filter(|l| l.starts_with("G1 X")).collect();
+    let mut text = walk.trim_end().trim_end_matches("M2").to_string();
+    for l in points.iter().rev().skip(1) {
+        text.push_str(l);
+        text.push('\n');
+    }
+    text.push_str("G1 X0 Y0\nM2\n");
+    let opts = ParseOptions::default();
+    let out = cornerplan::pipeline::run(text.as_bytes(), "retrace.nc", &m, &opts).unwrap();
+    let held = simulate(&out.plan, &m, &out.shaping, "retrace.nc").report;
+    let mut open = || Ok::<_, std::io::Error>(std::io::Cursor::new(text.as_bytes().to_vec()));
+    let streamed = simulate_stream(&mut open, "retrace.nc", &m, &opts)
+        .unwrap()
+        .report;
+    assert!(held.junctions.len() > 100);
+    same_report("retrace.nc", &held, &streamed, true);
 }
 
 /// `cornerplan simulate --json --plot DIR` writes one JSON object and nine SVG charts; the
