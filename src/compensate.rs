@@ -8,6 +8,7 @@
 use crate::machine::{CompensationMethod, Machine};
 use crate::shape::AxisShaping;
 use std::f64::consts::PI;
+use std::mem::MaybeUninit;
 
 /// Outputs below this (mm) count as settled when the filter runs on into the padding;
 /// four orders below the 1e-9 mm at which lead-in and tail are cut.
@@ -342,36 +343,47 @@ fn pair_n<const N: usize, const REV: bool>(
     }
 }
 
-/// A short FIR on a sampled sequence: `out[i] = Σⱼ cⱼ·src[i + oⱼ]` over the taps
-/// `(oⱼ, cⱼ)` in their order, each sum from 0 (the same sums, term by term, as one output at
-/// a time). `src` must hold `out.len() − 1 + max oⱼ + 1` values. Outputs are computed 16 at a
-/// time, tap by tap, so that the sums run in vector registers: with AVX where the processor
-/// has it (chosen at run time; the same products and sums in the same order, so the same
-/// bits), else with the baseline instructions.
-pub fn fir(src: &[f64], taps: &[(usize, f64)], out: &mut [f64]) {
+/// A short FIR on a sampled sequence, appended to `out`: `n` outputs
+/// `yᵢ = Σⱼ cⱼ·src[i + oⱼ]` over the taps `(oⱼ, cⱼ)` in their order, each sum from 0 (the
+/// same sums, term by term, as one output at a time). `src` must hold `n − 1 + max oⱼ + 1`
+/// values. Outputs are computed 16 at a time, tap by tap, so that the sums run in vector
+/// registers: with AVX where the processor has it (chosen at run time; the same products
+/// and sums in the same order, so the same bits), else with the baseline instructions.
+/// They are written straight into `out`'s spare capacity (no zeroing first).
+pub fn fir(src: &[f64], taps: &[(usize, f64)], n: usize, out: &mut Vec<f64>) {
     let reach = taps.iter().map(|t| t.0).max().unwrap_or(0);
-    assert!(
-        out.is_empty() || src.len() >= out.len() + reach,
-        "fir: input too short"
-    );
+    assert!(n == 0 || src.len() >= n + reach, "fir: input too short");
+    out.reserve(n);
+    let spare = &mut out.spare_capacity_mut()[..n];
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx") {
+    let done = if std::arch::is_x86_feature_detected!("avx") {
         // SAFETY: the processor has AVX (checked just above); fir_avx only asks for it.
-        unsafe { fir_avx(src, taps, out) };
-        return;
+        unsafe { fir_avx(src, taps, spare) };
+        true
+    } else {
+        false
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let done = false;
+    if !done {
+        fir_blocks(src, taps, spare);
     }
-    fir_blocks(src, taps, out);
+    let len = out.len() + n;
+    // SAFETY: fir_blocks wrote every one of the n values past the old length, within the
+    // capacity reserved above.
+    unsafe { out.set_len(len) };
 }
 
-/// [`fir`] compiled for processors with AVX.
+/// [`fir_blocks`] compiled for processors with AVX.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx")]
-unsafe fn fir_avx(src: &[f64], taps: &[(usize, f64)], out: &mut [f64]) {
+unsafe fn fir_avx(src: &[f64], taps: &[(usize, f64)], out: &mut [MaybeUninit<f64>]) {
     fir_blocks(src, taps, out);
 }
 
+/// [`fir`]'s outputs, every one of `out` written.
 #[inline(always)]
-fn fir_blocks(src: &[f64], taps: &[(usize, f64)], out: &mut [f64]) {
+fn fir_blocks(src: &[f64], taps: &[(usize, f64)], out: &mut [MaybeUninit<f64>]) {
     const B: usize = 16;
     let n = out.len();
     let mut i = 0;
@@ -383,7 +395,9 @@ fn fir_blocks(src: &[f64], taps: &[(usize, f64)], out: &mut [f64]) {
                 acc[l] += c * s[l];
             }
         }
-        out[i..i + B].copy_from_slice(&acc);
+        for (y, &v) in out[i..i + B].iter_mut().zip(&acc) {
+            y.write(v);
+        }
         i += B;
     }
     for (k, y) in out.iter_mut().enumerate().skip(i) {
@@ -391,7 +405,7 @@ fn fir_blocks(src: &[f64], taps: &[(usize, f64)], out: &mut [f64]) {
         for &(o, c) in taps {
             acc += c * src[k + o];
         }
-        *y = acc;
+        y.write(acc);
     }
 }
 

@@ -94,6 +94,13 @@ impl Default for QueryCursor {
     }
 }
 
+/// `from` plus the length of the run of `ts[from..]` on which `pred` holds (a linear
+/// scan: stretches and phases are a few samples long).
+#[inline(always)]
+fn prefix(ts: &[f64], from: usize, pred: impl Fn(f64) -> bool) -> usize {
+    from + ts[from..].iter().take_while(|&&t| pred(t)).count()
+}
+
 /// One run being rendered.
 pub struct RunRender<'s> {
     shaping: &'s AxisShaping,
@@ -208,10 +215,10 @@ impl Taps {
         }
     }
 
-    /// `out[i] = Σ c·src[from + i + o]`.
+    /// Appends `n` values `Σ c·src[from + i + o]` (i = 0 .. n) to `out`.
     #[inline]
-    fn apply(&self, src: &Line, from: i64, out: &mut [f64]) {
-        crate::compensate::fir(src.from(from + self.lo), &self.taps, out);
+    fn apply(&self, src: &Line, from: i64, n: usize, out: &mut Vec<f64>) {
+        crate::compensate::fir(src.from(from + self.lo), &self.taps, n, out);
     }
 }
 
@@ -255,6 +262,9 @@ struct RestState {
     compensated: [bool; 3],
     /// Cursor of the moment correction's piece lookups.
     moment_cursor: QueryCursor,
+    /// The last moment correction computed: (global piece index, acceleration's bits),
+    /// and the correction.
+    moment_memo: Option<((usize, u64), [f64; 3])>,
     /// y has been computed up to the run's end.
     y_done: bool,
     /// Scratch for one stage's outputs.
@@ -329,6 +339,7 @@ impl RestState {
             }),
             compensated,
             moment_cursor: QueryCursor::default(),
+            moment_memo: None,
         }
     }
 
@@ -421,8 +432,7 @@ impl RestState {
                 return out.buf.len();
             }
             let start = out.buf.len();
-            out.buf.resize(start + (to - from) as usize, 0.0);
-            taps.apply(src, from, &mut out.buf[start..]);
+            taps.apply(src, from, (to - from) as usize, &mut out.buf);
             start
         };
         for ax in self.axes.iter_mut().flatten() {
@@ -504,8 +514,8 @@ impl RestState {
         for (a, ax) in self.axes.iter_mut().enumerate() {
             if let Some(ax) = ax {
                 let d = ax.d.last_mut().expect("d_K");
-                tmp.resize(rows.len(), 0.0);
-                ax.shape.apply(d, n as i64, tmp);
+                tmp.clear();
+                ax.shape.apply(d, n as i64, rows.len(), tmp);
                 for (row, &v) in rows.iter_mut().zip(tmp.iter()) {
                     row[a] += v;
                 }
@@ -728,18 +738,14 @@ impl<'s> RunRender<'s> {
             // Later times below both stay on piece b and before the run's end.
             let bound = hi.min(self.end_s);
             let p = &self.pieces[b];
-            // Linear scans: stretches and phases are a few samples long.
-            let prefix = |st: &[f64], from: usize, pred: &dyn Fn(f64) -> bool| {
-                from + st[from..].iter().take_while(|&&t| pred(t)).count()
-            };
-            let j = prefix(ts, i + 1, &|t| t < bound);
+            let j = prefix(ts, i + 1, |t| t < bound);
             // The stretch i .. j cut by distance_at's branches (each true on a prefix:
             // τ only grows), each filled by its own formula.
             let (st, ph, t0) = (&ts[i..j], &p.phases, p.start_s);
-            let k0 = prefix(st, 0, &|t| t - t0 <= 0.0);
-            let k1 = prefix(st, k0, &|t| ph.accelerating(t - t0));
-            let k2 = prefix(st, k1, &|t| ph.cruising(t - t0));
-            let k3 = prefix(st, k2, &|t| t - t0 < p.duration_s);
+            let k0 = prefix(st, 0, |t| t - t0 <= 0.0);
+            let k1 = prefix(st, k0, |t| ph.accelerating(t - t0));
+            let k2 = prefix(st, k1, |t| ph.cruising(t - t0));
+            let k3 = prefix(st, k2, |t| t - t0 < p.duration_s);
             let (h, tt) = (0.5 * ph.accel, self.period_s);
             Self::fill_piece::<MASK>(p, &st[..k0], &mut cols, i, |_| 0.0, |_| (0.0, 0.0));
             Self::fill_piece::<MASK>(
@@ -1036,12 +1042,24 @@ impl<'s> RunRender<'s> {
     fn push_moments(&mut self, ts: &[f64]) {
         let mut rs = self.rest.take().expect("rest-exact form");
         let mut cursor = rs.moment_cursor;
+        let mut memo = rs.moment_memo;
         for &t in ts {
             let m = if rs.moment_ramp_s > 0.0 && t > 0.0 && t < self.t {
                 let (b, _) = self.locate(t, &mut cursor);
                 let p = &self.pieces[b];
-                let dir = std::array::from_fn(|a| p.span_mm[a] / p.length_mm);
-                rs.moment(dir, p.phases.accel_at(t - p.start_s))
+                let accel = p.phases.accel_at(t - p.start_s);
+                // The correction depends on the piece and its phase's acceleration only:
+                // computed once for each.
+                let key = (self.front + b, accel.to_bits());
+                match memo {
+                    Some((k, m)) if k == key => m,
+                    _ => {
+                        let dir = std::array::from_fn(|a| p.span_mm[a] / p.length_mm);
+                        let m = rs.moment(dir, accel);
+                        memo = Some((key, m));
+                        m
+                    }
+                }
             } else {
                 [0.0; 3]
             };
@@ -1052,6 +1070,7 @@ impl<'s> RunRender<'s> {
             }
         }
         rs.moment_cursor = cursor;
+        rs.moment_memo = memo;
         self.rest = Some(rs);
     }
 
@@ -1095,6 +1114,38 @@ impl<'s> RunRender<'s> {
         (kept, lead)
     }
 
+    /// The backward pass of a whole chunk of the pair's axes: their forward outputs
+    /// `0 .. k + overlap` (from the front of `fwd`) taken backwards from zero state, the
+    /// outputs for `0 .. k` in `self.kept[..][..k]` (the same arithmetic as
+    /// [`RunRender::backward`] on each axis).
+    fn backward_pair(&mut self, f: &Butterworth, [a0, a1]: [usize; 2], k: usize) {
+        let stop = k + self.overlap;
+        for a in [a0, a1] {
+            self.comp[a].as_mut().expect("compensated").fwd.make_contiguous();
+        }
+        let (fa, fb) = (
+            self.comp[a0].as_ref().expect("compensated").fwd.as_slices().0,
+            self.comp[a1].as_ref().expect("compensated").fwd.as_slices().0,
+        );
+        let [ka, kb] = &mut self.kept;
+        ka.resize(stop, 0.0);
+        kb.resize(stop, 0.0);
+        let mut sa = vec![[0.0f64; 2]; f.sections.len()];
+        let mut sb = sa.clone();
+        f.run_pair(
+            [&fa[k..stop], &fb[k..stop]],
+            [&mut sa, &mut sb],
+            [&mut ka[k..stop], &mut kb[k..stop]],
+            true,
+        );
+        f.run_pair(
+            [&fa[..k], &fb[..k]],
+            [&mut sa, &mut sb],
+            [&mut ka[..k], &mut kb[..k]],
+            true,
+        );
+    }
+
     /// Rows that are final now, appended to `out`: the first call that returns rows sets
     /// [`RunRender::first`]. Returns whether more rows may be ready at once (call again);
     /// once it returns false after [`RunRender::end`], the run is done.
@@ -1119,6 +1170,20 @@ impl<'s> RunRender<'s> {
             } else {
                 break;
             };
+            if let (false, Some(pair)) = (last, self.pair()) {
+                self.backward_pair(f, pair, keep_to - rs.y_from);
+                // Past n_end the stages take y as 0.
+                let k = keep_to - rs.y_from;
+                let take = k.min(self.n_end.saturating_add(1).saturating_sub(rs.y_from));
+                for (a, kept) in pair.into_iter().zip(&self.kept) {
+                    let ax = rs.axes[a].as_mut().expect("a compensated axis");
+                    debug_assert!(ax.y.end() == rs.y_from as i64 || ax.y.closed);
+                    ax.y.buf.extend_from_slice(&kept[..take]);
+                    self.comp[a].as_mut().expect("compensated").fwd.drain(..k);
+                }
+                rs.y_from = keep_to;
+                continue;
+            }
             for (c, ax) in self.comp.iter_mut().zip(rs.axes.iter_mut()) {
                 let (Some(c), Some(ax)) = (c.as_mut(), ax.as_mut()) else {
                     continue;
@@ -1212,28 +1277,8 @@ impl<'s> RunRender<'s> {
                 // A whole chunk of both axes in one backward pass, added to the rows as
                 // they are copied out.
                 let k = keep_to - self.from;
-                let stop = k + self.overlap;
-                let (fa, fb) = (
-                    self.comp[a0].as_ref().unwrap().fwd.as_slices().0,
-                    self.comp[a1].as_ref().unwrap().fwd.as_slices().0,
-                );
-                let [ka, kb] = &mut self.kept;
-                ka.resize(stop, 0.0);
-                kb.resize(stop, 0.0);
-                let mut sa = vec![[0.0f64; 2]; f.sections.len()];
-                let mut sb = sa.clone();
-                f.run_pair(
-                    [&fa[k..stop], &fb[k..stop]],
-                    [&mut sa, &mut sb],
-                    [&mut ka[k..stop], &mut kb[k..stop]],
-                    true,
-                );
-                f.run_pair(
-                    [&fa[..k], &fb[..k]],
-                    [&mut sa, &mut sb],
-                    [&mut ka[..k], &mut kb[..k]],
-                    true,
-                );
+                self.backward_pair(f, [a0, a1], k);
+                let [ka, kb] = &self.kept;
                 let start = out.len();
                 out.extend_from_slice(&self.shaped.as_slices().0[..k]);
                 for ((row, &va), &vb) in out[start..].iter_mut().zip(&ka[..k]).zip(&kb[..k]) {
