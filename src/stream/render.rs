@@ -1121,11 +1121,25 @@ impl<'s> RunRender<'s> {
     fn backward_pair(&mut self, f: &Butterworth, [a0, a1]: [usize; 2], k: usize) {
         let stop = k + self.overlap;
         for a in [a0, a1] {
-            self.comp[a].as_mut().expect("compensated").fwd.make_contiguous();
+            self.comp[a]
+                .as_mut()
+                .expect("compensated")
+                .fwd
+                .make_contiguous();
         }
         let (fa, fb) = (
-            self.comp[a0].as_ref().expect("compensated").fwd.as_slices().0,
-            self.comp[a1].as_ref().expect("compensated").fwd.as_slices().0,
+            self.comp[a0]
+                .as_ref()
+                .expect("compensated")
+                .fwd
+                .as_slices()
+                .0,
+            self.comp[a1]
+                .as_ref()
+                .expect("compensated")
+                .fwd
+                .as_slices()
+                .0,
         );
         let [ka, kb] = &mut self.kept;
         ka.resize(stop, 0.0);
