@@ -125,6 +125,21 @@ impl<S: RowSink> Assembler<'_, S> {
     ) -> io::Result<usize> {
         let mut taken = 0;
         loop {
+            if self.started && self.skip == 0 && self.carried == 0 && (taken > 0 || announce.is_none()) {
+                // Nothing to put before the rows or beside them: the run appends them
+                // straight to the batch (no copy through `buf`).
+                let start = self.out.len();
+                let more = run.drain(&mut self.out);
+                if let Some(&last) = self.out[start..].last() {
+                    taken += self.out.len() - start;
+                    self.last_row = last;
+                    self.flush(false)?;
+                }
+                if !more {
+                    return Ok(taken);
+                }
+                continue;
+            }
             buf.clear();
             let more = run.drain(buf);
             if !buf.is_empty() {
