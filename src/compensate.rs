@@ -8,7 +8,6 @@
 use crate::machine::{CompensationMethod, Machine};
 use crate::shape::AxisShaping;
 use std::f64::consts::PI;
-use std::mem::MaybeUninit;
 
 /// Outputs below this (mm) count as settled when the filter runs on into the padding;
 /// four orders below the 1e-9 mm at which lead-in and tail are cut.
@@ -346,66 +345,59 @@ fn pair_n<const N: usize, const REV: bool>(
 /// A short FIR on a sampled sequence, appended to `out`: `n` outputs
 /// `yᵢ = Σⱼ cⱼ·src[i + oⱼ]` over the taps `(oⱼ, cⱼ)` in their order, each sum from 0 (the
 /// same sums, term by term, as one output at a time). `src` must hold `n − 1 + max oⱼ + 1`
-/// values. Outputs are computed 16 at a time, tap by tap, so that the sums run in vector
-/// registers: with AVX where the processor has it (chosen at run time; the same products
-/// and sums in the same order, so the same bits), else with the baseline instructions.
-/// They are written straight into `out`'s spare capacity (no zeroing first).
+/// values. The outputs are taken in tiles of [`FIR_TILE`], and in each tile tap by tap
+/// over all its outputs (y += cⱼ·src[· + oⱼ]: a product and a sum per output, in vector
+/// registers; with AVX where the processor has it, chosen at run time), so every output
+/// gets the same products added in the same order as one output at a time: the same bits.
+/// The first tap writes straight into `out`'s spare capacity (no zeroing first).
 pub fn fir(src: &[f64], taps: &[(usize, f64)], n: usize, out: &mut Vec<f64>) {
     let reach = taps.iter().map(|t| t.0).max().unwrap_or(0);
     assert!(n == 0 || src.len() >= n + reach, "fir: input too short");
+    let start = out.len();
     out.reserve(n);
-    let spare = &mut out.spare_capacity_mut()[..n];
-    #[cfg(target_arch = "x86_64")]
-    let done = if std::arch::is_x86_feature_detected!("avx") {
-        // SAFETY: the processor has AVX (checked just above); fir_avx only asks for it.
-        unsafe { fir_avx(src, taps, spare) };
-        true
-    } else {
-        false
+    let Some((&(o0, c0), rest)) = taps.split_first() else {
+        out.resize(start + n, 0.0);
+        return;
     };
-    #[cfg(not(target_arch = "x86_64"))]
-    let done = false;
-    if !done {
-        fir_blocks(src, taps, spare);
+    // The first tap: 0 + c·x, as the sum from 0 gives it (−0.0 products become +0.0).
+    for (y, &x) in out.spare_capacity_mut()[..n].iter_mut().zip(&src[o0..o0 + n]) {
+        y.write(0.0 + c0 * x);
     }
-    let len = out.len() + n;
-    // SAFETY: fir_blocks wrote every one of the n values past the old length, within the
-    // capacity reserved above.
-    unsafe { out.set_len(len) };
+    // SAFETY: the loop above wrote every one of the n values past the old length, within
+    // the capacity reserved above.
+    unsafe { out.set_len(start + n) };
+    let out = &mut out[start..];
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx") {
+        // SAFETY: the processor has AVX (checked just above); fir_avx only asks for it.
+        unsafe { fir_avx(src, rest, out) };
+        return;
+    }
+    fir_tiles(src, rest, out);
 }
 
-/// [`fir_blocks`] compiled for processors with AVX.
+/// Outputs of [`fir`] a tile holds: small enough to stay in the first-level cache while
+/// every tap passes over it.
+pub const FIR_TILE: usize = 512;
+
+/// [`fir_tiles`] compiled for processors with AVX.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx")]
-unsafe fn fir_avx(src: &[f64], taps: &[(usize, f64)], out: &mut [MaybeUninit<f64>]) {
-    fir_blocks(src, taps, out);
+unsafe fn fir_avx(src: &[f64], taps: &[(usize, f64)], out: &mut [f64]) {
+    fir_tiles(src, taps, out);
 }
 
-/// [`fir`]'s outputs, every one of `out` written.
+/// `out[i] += c·src[i + o]` for each tap in turn, tile by tile.
 #[inline(always)]
-fn fir_blocks(src: &[f64], taps: &[(usize, f64)], out: &mut [MaybeUninit<f64>]) {
-    const B: usize = 16;
-    let n = out.len();
-    let mut i = 0;
-    while i + B <= n {
-        let mut acc = [0.0f64; B];
+fn fir_tiles(src: &[f64], taps: &[(usize, f64)], out: &mut [f64]) {
+    for (t, tile) in out.chunks_mut(FIR_TILE).enumerate() {
+        let i = t * FIR_TILE;
         for &(o, c) in taps {
-            let s: &[f64; B] = src[i + o..i + o + B].try_into().expect("B values");
-            for l in 0..B {
-                acc[l] += c * s[l];
+            let xs = &src[i + o..i + o + tile.len()];
+            for (y, &x) in tile.iter_mut().zip(xs) {
+                *y += c * x;
             }
         }
-        for (y, &v) in out[i..i + B].iter_mut().zip(&acc) {
-            y.write(v);
-        }
-        i += B;
-    }
-    for (k, y) in out.iter_mut().enumerate().skip(i) {
-        let mut acc = 0.0;
-        for &(o, c) in taps {
-            acc += c * src[k + o];
-        }
-        y.write(acc);
     }
 }
 

@@ -101,6 +101,25 @@ fn prefix(ts: &[f64], from: usize, pred: impl Fn(f64) -> bool) -> usize {
     from + ts[from..].iter().take_while(|&&t| pred(t)).count()
 }
 
+/// The end (exclusive) of the batch of samples from `n0`: at most [`BATCH`] samples, up
+/// to `n_end` inclusive once the run has ended, else up to the first sample n with
+/// n·T ≥ `known_end` (the blocks known end there). That sample is found from its
+/// estimate and checked on both sides: the same index as stepping from `n0`.
+fn batch_end(n0: usize, n_end: Option<usize>, period_s: f64, known_end: f64) -> usize {
+    let cap = n0 + BATCH;
+    if let Some(n_end) = n_end {
+        return cap.min(n_end.saturating_add(1)).max(n0);
+    }
+    let mut n = ((known_end / period_s).floor().max(0.0) as usize).clamp(n0, cap);
+    while n > n0 && (n - 1) as f64 * period_s >= known_end {
+        n -= 1;
+    }
+    while n < cap && (n as f64 * period_s) < known_end {
+        n += 1;
+    }
+    n
+}
+
 /// One run being rendered.
 pub struct RunRender<'s> {
     shaping: &'s AxisShaping,
@@ -738,14 +757,17 @@ impl<'s> RunRender<'s> {
             // Later times below both stay on piece b and before the run's end.
             let bound = hi.min(self.end_s);
             let p = &self.pieces[b];
-            let j = prefix(ts, i + 1, |t| t < bound);
-            // The stretch i .. j cut by distance_at's branches (each true on a prefix:
-            // τ only grows), each filled by its own formula.
-            let (st, ph, t0) = (&ts[i..j], &p.phases, p.start_s);
-            let k0 = prefix(st, 0, |t| t - t0 <= 0.0);
-            let k1 = prefix(st, k0, |t| ph.accelerating(t - t0));
-            let k2 = prefix(st, k1, |t| ph.cruising(t - t0));
-            let k3 = prefix(st, k2, |t| t - t0 < p.duration_s);
+            // The stretch i .. j (t < bound) cut by distance_at's branches (each true on
+            // a prefix: τ only grows), each filled by its own formula; one scan over the
+            // stretch finds them all (ts[i] < bound: `locate`'s interval and the test
+            // above).
+            let (ph, t0) = (&p.phases, p.start_s);
+            let k0 = prefix(ts, i, |t| t < bound && t - t0 <= 0.0);
+            let k1 = prefix(ts, k0, |t| t < bound && ph.accelerating(t - t0));
+            let k2 = prefix(ts, k1, |t| t < bound && ph.cruising(t - t0));
+            let k3 = prefix(ts, k2, |t| t < bound && t - t0 < p.duration_s);
+            let j = prefix(ts, k3, |t| t < bound);
+            let (st, [k0, k1, k2, k3]) = (&ts[i..j], [k0, k1, k2, k3].map(|k| k - i));
             let (h, tt) = (0.5 * ph.accel, self.period_s);
             Self::fill_piece::<MASK>(p, &st[..k0], &mut cols, i, |_| 0.0, |_| (0.0, 0.0));
             Self::fill_piece::<MASK>(
@@ -895,17 +917,7 @@ impl<'s> RunRender<'s> {
                 capped = true;
                 break;
             }
-            let mut n1 = n0;
-            while n1 - n0 < BATCH {
-                if self.ended {
-                    if n1 > self.n_end {
-                        break;
-                    }
-                } else if n1 as f64 * period >= known_end {
-                    break;
-                }
-                n1 += 1;
-            }
+            let n1 = batch_end(n0, self.ended.then_some(self.n_end), period, known_end);
             let len = n1 - n0;
             if len == 0 {
                 break;
