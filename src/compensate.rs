@@ -360,7 +360,10 @@ pub fn fir(src: &[f64], taps: &[(usize, f64)], n: usize, out: &mut Vec<f64>) {
         return;
     };
     // The first tap: 0 + c·x, as the sum from 0 gives it (−0.0 products become +0.0).
-    for (y, &x) in out.spare_capacity_mut()[..n].iter_mut().zip(&src[o0..o0 + n]) {
+    for (y, &x) in out.spare_capacity_mut()[..n]
+        .iter_mut()
+        .zip(&src[o0..o0 + n])
+    {
         y.write(0.0 + c0 * x);
     }
     // SAFETY: the loop above wrote every one of the n values past the old length, within

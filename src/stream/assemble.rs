@@ -125,7 +125,11 @@ impl<S: RowSink> Assembler<'_, S> {
     ) -> io::Result<usize> {
         let mut taken = 0;
         loop {
-            if self.started && self.skip == 0 && self.carried == 0 && (taken > 0 || announce.is_none()) {
+            if self.started
+                && self.skip == 0
+                && self.carried == 0
+                && (taken > 0 || announce.is_none())
+            {
                 // Nothing to put before the rows or beside them: the run appends them
                 // straight to the batch (no copy through `buf`).
                 let start = self.out.len();

@@ -284,6 +284,8 @@ struct RestState {
     /// The last moment correction computed: (global piece index, acceleration's bits),
     /// and the correction.
     moment_memo: Option<((usize, u64), [f64; 3])>,
+    /// Scratch: the moment corrections of one batch of samples.
+    moments: Vec<[f64; 3]>,
     /// y has been computed up to the run's end.
     y_done: bool,
     /// Scratch for one stage's outputs.
@@ -359,6 +361,7 @@ impl RestState {
             compensated,
             moment_cursor: QueryCursor::default(),
             moment_memo: None,
+            moments: Vec::new(),
         }
     }
 
@@ -1055,32 +1058,36 @@ impl<'s> RunRender<'s> {
         let mut rs = self.rest.take().expect("rest-exact form");
         let mut cursor = rs.moment_cursor;
         let mut memo = rs.moment_memo;
-        for &t in ts {
-            let m = if rs.moment_ramp_s > 0.0 && t > 0.0 && t < self.t {
-                let (b, _) = self.locate(t, &mut cursor);
-                let p = &self.pieces[b];
-                let accel = p.phases.accel_at(t - p.start_s);
-                // The correction depends on the piece and its phase's acceleration only:
-                // computed once for each.
-                let key = (self.front + b, accel.to_bits());
-                match memo {
-                    Some((k, m)) if k == key => m,
-                    _ => {
-                        let dir = std::array::from_fn(|a| p.span_mm[a] / p.length_mm);
-                        let m = rs.moment(dir, accel);
-                        memo = Some((key, m));
-                        m
-                    }
-                }
-            } else {
-                [0.0; 3]
-            };
-            for (a, ax) in rs.axes.iter_mut().enumerate() {
-                if let Some(ax) = ax {
-                    ax.dm.buf.push(m[a]);
+        // The corrections at all of `ts`, then each axis's column of them appended at once.
+        let mut ms = std::mem::take(&mut rs.moments);
+        ms.clear();
+        let on = rs.moment_ramp_s > 0.0;
+        ms.extend(ts.iter().map(|&t| {
+            if !(on && t > 0.0 && t < self.t) {
+                return [0.0; 3];
+            }
+            let (b, _) = self.locate(t, &mut cursor);
+            let p = &self.pieces[b];
+            let accel = p.phases.accel_at(t - p.start_s);
+            // The correction depends on the piece and its phase's acceleration only:
+            // computed once for each.
+            let key = (self.front + b, accel.to_bits());
+            match memo {
+                Some((k, m)) if k == key => m,
+                _ => {
+                    let dir = std::array::from_fn(|a| p.span_mm[a] / p.length_mm);
+                    let m = rs.moment(dir, accel);
+                    memo = Some((key, m));
+                    m
                 }
             }
+        }));
+        for (a, ax) in rs.axes.iter_mut().enumerate() {
+            if let Some(ax) = ax {
+                ax.dm.buf.extend(ms.iter().map(|m| m[a]));
+            }
         }
+        rs.moments = ms;
         rs.moment_cursor = cursor;
         rs.moment_memo = memo;
         self.rest = Some(rs);
