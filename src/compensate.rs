@@ -8,6 +8,7 @@
 use crate::machine::{CompensationMethod, Machine};
 use crate::shape::AxisShaping;
 use std::f64::consts::PI;
+use std::mem::MaybeUninit;
 
 /// Outputs below this (mm) count as settled when the filter runs on into the padding;
 /// four orders below the 1e-9 mm at which lead-in and tail are cut.
@@ -354,29 +355,28 @@ pub fn fir(src: &[f64], taps: &[(usize, f64)], n: usize, out: &mut Vec<f64>) {
     let reach = taps.iter().map(|t| t.0).max().unwrap_or(0);
     assert!(n == 0 || src.len() >= n + reach, "fir: input too short");
     let start = out.len();
-    out.reserve(n);
-    let Some((&(o0, c0), rest)) = taps.split_first() else {
+    if taps.is_empty() {
         out.resize(start + n, 0.0);
         return;
-    };
-    // The first tap: 0 + c·x, as the sum from 0 gives it (−0.0 products become +0.0).
-    for (y, &x) in out.spare_capacity_mut()[..n]
-        .iter_mut()
-        .zip(&src[o0..o0 + n])
-    {
-        y.write(0.0 + c0 * x);
     }
-    // SAFETY: the loop above wrote every one of the n values past the old length, within
-    // the capacity reserved above.
-    unsafe { out.set_len(start + n) };
-    let out = &mut out[start..];
+    out.reserve(n);
+    let spare = &mut out.spare_capacity_mut()[..n];
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx") {
+    let done = if std::arch::is_x86_feature_detected!("avx") {
         // SAFETY: the processor has AVX (checked just above); fir_avx only asks for it.
-        unsafe { fir_avx(src, rest, out) };
-        return;
+        unsafe { fir_avx(src, taps, spare) };
+        true
+    } else {
+        false
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let done = false;
+    if !done {
+        fir_tiles(src, taps, spare);
     }
-    fir_tiles(src, rest, out);
+    // SAFETY: fir_tiles wrote every one of the n values past the old length, within the
+    // capacity reserved above.
+    unsafe { out.set_len(start + n) };
 }
 
 /// Outputs of [`fir`] a tile holds: small enough to stay in the first-level cache while
@@ -386,18 +386,29 @@ pub const FIR_TILE: usize = 512;
 /// [`fir_tiles`] compiled for processors with AVX.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx")]
-unsafe fn fir_avx(src: &[f64], taps: &[(usize, f64)], out: &mut [f64]) {
+unsafe fn fir_avx(src: &[f64], taps: &[(usize, f64)], out: &mut [MaybeUninit<f64>]) {
     fir_tiles(src, taps, out);
 }
 
-/// `out[i] += c·src[i + o]` for each tap in turn, tile by tile.
+/// Tile by tile: the first tap's products written (0 + c·x, as the sum from 0 gives them:
+/// −0.0 products become +0.0), then `y += c·src[i + o]` for each later tap in turn. Every
+/// value of `out` is written.
 #[inline(always)]
-fn fir_tiles(src: &[f64], taps: &[(usize, f64)], out: &mut [f64]) {
+fn fir_tiles(src: &[f64], taps: &[(usize, f64)], out: &mut [MaybeUninit<f64>]) {
+    let Some((&(o0, c0), rest)) = taps.split_first() else {
+        return;
+    };
     for (t, tile) in out.chunks_mut(FIR_TILE).enumerate() {
         let i = t * FIR_TILE;
-        for &(o, c) in taps {
-            let xs = &src[i + o..i + o + tile.len()];
-            for (y, &x) in tile.iter_mut().zip(xs) {
+        let n = tile.len();
+        for (y, &x) in tile.iter_mut().zip(&src[i + o0..i + o0 + n]) {
+            y.write(0.0 + c0 * x);
+        }
+        // SAFETY: every value of the tile was written just above, and f64 and
+        // MaybeUninit<f64> have the same layout.
+        let tile: &mut [f64] = unsafe { &mut *(tile as *mut [MaybeUninit<f64>] as *mut [f64]) };
+        for &(o, c) in rest {
+            for (y, &x) in tile.iter_mut().zip(&src[i + o..i + o + n]) {
                 *y += c * x;
             }
         }
