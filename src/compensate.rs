@@ -8,6 +8,7 @@
 use crate::machine::{CompensationMethod, Machine};
 use crate::shape::AxisShaping;
 use std::f64::consts::PI;
+use std::mem::MaybeUninit;
 
 /// Outputs below this (mm) count as settled when the filter runs on into the padding;
 /// four orders below the 1e-9 mm at which lead-in and tail are cut.
@@ -342,56 +343,75 @@ fn pair_n<const N: usize, const REV: bool>(
     }
 }
 
-/// A short FIR on a sampled sequence: `out[i] = Σⱼ cⱼ·src[i + oⱼ]` over the taps
-/// `(oⱼ, cⱼ)` in their order, each sum from 0 (the same sums, term by term, as one output at
-/// a time). `src` must hold `out.len() − 1 + max oⱼ + 1` values. Outputs are computed 16 at a
-/// time, tap by tap, so that the sums run in vector registers: with AVX where the processor
-/// has it (chosen at run time; the same products and sums in the same order, so the same
-/// bits), else with the baseline instructions.
-pub fn fir(src: &[f64], taps: &[(usize, f64)], out: &mut [f64]) {
+/// A short FIR on a sampled sequence, appended to `out`: `n` outputs
+/// `yᵢ = Σⱼ cⱼ·src[i + oⱼ]` over the taps `(oⱼ, cⱼ)` in their order, each sum from 0 (the
+/// same sums, term by term, as one output at a time). `src` must hold `n − 1 + max oⱼ + 1`
+/// values. The outputs are taken in tiles of [`FIR_TILE`], and in each tile tap by tap
+/// over all its outputs (y += cⱼ·src[· + oⱼ]: a product and a sum per output, in vector
+/// registers; with AVX where the processor has it, chosen at run time), so every output
+/// gets the same products added in the same order as one output at a time: the same bits.
+/// The first tap writes straight into `out`'s spare capacity (no zeroing first).
+pub fn fir(src: &[f64], taps: &[(usize, f64)], n: usize, out: &mut Vec<f64>) {
     let reach = taps.iter().map(|t| t.0).max().unwrap_or(0);
-    assert!(
-        out.is_empty() || src.len() >= out.len() + reach,
-        "fir: input too short"
-    );
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx") {
-        // SAFETY: the processor has AVX (checked just above); fir_avx only asks for it.
-        unsafe { fir_avx(src, taps, out) };
+    assert!(n == 0 || src.len() >= n + reach, "fir: input too short");
+    let start = out.len();
+    if taps.is_empty() {
+        out.resize(start + n, 0.0);
         return;
     }
-    fir_blocks(src, taps, out);
+    out.reserve(n);
+    let spare = &mut out.spare_capacity_mut()[..n];
+    #[cfg(target_arch = "x86_64")]
+    let done = if std::arch::is_x86_feature_detected!("avx") {
+        // SAFETY: the processor has AVX (checked just above); fir_avx only asks for it.
+        unsafe { fir_avx(src, taps, spare) };
+        true
+    } else {
+        false
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let done = false;
+    if !done {
+        fir_tiles(src, taps, spare);
+    }
+    // SAFETY: fir_tiles wrote every one of the n values past the old length, within the
+    // capacity reserved above.
+    unsafe { out.set_len(start + n) };
 }
 
-/// [`fir`] compiled for processors with AVX.
+/// Outputs of [`fir`] a tile holds: small enough to stay in the first-level cache while
+/// every tap passes over it.
+pub const FIR_TILE: usize = 512;
+
+/// [`fir_tiles`] compiled for processors with AVX.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx")]
-unsafe fn fir_avx(src: &[f64], taps: &[(usize, f64)], out: &mut [f64]) {
-    fir_blocks(src, taps, out);
+unsafe fn fir_avx(src: &[f64], taps: &[(usize, f64)], out: &mut [MaybeUninit<f64>]) {
+    fir_tiles(src, taps, out);
 }
 
+/// Tile by tile: the first tap's products written (0 + c·x, as the sum from 0 gives them:
+/// −0.0 products become +0.0), then `y += c·src[i + o]` for each later tap in turn. Every
+/// value of `out` is written.
 #[inline(always)]
-fn fir_blocks(src: &[f64], taps: &[(usize, f64)], out: &mut [f64]) {
-    const B: usize = 16;
-    let n = out.len();
-    let mut i = 0;
-    while i + B <= n {
-        let mut acc = [0.0f64; B];
-        for &(o, c) in taps {
-            let s: &[f64; B] = src[i + o..i + o + B].try_into().expect("B values");
-            for l in 0..B {
-                acc[l] += c * s[l];
+fn fir_tiles(src: &[f64], taps: &[(usize, f64)], out: &mut [MaybeUninit<f64>]) {
+    let Some((&(o0, c0), rest)) = taps.split_first() else {
+        return;
+    };
+    for (t, tile) in out.chunks_mut(FIR_TILE).enumerate() {
+        let i = t * FIR_TILE;
+        let n = tile.len();
+        for (y, &x) in tile.iter_mut().zip(&src[i + o0..i + o0 + n]) {
+            y.write(0.0 + c0 * x);
+        }
+        // SAFETY: every value of the tile was written just above, and f64 and
+        // MaybeUninit<f64> have the same layout.
+        let tile: &mut [f64] = unsafe { &mut *(tile as *mut [MaybeUninit<f64>] as *mut [f64]) };
+        for &(o, c) in rest {
+            for (y, &x) in tile.iter_mut().zip(&src[i + o..i + o + n]) {
+                *y += c * x;
             }
         }
-        out[i..i + B].copy_from_slice(&acc);
-        i += B;
-    }
-    for (k, y) in out.iter_mut().enumerate().skip(i) {
-        let mut acc = 0.0;
-        for &(o, c) in taps {
-            acc += c * src[k + o];
-        }
-        *y = acc;
     }
 }
 
