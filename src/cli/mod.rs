@@ -6,6 +6,7 @@ pub mod check;
 pub mod identify;
 pub mod output;
 pub mod plan;
+pub mod settings;
 pub mod shapers;
 pub mod simulate;
 pub mod stream_out;

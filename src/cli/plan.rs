@@ -4,13 +4,12 @@
 //! folder is a batch: `-o` is a folder, each file's samples go to its relative path under
 //! it with the extension `.csv`, files run in parallel, and a summary table ends the run.
 
+use super::settings::Settings;
 use super::{write_atomically, Exit, PlanningArgs};
 use anyhow::{bail, Context, Result};
 use clap::{Args, ValueEnum};
 use cornerplan::batch::{self, Job, Row, SummaryFormat};
 use cornerplan::compensate::Butterworth;
-use cornerplan::machine::Machine;
-use cornerplan::parse::ParseOptions;
 use cornerplan::pipeline;
 use cornerplan::plan::PlanWarning;
 use cornerplan::report::{MeasureSetup, ReportFormat, ReportHead, ReportSink};
@@ -364,19 +363,6 @@ impl PlanArgs {
 pub enum SummaryFormatArg {
     Json,
     Csv,
-}
-
-/// What every file of a run is planned with.
-pub struct Settings {
-    pub format: Format,
-    pub machine: Machine,
-    pub opts: ParseOptions,
-    pub precision: usize,
-    pub quiet: bool,
-    /// Encoder threads of each streamed file: every core for one file; in a batch the
-    /// cores shared among the jobs running at once (so that threads and the pieces in
-    /// flight do not grow with the square of the core count).
-    pub encoders: usize,
 }
 
 fn usage(message: impl std::fmt::Display) -> Result<Exit> {

@@ -149,7 +149,7 @@ pub fn run(
     input: &Path,
     file: &str,
     output: &Path,
-    settings: &super::plan::Settings,
+    settings: &super::settings::Settings,
     layout: Layout,
     assume: Assume,
     mm: Option<MmRun>,
