@@ -808,6 +808,72 @@ fn slot_of(letter: u8) -> usize {
     usize::from(letter - b'A')
 }
 
+/// One line's words as the steps of [`Interp::block`] read them.
+#[derive(Clone, Copy)]
+struct LineWords<'a> {
+    line: &'a [u8],
+    no: usize,
+    words: &'a [Word],
+    /// Every letter's word index ([`NONE`]: absent).
+    slot: &'a [usize; 26],
+    /// X, Y, Z's word indices.
+    axis_slots: [usize; 3],
+    /// mm per program unit (25.4 in G20).
+    unit: f64,
+}
+
+impl LineWords<'_> {
+    fn word_at(&self, letter: u8) -> Option<Word> {
+        let s = self.slot[slot_of(letter)];
+        (s != NONE).then(|| self.words[s])
+    }
+
+    fn has_axes(&self) -> bool {
+        self.axis_slots.iter().any(|&s| s != NONE)
+    }
+}
+
+/// The codes of a line that decide what its words mean (word indices).
+struct LineCodes {
+    motion_word: Option<usize>,
+    cancel_word: Option<usize>,
+    dwell_word: Option<usize>,
+    g53_word: Option<usize>,
+    /// The motion mode in force after the line.
+    effective: Option<Motion>,
+    /// No other code (G10, G28, G92 …) takes the axis words.
+    axes_for_motion: bool,
+    arc_line: bool,
+    spline_line: bool,
+    cycle_line: bool,
+}
+
+/// The word index of the line's first G code that `pred` accepts.
+fn first_g(gs: &[(G, usize)], pred: impl Fn(G) -> bool) -> Option<usize> {
+    gs.iter().find(|(g, _)| pred(*g)).map(|&(_, k)| k)
+}
+
+/// The word index of the line's first M code that `pred` accepts.
+fn first_m(ms: &[(M, usize)], pred: impl Fn(M) -> bool) -> Option<usize> {
+    ms.iter().find(|(m, _)| pred(*m)).map(|&(_, k)| k)
+}
+
+/// The line's program stops (M0 M1 M2 M30 M60); M2 and M30 end the program.
+fn stops(ms: &[(M, usize)], no: usize, out: &mut Vec<Command>) -> Flow {
+    let mut ended = false;
+    for &(m, _) in ms {
+        if let M::Stop(kind) = m {
+            out.push(Command::Stop { kind, line: no });
+            ended |= matches!(kind, StopKind::M2 | StopKind::M30);
+        }
+    }
+    if ended {
+        Flow::End
+    } else {
+        Flow::Continue
+    }
+}
+
 /// The modes M70 saves and M72 restores (LinuxCNC's list).
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Modes {
@@ -1693,6 +1759,7 @@ impl<'a> Interp<'a> {
         )
     }
 
+    /// One block's steps, in LinuxCNC's order (see [`Interp::block`]).
     fn block_inner(
         &mut self,
         line: &[u8],
@@ -1703,12 +1770,9 @@ impl<'a> Interp<'a> {
         out: &mut Vec<Command>,
     ) -> Result<Flow, ParseError> {
         let mut slot = self.classify_words(line, no, words, gs, ms)?;
-        let has_m = |pred: &dyn Fn(M) -> bool| ms.iter().find(|(m, _)| pred(*m)).map(|&(_, k)| k);
         // M66/M67/M68 use E as an input/output number, not an axis.
-        let e_is_port = has_m(&|m| matches!(m, M::WaitInput | M::Analog)).is_some();
-
+        let e_is_port = first_m(ms, |m| matches!(m, M::WaitInput | M::Analog)).is_some();
         let dropped_extra = self.extra_axes(line, no, words, &mut slot, e_is_port)?;
-
         Self::one_per_group(gs, ms).map_err(|(first, w, gname)| {
             self.on_one_line(
                 line,
@@ -1718,120 +1782,145 @@ impl<'a> Interp<'a> {
                 &format!("are both in modal group {gname}: keep one of them"),
             )
         })?;
-
-        let has_g = |pred: &dyn Fn(G) -> bool| gs.iter().find(|(g, _)| pred(*g)).map(|&(_, k)| k);
-        let motion_word = has_g(&|g| matches!(g, G::Motion(_)));
-        let cancel_word = has_g(&|g| g == G::CancelCycle);
-        let dwell_word = has_g(&|g| g == G::Dwell);
-        let blend_word = has_g(&|g| g == G::Blend);
-        let g10_word = has_g(&|g| g == G::SetData);
-        let g53_word = has_g(&|g| g == G::MachineCoords);
-        let axis_user = gs.iter().find(|(g, _)| g.uses_axes()).copied();
-        let printer = has_m(&|m| matches!(m, M::Printer(_))).is_some();
-        let other = has_m(&|m| matches!(m, M::User(_) | M::Foreign(_))).is_some();
-        let output =
-            has_m(&|m| matches!(m, M::Output | M::WaitInput | M::Analog | M::Override)).is_some();
-        let progress = has_m(&|m| m == M::Modal(730)).is_some()
-            && (slot[slot_of(b'P')] != NONE || slot[slot_of(b'R')] != NONE);
-
         for &(g, _) in gs.iter() {
             if let G::Units { inch } = g {
                 self.m.inch = inch;
             }
         }
-        let unit = if self.m.inch { 25.4 } else { 1.0 };
+        let l = LineWords {
+            line,
+            no,
+            words,
+            slot: &slot,
+            axis_slots: [
+                slot[slot_of(b'X')],
+                slot[slot_of(b'Y')],
+                slot[slot_of(b'Z')],
+            ],
+            unit: if self.m.inch { 25.4 } else { 1.0 },
+        };
+        let codes = self.line_codes(&l, gs)?;
+        self.check_word_use(&l, &codes, gs, ms)?;
+        self.feed_speed_tool(&l, gs)?;
+        self.m_codes(&l, ms, out)?;
+        self.dwell(&l, codes.dwell_word, out)?;
+        self.modal_g_codes(&l, gs, out)?;
+        self.non_modal_g_codes(&l, gs, dropped_extra, out)?;
+        self.line_motion(&l, &codes, out)?;
+        Ok(stops(ms, no, out))
+    }
 
-        let line_motion = motion_word.map(|k| match gs.iter().find(|(_, kk)| *kk == k) {
-            Some((G::Motion(m), _)) => *m,
-            _ => Motion::Linear,
-        });
-        let axis_slots = [
-            slot[slot_of(b'X')],
-            slot[slot_of(b'Y')],
-            slot[slot_of(b'Z')],
-        ];
-        let has_axes = axis_slots.iter().any(|&s| s != NONE);
+    /// The codes of a line that decide what its words mean; refuses an axis-word user
+    /// (G10, G28, G92 …) beside a motion code when the line has axis words.
+    fn line_codes(&self, l: &LineWords, gs: &[(G, usize)]) -> Result<LineCodes, ParseError> {
+        let motion_word = first_g(gs, |g| matches!(g, G::Motion(_)));
+        let cancel_word = first_g(gs, |g| g == G::CancelCycle);
+        let axis_user = gs.iter().find(|(g, _)| g.uses_axes()).copied();
+        let has_axes = l.has_axes();
         if let (Some((_, k)), Some(m)) = (axis_user, motion_word) {
             if has_axes {
                 return Err(self.on_one_line(
-                    line,
-                    no,
-                    &words[k],
-                    &words[m],
+                    l.line,
+                    l.no,
+                    &l.words[k],
+                    &l.words[m],
                     "both use the axis words: put them on separate lines",
                 ));
             }
         }
+        let line_motion = motion_word.map(|k| match gs.iter().find(|(_, kk)| *kk == k) {
+            Some((G::Motion(m), _)) => *m,
+            _ => Motion::Linear,
+        });
         let effective = match (line_motion, cancel_word) {
             (Some(m), _) => Some(m),
             (None, Some(_)) => None,
             (None, None) => self.motion,
         };
         let axes_for_motion = axis_user.is_none();
-        let arc_line = matches!(effective, Some(Motion::Cw | Motion::Ccw)) && axes_for_motion;
-        let spline_line =
-            matches!(effective, Some(Motion::Cubic | Motion::Quadratic)) && axes_for_motion;
-        let cycle_line = matches!(effective, Some(Motion::Cycle(_))) && axes_for_motion && has_axes;
+        Ok(LineCodes {
+            motion_word,
+            cancel_word,
+            dwell_word: first_g(gs, |g| g == G::Dwell),
+            g53_word: first_g(gs, |g| g == G::MachineCoords),
+            effective,
+            axes_for_motion,
+            arc_line: matches!(effective, Some(Motion::Cw | Motion::Ccw)) && axes_for_motion,
+            spline_line: matches!(effective, Some(Motion::Cubic | Motion::Quadratic))
+                && axes_for_motion,
+            cycle_line: matches!(effective, Some(Motion::Cycle(_))) && axes_for_motion && has_axes,
+        })
+    }
 
-        // Words that only make sense with certain codes.
-        let p_ok = dwell_word.is_some()
-            || blend_word.is_some()
+    /// Words that only make sense with certain codes (I J K R P Q L), and M62–M65's P.
+    /// H (a tool length offset register) and D (a cutter radius register) select values
+    /// that only G43 and G41/G42 use; without those they do nothing, and are accepted.
+    fn check_word_use(
+        &self,
+        l: &LineWords,
+        c: &LineCodes,
+        gs: &[(G, usize)],
+        ms: &[(M, usize)],
+    ) -> Result<(), ParseError> {
+        let has_m = |pred: fn(M) -> bool| first_m(ms, pred).is_some();
+        let blend = first_g(gs, |g| g == G::Blend).is_some();
+        let g10 = first_g(gs, |g| g == G::SetData).is_some();
+        let printer = has_m(|m| matches!(m, M::Printer(_)));
+        let other = has_m(|m| matches!(m, M::User(_) | M::Foreign(_)));
+        let output = has_m(|m| matches!(m, M::Output | M::WaitInput | M::Analog | M::Override));
+        let progress = has_m(|m| m == M::Modal(730))
+            && (l.slot[slot_of(b'P')] != NONE || l.slot[slot_of(b'R')] != NONE);
+        let p_ok = c.dwell_word.is_some()
+            || blend
             || output
             || printer
             || other
             || progress
-            || g10_word.is_some()
-            || spline_line
-            || cycle_line
-            || (arc_line && has_axes);
-        let q_ok = blend_word.is_some()
+            || g10
+            || c.spline_line
+            || c.cycle_line
+            || (c.arc_line && l.has_axes());
+        let q_ok = blend
             || printer
             || other
             || output
-            || spline_line
-            || cycle_line
-            || has_m(&|m| m == M::SetTool).is_some();
-        let r_ok = arc_line || printer || other || progress || cycle_line || g10_word.is_some();
-        let l_ok = g10_word.is_some() || cycle_line || output || other;
-        let ij_ok = arc_line || spline_line;
+            || c.spline_line
+            || c.cycle_line
+            || has_m(|m| m == M::SetTool);
+        let r_ok = c.arc_line || printer || other || progress || c.cycle_line || g10;
+        let l_ok = g10 || c.cycle_line || output || other;
+        let ij_ok = c.arc_line || c.spline_line;
         let checks: [(u8, bool, &str); 7] = [
             (b'I', ij_ok, "I is an arc centre word: it needs G2 or G3 (or G5, G5.1)"),
             (b'J', ij_ok, "J is an arc centre word: it needs G2 or G3 (or G5, G5.1)"),
-            (b'K', arc_line, "K is an arc centre word: it needs G2 or G3"),
+            (b'K', c.arc_line, "K is an arc centre word: it needs G2 or G3"),
             (b'R', r_ok, "R word with no code that uses it: R goes with G2/G3 (radius), canned cycles (retract level) and G10 L2"),
             (b'P', p_ok, "P word with no code that uses it: P goes with G4, G10, G64, G2/G3 (turns), G5, canned cycles (dwell) and M62-M66"),
             (b'Q', q_ok, "Q word with no code that uses it: Q goes with G64, G5, G73/G83 (peck), M61 and M66-M68"),
             (b'L', l_ok, "L word with no code that uses it: L goes with G10 and canned cycles (repeats)"),
         ];
         for (letter, ok, msg) in checks {
-            let s = slot[slot_of(letter)];
+            let s = l.slot[slot_of(letter)];
             if s != NONE && !ok {
-                return Err(self.error_word(line, no, &words[s], msg.to_string()));
+                return Err(self.error_word(l.line, l.no, &l.words[s], msg.to_string()));
             }
         }
         if let Some(&(_, k)) = ms.iter().find(|(m, _)| *m == M::Output) {
-            if slot[slot_of(b'P')] == NONE {
+            if l.slot[slot_of(b'P')] == NONE {
+                let code = lex::compact(&l.line[l.words[k].start..l.words[k].end]);
                 return Err(self.error_word(
-                    line,
-                    no,
-                    &words[k],
-                    format!(
-                        "{} without P: write the output number, e.g. {} P1",
-                        lex::compact(&line[words[k].start..words[k].end]),
-                        lex::compact(&line[words[k].start..words[k].end])
-                    ),
+                    l.line,
+                    l.no,
+                    &l.words[k],
+                    format!("{code} without P: write the output number, e.g. {code} P1"),
                 ));
             }
         }
-        // H (a tool length offset register) and D (a cutter radius register) select values
-        // that only G43 and G41/G42 use; without those they do nothing, and are accepted.
+        Ok(())
+    }
 
-        let word_at = |letter: u8| {
-            let s = slot[slot_of(letter)];
-            (s != NONE).then(|| words[s])
-        };
-
-        // Feed mode, then feed.
+    /// Feed mode, then feed (F), spindle speed (S) and tool select (T).
+    fn feed_speed_tool(&mut self, l: &LineWords, gs: &[(G, usize)]) -> Result<(), ParseError> {
         for &(g, _) in gs.iter() {
             if let G::Feed(mode) = g {
                 if mode != self.m.feed_mode && mode == FeedMode::InverseTime {
@@ -1841,27 +1930,27 @@ impl<'a> Interp<'a> {
                 self.m.feed_mode = mode;
             }
         }
-        if let Some(w) = word_at(b'F') {
+        if let Some(w) = l.word_at(b'F') {
             if w.value < 0.0 {
                 return Err(self.error_word(
-                    line,
-                    no,
+                    l.line,
+                    l.no,
                     &w,
                     "negative feed rate: F is a speed in units per minute and must be positive"
                         .to_string(),
                 ));
             }
             match self.m.feed_mode {
-                FeedMode::PerMinute => self.m.feed_mm_s = Some(w.value * unit / 60.0),
-                FeedMode::PerRev => self.m.feed_per_rev_mm = Some(w.value * unit),
+                FeedMode::PerMinute => self.m.feed_mm_s = Some(w.value * l.unit / 60.0),
+                FeedMode::PerRev => self.m.feed_per_rev_mm = Some(w.value * l.unit),
                 FeedMode::InverseTime => {}
             }
         }
-        if let Some(w) = word_at(b'S') {
+        if let Some(w) = l.word_at(b'S') {
             if w.value < 0.0 {
                 return Err(self.error_word(
-                    line,
-                    no,
+                    l.line,
+                    l.no,
                     &w,
                     "negative spindle speed: S is in revolutions per minute and must be 0 or more"
                         .to_string(),
@@ -1869,35 +1958,43 @@ impl<'a> Interp<'a> {
             }
             self.m.spindle_rpm = Some(w.value);
         }
-        if let Some(w) = word_at(b'T') {
+        if let Some(w) = l.word_at(b'T') {
             if w.value < 0.0 || w.value.fract() != 0.0 || w.value > 1e6 {
                 return Err(self.error_word(
-                    line,
-                    no,
+                    l.line,
+                    l.no,
                     &w,
                     "T (tool number) must be a whole number, 0 or more".to_string(),
                 ));
             }
             self.tool_selected = w.value as u32;
         }
+        Ok(())
+    }
 
-        // The M codes before motion: tool change, spindle, modal state, user codes.
-        let mut ended = false;
+    /// The M codes before motion: tool change, spindle, modal state, user codes.
+    fn m_codes(
+        &mut self,
+        l: &LineWords,
+        ms: &[(M, usize)],
+        out: &mut Vec<Command>,
+    ) -> Result<(), ParseError> {
+        let no = l.no;
+        let stop = |out: &mut Vec<Command>, seconds| out.push(Command::Dwell { seconds, line: no });
         for &(m, k) in ms.iter() {
-            let w = words[k];
+            let w = l.words[k];
             match m {
                 M::ToolChange => {
                     self.off.tool_number = self.tool_selected;
-                    out.push(Command::Dwell {
-                        seconds: 0.0,
-                        line: no,
-                    });
+                    stop(out, 0.0);
                 }
                 M::SetTool => {
-                    let Some(q) = word_at(b'Q').filter(|q| q.value >= 0.0 && q.value.fract() == 0.0)
+                    let Some(q) = l
+                        .word_at(b'Q')
+                        .filter(|q| q.value >= 0.0 && q.value.fract() == 0.0)
                     else {
                         return Err(self.error_word(
-                            line,
+                            l.line,
                             no,
                             &w,
                             "M61 needs Q, the tool number now in the spindle (a whole number, 0 or more)".to_string(),
@@ -1911,37 +2008,10 @@ impl<'a> Interp<'a> {
                         self.m.spindle = s;
                     }
                     let spin_up = self.opts.setup.as_ref().and_then(|s| s.spin_up_s);
-                    out.push(Command::Dwell {
-                        seconds: if starts { spin_up.unwrap_or(0.0) } else { 0.0 },
-                        line: no,
-                    });
+                    stop(out, if starts { spin_up.unwrap_or(0.0) } else { 0.0 });
                 }
-                M::WaitInput => out.push(Command::Dwell {
-                    seconds: 0.0,
-                    line: no,
-                }),
-                M::Modal(700) => self.saved = Some((self.m, self.off.active)),
-                M::Modal(730) => {
-                    let state = (self.m, self.off.active);
-                    self.saved = Some(state);
-                    let depth = self.ctl.as_ref().map_or(0, |c| c.depth());
-                    if depth > 0 {
-                        self.auto_restore.retain(|(d, _)| *d < depth);
-                        self.auto_restore.push((depth, state));
-                    }
-                }
-                M::Modal(710) => self.saved = None,
-                M::Modal(_) => {
-                    let Some(s) = self.saved else {
-                        return Err(self.error_word(
-                            line,
-                            no,
-                            &w,
-                            "M72 without saved modal state: save it with M70 (or M73) first".to_string(),
-                        ));
-                    };
-                    self.restore(s, no, out);
-                }
+                M::WaitInput => stop(out, 0.0),
+                M::Modal(code) => self.modal_state(l, code, &w, out)?,
                 M::User(code) => {
                     self.warn_code(
                         no,
@@ -1952,10 +2022,7 @@ impl<'a> Interp<'a> {
                             CodeName('M', code)
                         ),
                     );
-                    out.push(Command::Dwell {
-                        seconds: 0.0,
-                        line: no,
-                    });
+                    stop(out, 0.0);
                 }
                 M::Foreign(code) => self.warn_code(
                     no,
@@ -1980,33 +2047,92 @@ impl<'a> Interp<'a> {
                 M::Stop(_) | M::Coolant | M::Override | M::Output | M::Analog => {}
             }
         }
+        Ok(())
+    }
 
-        // Dwell.
-        let p = slot[slot_of(b'P')];
-        if let Some(k) = dwell_word {
-            if p == NONE {
-                return Err(self.error_word(
-                    line,
-                    no,
-                    &words[k],
-                    "G4 without P: write the dwell time in seconds, e.g. G4 P0.5".to_string(),
-                ));
+    /// M70 (save the modal state), M73 (save it, restored when the subroutine returns),
+    /// M71 (forget it), M72 (restore it); `code` is ten times the M number.
+    fn modal_state(
+        &mut self,
+        l: &LineWords,
+        code: u32,
+        w: &Word,
+        out: &mut Vec<Command>,
+    ) -> Result<(), ParseError> {
+        match code {
+            700 => self.saved = Some((self.m, self.off.active)),
+            730 => {
+                let state = (self.m, self.off.active);
+                self.saved = Some(state);
+                let depth = self.ctl.as_ref().map_or(0, |c| c.depth());
+                if depth > 0 {
+                    self.auto_restore.retain(|(d, _)| *d < depth);
+                    self.auto_restore.push((depth, state));
+                }
             }
-            let seconds = words[p].value;
-            if seconds < 0.0 {
-                return Err(self.error_word(
-                    line,
-                    no,
-                    &words[p],
-                    "negative dwell time: G4 P is in seconds and must be 0 or more".to_string(),
-                ));
+            710 => self.saved = None,
+            _ => {
+                let Some(s) = self.saved else {
+                    return Err(self.error_word(
+                        l.line,
+                        l.no,
+                        w,
+                        "M72 without saved modal state: save it with M70 (or M73) first"
+                            .to_string(),
+                    ));
+                };
+                self.restore(s, l.no, out);
             }
-            out.push(Command::Dwell { seconds, line: no });
         }
+        Ok(())
+    }
 
-        // Modes.
+    /// G4 P: a dwell of P seconds.
+    fn dwell(
+        &self,
+        l: &LineWords,
+        dwell_word: Option<usize>,
+        out: &mut Vec<Command>,
+    ) -> Result<(), ParseError> {
+        let Some(k) = dwell_word else {
+            return Ok(());
+        };
+        let p = l.slot[slot_of(b'P')];
+        if p == NONE {
+            return Err(self.error_word(
+                l.line,
+                l.no,
+                &l.words[k],
+                "G4 without P: write the dwell time in seconds, e.g. G4 P0.5".to_string(),
+            ));
+        }
+        let seconds = l.words[p].value;
+        if seconds < 0.0 {
+            return Err(self.error_word(
+                l.line,
+                l.no,
+                &l.words[p],
+                "negative dwell time: G4 P is in seconds and must be 0 or more".to_string(),
+            ));
+        }
+        out.push(Command::Dwell {
+            seconds,
+            line: l.no,
+        });
+        Ok(())
+    }
+
+    /// The modal G codes: plane, cutter compensation, tool length, coordinate system,
+    /// path control, distance modes, retract mode.
+    fn modal_g_codes(
+        &mut self,
+        l: &LineWords,
+        gs: &[(G, usize)],
+        out: &mut Vec<Command>,
+    ) -> Result<(), ParseError> {
+        let no = l.no;
         for &(g, k) in gs.iter() {
-            let w = words[k];
+            let w = l.words[k];
             match g {
                 G::Plane(pl) => self.m.plane = pl,
                 G::CancelRotation => self.warn_code(
@@ -2016,10 +2142,10 @@ impl<'a> Interp<'a> {
                     "G69 (cancel coordinate rotation, a Fanuc code) is not a LinuxCNC code (LinuxCNC would refuse the program); rotation is never on here, so it is taken as doing nothing".to_string(),
                 ),
                 G::CutterOn(code) => {
-                    let zero = word_at(b'D').is_some_and(|d| d.value == 0.0);
+                    let zero = l.word_at(b'D').is_some_and(|d| d.value == 0.0);
                     if !zero {
                         return Err(self.error_word(
-                            line,
+                            l.line,
                             no,
                             &w,
                             format!(
@@ -2029,33 +2155,12 @@ impl<'a> Interp<'a> {
                         ));
                     }
                 }
-                G::LengthOn | G::LengthAdd => {
-                    let t = match word_at(b'H') {
-                        Some(h) if h.value < 0.0 || h.value.fract() != 0.0 => {
-                            return Err(self.error_word(
-                                line,
-                                no,
-                                &h,
-                                "H (tool number of the length offset) must be a whole number, 0 or more".to_string(),
-                            ))
-                        }
-                        Some(h) => h.value as u32,
-                        None => self.off.tool_number,
-                    };
-                    let o = self
-                        .tool_offsets(t, no, w.start)
-                        .map_err(|m| self.error_word(line, no, &w, m))?;
-                    if g == G::LengthOn {
-                        self.off.tool = [0.0; offsets::AXES];
-                    }
-                    self.off.tool[0] += o[0];
-                    self.off.tool[2] += o[1];
-                }
+                G::LengthOn | G::LengthAdd => self.tool_length(l, g, &w)?,
                 G::LengthDynamic => {
                     self.off.tool = [0.0; offsets::AXES];
-                    for (axis, &s) in axis_slots.iter().enumerate() {
+                    for (axis, &s) in l.axis_slots.iter().enumerate() {
                         if s != NONE {
-                            self.off.tool[axis] = words[s].value * unit;
+                            self.off.tool[axis] = l.words[s].value * l.unit;
                         }
                     }
                 }
@@ -2069,21 +2174,7 @@ impl<'a> Interp<'a> {
                 }
                 G::ExactStop => self.set_path((true, None), no, out),
                 G::Blend => {
-                    let tolerance_mm = if p != NONE {
-                        let w = words[p];
-                        if w.value < 0.0 {
-                            return Err(self.error_word(
-                                line,
-                                no,
-                                &w,
-                                "negative G64 tolerance: P is a distance and must be 0 or more"
-                                    .to_string(),
-                            ));
-                        }
-                        Some(w.value * unit)
-                    } else {
-                        None
-                    };
+                    let tolerance_mm = self.blend_tolerance(l)?;
                     self.set_path((false, tolerance_mm), no, out);
                 }
                 G::Distance { incremental } => self.m.incremental = incremental,
@@ -2092,42 +2183,65 @@ impl<'a> Interp<'a> {
                 _ => {}
             }
         }
+        Ok(())
+    }
 
-        // The non-modal codes.
+    /// G43 / G43.2: the tool length offset of H's tool (or the tool in the spindle),
+    /// replacing (G43) or added to (G43.2) the one in force.
+    fn tool_length(&mut self, l: &LineWords, g: G, w: &Word) -> Result<(), ParseError> {
+        let t = match l.word_at(b'H') {
+            Some(h) if h.value < 0.0 || h.value.fract() != 0.0 => {
+                return Err(self.error_word(
+                    l.line,
+                    l.no,
+                    &h,
+                    "H (tool number of the length offset) must be a whole number, 0 or more"
+                        .to_string(),
+                ))
+            }
+            Some(h) => h.value as u32,
+            None => self.off.tool_number,
+        };
+        let o = self
+            .tool_offsets(t, l.no, w.start)
+            .map_err(|m| self.error_word(l.line, l.no, w, m))?;
+        if g == G::LengthOn {
+            self.off.tool = [0.0; offsets::AXES];
+        }
+        self.off.tool[0] += o[0];
+        self.off.tool[2] += o[1];
+        Ok(())
+    }
+
+    /// G64's P: the corner tolerance in mm (None without P).
+    fn blend_tolerance(&self, l: &LineWords) -> Result<Option<f64>, ParseError> {
+        let Some(w) = l.word_at(b'P') else {
+            return Ok(None);
+        };
+        if w.value < 0.0 {
+            return Err(self.error_word(
+                l.line,
+                l.no,
+                &w,
+                "negative G64 tolerance: P is a distance and must be 0 or more".to_string(),
+            ));
+        }
+        Ok(Some(w.value * l.unit))
+    }
+
+    /// The non-modal codes: G10, G92 and its kin, G28.1/G30.1, G28/G30.
+    fn non_modal_g_codes(
+        &mut self,
+        l: &LineWords,
+        gs: &[(G, usize)],
+        dropped_extra: bool,
+        out: &mut Vec<Command>,
+    ) -> Result<(), ParseError> {
         for &(g, k) in gs.iter() {
-            let w = words[k];
+            let w = l.words[k];
             match g {
-                G::SetData => self.g10(line, no, words, &slot, axis_slots, k, unit)?,
-                G::Offset92 => {
-                    if !has_axes {
-                        if dropped_extra {
-                            continue;
-                        }
-                        return Err(self.error_word(
-                            line,
-                            no,
-                            &w,
-                            "G92 without axis words: write the coordinates the current position is to have, e.g. G92 X0 Y0".to_string(),
-                        ));
-                    }
-                    for (axis, &s) in axis_slots.iter().enumerate() {
-                        let active = if self.off.g92_on {
-                            self.off.g92[axis]
-                        } else {
-                            0.0
-                        };
-                        self.off.g92[axis] = if s == NONE {
-                            active
-                        } else {
-                            self.pos[axis]
-                                - self.off.g5x[self.off.active][axis]
-                                - self.off.tool[axis]
-                                - words[s].value * unit
-                        };
-                    }
-                    self.off.g92_on = true;
-                    self.known_g92 = true;
-                }
+                G::SetData => self.g10(l.line, l.no, l.words, l.slot, l.axis_slots, k, l.unit)?,
+                G::Offset92 => self.offset92(l, &w, dropped_extra)?,
                 G::Offset92Off { clear } => {
                     if clear {
                         self.off.g92 = [0.0; offsets::AXES];
@@ -2138,7 +2252,7 @@ impl<'a> Interp<'a> {
                 G::Offset92Restore => {
                     if !self.known_g92 {
                         self.rely(
-                            no,
+                            l.no,
                             w.start,
                             "the G92 offset that G92.3 restores".to_string(),
                         );
@@ -2158,126 +2272,180 @@ impl<'a> Interp<'a> {
                         self.known_g28 = true;
                     }
                 }
-                G::Home { g30 } => {
-                    let known = if g30 { self.known_g30 } else { self.known_g28 };
-                    if !known {
-                        self.rely(
-                            no,
-                            w.start,
-                            format!("the {} position", if g30 { "G30" } else { "G28" }),
-                        );
-                    }
-                    // Through the point the axis words give (program coordinates), then
-                    // the named axes (all when none is named) to the stored position.
-                    let via = self
-                        .targets(axis_slots, words, unit, false)
-                        .map_err(|s| self.out_of_range(line, no, &words[s]))?;
-                    self.push_move(via, true, f64::INFINITY, no, out);
-                    let stored = if g30 { self.off.g30 } else { self.off.g28 };
-                    let mut end = self.pos;
-                    for (axis, &s) in axis_slots.iter().enumerate() {
-                        if s != NONE || !has_axes {
-                            end[axis] = stored[axis];
-                        }
-                    }
-                    self.push_move(end, true, f64::INFINITY, no, out);
-                }
+                G::Home { g30 } => self.home(l, &w, g30, out)?,
                 _ => {}
             }
         }
+        Ok(())
+    }
 
-        // Motion.
+    /// G92: the offset that gives the current position the coordinates of the axis
+    /// words. Without them an error, unless the line's only axis words were dropped
+    /// extra axes (A, B, C …).
+    fn offset92(&mut self, l: &LineWords, w: &Word, dropped_extra: bool) -> Result<(), ParseError> {
+        if !l.has_axes() {
+            if dropped_extra {
+                return Ok(());
+            }
+            return Err(self.error_word(
+                l.line,
+                l.no,
+                w,
+                "G92 without axis words: write the coordinates the current position is to have, e.g. G92 X0 Y0".to_string(),
+            ));
+        }
+        for (axis, &s) in l.axis_slots.iter().enumerate() {
+            let active = if self.off.g92_on {
+                self.off.g92[axis]
+            } else {
+                0.0
+            };
+            self.off.g92[axis] = if s == NONE {
+                active
+            } else {
+                self.pos[axis]
+                    - self.off.g5x[self.off.active][axis]
+                    - self.off.tool[axis]
+                    - l.words[s].value * l.unit
+            };
+        }
+        self.off.g92_on = true;
+        self.known_g92 = true;
+        Ok(())
+    }
+
+    /// G28 / G30: through the point the axis words give (program coordinates), then the
+    /// named axes (all when none is named) to the stored position.
+    fn home(
+        &mut self,
+        l: &LineWords,
+        w: &Word,
+        g30: bool,
+        out: &mut Vec<Command>,
+    ) -> Result<(), ParseError> {
+        let known = if g30 { self.known_g30 } else { self.known_g28 };
+        if !known {
+            self.rely(
+                l.no,
+                w.start,
+                format!("the {} position", if g30 { "G30" } else { "G28" }),
+            );
+        }
+        let via = self
+            .targets(l.axis_slots, l.words, l.unit, false)
+            .map_err(|s| self.out_of_range(l.line, l.no, &l.words[s]))?;
+        self.push_move(via, true, f64::INFINITY, l.no, out);
+        let stored = if g30 { self.off.g30 } else { self.off.g28 };
+        let mut end = self.pos;
+        for (axis, &s) in l.axis_slots.iter().enumerate() {
+            if s != NONE || !l.has_axes() {
+                end[axis] = stored[axis];
+            }
+        }
+        self.push_move(end, true, f64::INFINITY, l.no, out);
+        Ok(())
+    }
+
+    /// The motion mode the line leaves in force, then its motion (G53 checked).
+    fn line_motion(
+        &mut self,
+        l: &LineWords,
+        c: &LineCodes,
+        out: &mut Vec<Command>,
+    ) -> Result<(), ParseError> {
         let prev_motion = self.motion;
-        if cancel_word.is_some() {
-            if let (Some(k), false) = (motion_word, self.warned_g80) {
+        self.set_motion_mode(l, c);
+        if let Some(k) = c.g53_word {
+            self.check_g53(l, c, k)?;
+        }
+        if !c.axes_for_motion {
+            return Ok(());
+        }
+        if l.has_axes() {
+            return self.motion_block(
+                l.line,
+                l.no,
+                l.words,
+                l.slot,
+                l.axis_slots,
+                c.motion_word,
+                prev_motion,
+                c.g53_word.is_some(),
+                l.unit,
+                out,
+            );
+        }
+        if c.arc_line || c.spline_line {
+            let centre_word = [b'I', b'J', b'K', b'R']
+                .iter()
+                .map(|&letter| l.slot[slot_of(letter)])
+                .find(|&s| s != NONE);
+            if let Some(s) = centre_word {
+                return Err(self.error_word(
+                    l.line,
+                    l.no,
+                    &l.words[s],
+                    format!(
+                        "{} with no end point: add the end-point words of the {} plane (equal to the start for a full circle)",
+                        if c.arc_line { "arc" } else { "spline" },
+                        self.m.plane.name()
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// G80 and the motion codes: the motion mode in force from this line on.
+    fn set_motion_mode(&mut self, l: &LineWords, c: &LineCodes) {
+        if c.cancel_word.is_some() {
+            if let (Some(k), false) = (c.motion_word, self.warned_g80) {
                 self.warned_g80 = true;
-                let w = &words[k];
+                let w = &l.words[k];
+                let code = lex::compact(&l.line[w.start..w.end]);
                 self.warn(
-                    no,
+                    l.no,
                     w.start,
                     format!(
-                        "G80 and {} on one line, both of modal group 1: taken as G80 (cancel canned cycle) then {}, as LinuxCNC does; write them on separate lines to make the order plain",
-                        lex::compact(&line[w.start..w.end]),
-                        lex::compact(&line[w.start..w.end])
+                        "G80 and {code} on one line, both of modal group 1: taken as G80 (cancel canned cycle) then {code}, as LinuxCNC does; write them on separate lines to make the order plain",
                     ),
                 );
             }
-            self.cancelled = motion_word.is_none();
+            self.cancelled = c.motion_word.is_none();
         }
-        if motion_word.is_some() || cancel_word.is_some() {
-            self.motion = effective;
-            if motion_word.is_some() {
+        if c.motion_word.is_some() || c.cancel_word.is_some() {
+            self.motion = c.effective;
+            if c.motion_word.is_some() {
                 self.cancelled = false;
             }
-            if !matches!(effective, Some(Motion::Cycle(_))) {
+            if !matches!(c.effective, Some(Motion::Cycle(_))) {
                 self.cycle.initial = None;
             }
-            if effective != Some(Motion::Cubic) {
+            if c.effective != Some(Motion::Cubic) {
                 self.last_g5 = None;
             }
         }
-        if let Some(k) = g53_word {
-            if !matches!(effective, Some(Motion::Rapid | Motion::Linear)) || !has_axes {
-                return Err(self.error_word(
-                    line,
-                    no,
-                    &words[k],
-                    "G53 needs G0 or G1 and axis words: it moves in machine coordinates for this line only, e.g. G53 G0 Z0".to_string(),
-                ));
-            }
-            if self.m.incremental {
-                return Err(self.error_word(
-                    line,
-                    no,
-                    &words[k],
-                    "G53 in incremental mode (G91): machine coordinates are absolute; switch to G90 for this line".to_string(),
-                ));
-            }
-        }
-        if axes_for_motion {
-            if has_axes {
-                self.motion_block(
-                    line,
-                    no,
-                    words,
-                    &slot,
-                    axis_slots,
-                    motion_word,
-                    prev_motion,
-                    g53_word.is_some(),
-                    unit,
-                    out,
-                )?;
-            } else if arc_line || spline_line {
-                let centre_word = [b'I', b'J', b'K', b'R']
-                    .iter()
-                    .map(|&l| slot[slot_of(l)])
-                    .find(|&s| s != NONE);
-                if let Some(s) = centre_word {
-                    return Err(self.error_word(
-                        line,
-                        no,
-                        &words[s],
-                        format!(
-                            "{} with no end point: add the end-point words of the {} plane (equal to the start for a full circle)",
-                            if arc_line { "arc" } else { "spline" },
-                            self.m.plane.name()
-                        ),
-                    ));
-                }
-            }
-        }
+    }
 
-        // Stops.
-        for &(m, _) in ms.iter() {
-            if let M::Stop(kind) = m {
-                out.push(Command::Stop { kind, line: no });
-                if matches!(kind, StopKind::M2 | StopKind::M30) {
-                    ended = true;
-                }
-            }
+    /// G53 (word `k`) moves in machine coordinates, with G0 or G1, absolute.
+    fn check_g53(&self, l: &LineWords, c: &LineCodes, k: usize) -> Result<(), ParseError> {
+        if !matches!(c.effective, Some(Motion::Rapid | Motion::Linear)) || !l.has_axes() {
+            return Err(self.error_word(
+                l.line,
+                l.no,
+                &l.words[k],
+                "G53 needs G0 or G1 and axis words: it moves in machine coordinates for this line only, e.g. G53 G0 Z0".to_string(),
+            ));
         }
-        Ok(if ended { Flow::End } else { Flow::Continue })
+        if self.m.incremental {
+            return Err(self.error_word(
+                l.line,
+                l.no,
+                &l.words[k],
+                "G53 in incremental mode (G91): machine coordinates are absolute; switch to G90 for this line".to_string(),
+            ));
+        }
+        Ok(())
     }
 
     /// M72: the saved modes back.
