@@ -13,7 +13,7 @@
 //! renders everything): passes, samples rendered over all passes, wall time, the largest
 //! measured deviation of each, and the largest difference of a junction speed between
 //! them, relative and in units of the search's bracket there (max(1 % of the speed,
-//! 0.5 mm/s)):
+//! 0.5 mm/s)); every junction more than a bracket apart is named on standard error:
 //!
 //!     cargo run --release --example tolerance_compare -- --search [D] [FILES…]
 //!
@@ -190,13 +190,22 @@ fn compare_search(d: f64, files: &[String]) {
             timed(&|| streamed::plan_in_memory(&planner, path.clone(), &machine, &shaping, r))
         });
         let (mut rel, mut bracket) = (0.0f64, 0.0f64);
-        for (out, _) in &rounds {
-            for (&a, &b) in whole.0.plan.speeds.iter().zip(&out.plan.speeds) {
+        for (r, (out, _)) in rounds.iter().enumerate() {
+            for (j, (&a, &b)) in whole.0.plan.speeds.iter().zip(&out.plan.speeds).enumerate() {
                 let top = a.max(b);
                 if top > 0.0 {
                     rel = rel.max((a - b).abs() / top);
                 }
-                bracket = bracket.max((a - b).abs() / (SPEED_RESOLUTION * top).max(MIN_SPEED_MM_S));
+                let br = (a - b).abs() / (SPEED_RESOLUTION * top).max(MIN_SPEED_MM_S);
+                if br > 1.0 {
+                    eprintln!(
+                        "  {file}: junction {j} (line {}) more than a bracket apart at rounds of {}: oracle {a:.4} mm/s, streamed {b:.4} (caps {:.4} / {:.4}, measured {:.5} / {:.5} mm)",
+                        whole.0.plan.path.junctions[j].line,
+                        [streamed::ROUND_BLOCKS, 128][r],
+                        whole.0.caps_mm_s[j], out.caps_mm_s[j], whole.0.measured_mm[j], out.measured_mm[j]
+                    );
+                }
+                bracket = bracket.max(br);
             }
         }
         worst_rel = worst_rel.max(rel);

@@ -44,6 +44,7 @@ use crate::profile::runs;
 use crate::response::Plants;
 use crate::shape::AxisShaping;
 use crate::trajectory::Trajectory;
+use nalgebra::Vector3;
 use search::Search;
 
 /// A violating junction's cap becomes this fraction of its speed.
@@ -83,6 +84,14 @@ fn half_window_for(fastest_mm_s: f64, shaping: &AxisShaping) -> f64 {
 }
 
 /// [`measure`] with the nearest-segment search over ±`half_window` mm of path.
+///
+/// Besides the samples, the chord between two successive samples is measured where it
+/// crosses a corner's bisector planes: the distance to the polyline has a kink there (the
+/// nearest segment changes), so the samples alone would miss up to half a sample's travel
+/// times the kink's slope, and that by an amount that depends on where the sampling grid
+/// happens to fall (a µm at 17 mm/s and 1 ms), so on the timing of all the motion before.
+/// With the crossings the measure is the chord polygon's, which does not depend on the
+/// grid's phase but by the chord's sagitta.
 pub(crate) fn measure_in(
     plan: &Plan,
     traj: &Trajectory,
@@ -102,36 +111,106 @@ pub(crate) fn measure_in(
         0.0
     };
     let mut clock = Clock::new(plan, &all_runs, &line, traj, delay);
-    let mut search = NearSearch::new(&line, half_window);
-    let s = &line.s_mm;
-    let n_seg = line.segments();
-    let mut b = 0usize;
+    let mut m = Measurer {
+        line: &line,
+        search: NearSearch::new(&line, half_window),
+        b: 0,
+        out: &mut out,
+    };
+    let mut prev: Option<([f64; 3], f64)> = None;
     for (i, p) in traj.rows.iter().enumerate() {
         let (_, s_ref) = clock.at(traj.first_index + i as i64);
-        while b + 1 < n_seg && s[b + 1] <= s_ref {
-            b += 1;
+        if let Some((q, s_q)) = prev {
+            m.crossings(q, s_q, *p, s_ref);
         }
+        m.point(*p, s_ref);
+        prev = Some((*p, s_ref));
+    }
+    out
+}
+
+/// The running measurement of [`measure_in`]: the largest distance attributed to every
+/// junction so far.
+struct Measurer<'l, 'o> {
+    line: &'l Polyline,
+    search: NearSearch<'l>,
+    /// The segment at the last programmed position.
+    b: usize,
+    out: &'o mut [f64],
+}
+
+impl Measurer<'_, '_> {
+    /// A point of the command whose programmed position is at path length `s_ref`
+    /// (never decreasing from one call to the next).
+    fn point(&mut self, p: [f64; 3], s_ref: f64) {
+        let s = &self.line.s_mm;
+        let n_seg = self.line.segments();
+        while self.b + 1 < n_seg && s[self.b + 1] <= s_ref {
+            self.b += 1;
+        }
+        let b = self.b;
         let j = if s_ref - s[b] <= s[b + 1] - s_ref {
             b
         } else {
             b + 1
         };
+        let pts = &self.line.points;
         let mut d0 = f64::INFINITY;
         for k in b.saturating_sub(1)..=(b + 1).min(n_seg - 1) {
-            d0 = d0.min(point_segment_distance(*p, line.points[k], line.points[k + 1]).0);
+            d0 = d0.min(point_segment_distance(p, pts[k], pts[k + 1]).0);
         }
         // The wider search can only lower the distance: it matters only when it could
         // raise the junction's maximum.
-        let d = if d0 > out[j] && d0 > FLOOR_MM {
-            search.nearest(*p, s_ref).distance_mm.min(d0)
+        let d = if d0 > self.out[j] && d0 > FLOOR_MM {
+            self.search.nearest(p, s_ref).distance_mm.min(d0)
         } else {
             d0
         };
-        if d > out[j] {
-            out[j] = d;
+        if d > self.out[j] {
+            self.out[j] = d;
         }
     }
-    out
+
+    /// The points where the chord from `q` (at `s_q`) to `p` (at `s_p`) crosses a
+    /// bisector plane of the corners around the segment at `s_p`: through the vertex V
+    /// between unit directions a and c, the points x equidistant from both lines satisfy
+    /// ((x − V)·(a − c)) ((x − V)·(a + c)) = 0, each factor linear along the chord.
+    fn crossings(&mut self, q: [f64; 3], s_q: f64, p: [f64; 3], s_p: f64) {
+        let s = &self.line.s_mm;
+        let n_seg = self.line.segments();
+        let mut b = self.b;
+        while b + 1 < n_seg && s[b + 1] <= s_p {
+            b += 1;
+        }
+        let pts = &self.line.points;
+        let unit = |from: [f64; 3], to: [f64; 3]| {
+            let d = Vector3::from(to) - Vector3::from(from);
+            let n = d.norm();
+            (n > 0.0).then(|| d / n)
+        };
+        let (vq, vp) = (Vector3::from(q), Vector3::from(p));
+        let mut hits: Vec<f64> = Vec::new();
+        for v in b.max(1)..=(b + 1).min(n_seg - 1) {
+            let (Some(a), Some(c)) = (unit(pts[v - 1], pts[v]), unit(pts[v], pts[v + 1])) else {
+                continue;
+            };
+            let vertex = Vector3::from(pts[v]);
+            for n in [a - c, a + c] {
+                if n.norm() < 1e-9 {
+                    continue;
+                }
+                let (g0, g1) = ((vq - vertex).dot(&n), (vp - vertex).dot(&n));
+                if g0 * g1 < 0.0 {
+                    hits.push(g0 / (g0 - g1));
+                }
+            }
+        }
+        hits.sort_by(f64::total_cmp);
+        for u in hits {
+            let x = vq + (vp - vq) * u;
+            self.point([x.x, x.y, x.z], s_q + (s_p - s_q) * u);
+        }
+    }
 }
 
 /// The deviation the search holds near every junction: the written command's and, with
@@ -249,7 +328,7 @@ pub fn plan(planner: &Planner, path: Path, machine: &Machine, shaping: &AxisShap
 
 #[cfg(test)]
 mod tests {
-    use super::search::{Timeline, Windowing};
+    use super::search::Timeline;
     use super::*;
     use crate::parse::{parse, ParseOptions};
     use crate::plan::build_path;
@@ -268,11 +347,9 @@ mod tests {
         g
     }
 
-    /// A window's own render measures the junctions it was made for as the whole
-    /// command does (to 1e-9 mm): the margin covers the shapers and the compensation's
-    /// decay, and the window's samples fall on the whole command's grid.
-    #[test]
-    fn a_window_measures_as_the_whole_command() {
+    /// The paper's machine with a 0.05 mm tolerance, and its Eq. 17 plan of [`zigzag`]
+    /// with 400 segments.
+    fn zigzag_plan() -> (Machine, AxisShaping, Plan) {
         let mut machine = Machine::paper();
         machine.tolerance_mm = Some(0.05);
         let program = parse(zigzag(400).as_bytes(), "z.nc", &ParseOptions::default()).unwrap();
@@ -283,8 +360,70 @@ mod tests {
             &machine,
             shaping.safety_pause_s(),
         );
+        let plan = Planner::new(&machine, &shaping).plan(path);
+        (machine, shaping, plan)
+    }
+
+    /// The search's settings for `plan`'s program (its windowing, as the search's own).
+    pub(super) fn windowed_search<'a>(
+        planner: &'a Planner,
+        shaping: &'a AxisShaping,
+        filter: Option<&'a Butterworth>,
+        plan: &Plan,
+    ) -> Search<'a> {
+        let fastest = fastest_feed(&plan.path);
+        Search::new(planner, shaping, filter, fastest, Rendering::Windowed)
+    }
+
+    /// The measurement does not depend on where the sampling grid falls: the blocks
+    /// around junctions 150–160 of the zigzag rendered alone with their samples shifted
+    /// by a fraction of a period (a pause in front) measure those junctions as the whole
+    /// command does, within 0.2 µm (the chord's sagitta; the deviations are tens of µm).
+    /// The samples alone miss the distance's kink at each corner's bisector by up to
+    /// half a sample's travel times its slope, a µm or more here: the search's verdicts
+    /// then depend on the timing of everything before a junction, and the whole-program
+    /// and the streamed searches settled a junction of LHchips4 5.6 % apart.
+    #[test]
+    fn the_measure_does_not_depend_on_the_sampling_phase() {
+        let (machine, shaping, plan) = zigzag_plan();
         let planner = Planner::new(&machine, &shaping);
-        let plan = planner.plan(path);
+        let filter = Butterworth::for_machine(&machine, &shaping);
+        let period = machine.sample_period_s;
+        let hw = half_window_mm(&plan.path, &shaping);
+        let traj = render(&plan, &shaping, filter.as_ref(), period);
+        let whole = measure_in(&plan, &traj, &shaping, hw);
+        let search = windowed_search(&planner, &shaping, filter.as_ref(), &plan);
+        let w = search.windowing(Polyline::of_plan(&plan).s_mm);
+        let tl = Timeline::new(&plan, 1e3);
+        let (ja, jb) = (150, 160);
+        let (first, last) = w.blocks_for(&tl, ja, jb);
+        let start = runs(&plan)[0].block_start_s[first];
+        let mut worst = 0.0f64;
+        for fraction in [0.25, 0.5, 0.75] {
+            let (sub, shift) =
+                super::search::window_plan(&plan, start + fraction * period, first, last, period);
+            let m = measure_in(
+                &sub,
+                &render(&sub, &shaping, filter.as_ref(), period),
+                &shaping,
+                hw,
+            );
+            for j in ja..=jb {
+                assert!(whole[j] > 0.01, "junction {j} deviates {}", whole[j]);
+                worst = worst.max((m[j + shift - first] - whole[j]).abs());
+            }
+        }
+        eprintln!("largest change of a junction's measure with the grid's phase: {worst:.3e} mm");
+        assert!(worst < 2e-4, "{worst}");
+    }
+
+    /// A window's own render measures the junctions it was made for as the whole
+    /// command does (to 1e-9 mm): the margin covers the shapers and the compensation's
+    /// decay, and the window's samples fall on the whole command's grid.
+    #[test]
+    fn a_window_measures_as_the_whole_command() {
+        let (machine, shaping, plan) = zigzag_plan();
+        let planner = Planner::new(&machine, &shaping);
         let filter = Butterworth::for_machine(&machine, &shaping);
         let period = machine.sample_period_s;
         let hw = half_window_mm(&plan.path, &shaping);
@@ -294,24 +433,8 @@ mod tests {
             &shaping,
             hw,
         );
-        let fastest = plan
-            .path
-            .blocks
-            .iter()
-            .map(|b| b.feed_mm_s)
-            .fold(0.0, f64::max);
-        let overlap = crate::stream::assemble::overlap(filter.as_ref(), &shaping, fastest);
-        let margin_s = shaping.settle_s() + shaping.tau_s + (overlap + 4) as f64 * period;
-        let w = Windowing {
-            shaping: &shaping,
-            filter: filter.as_ref(),
-            period_s: period,
-            margin_s,
-            half_window_mm: hw,
-            s_mm: Polyline::of_plan(&plan).s_mm,
-            plants: None,
-            lead_s: margin_s,
-        };
+        let search = windowed_search(&planner, &shaping, filter.as_ref(), &plan);
+        let w = search.windowing(Polyline::of_plan(&plan).s_mm);
         let tl = Timeline::new(&plan, 1e3);
         for (ja, jb) in [(0, 3), (150, 160), (251, 251), (395, 400)] {
             let (first, last) = w.blocks_for(&tl, ja, jb);
@@ -341,7 +464,8 @@ mod tests {
 
 #[cfg(test)]
 mod response_tests {
-    use super::search::{Timeline, Windowing};
+    use super::search::Timeline;
+    use super::tests::windowed_search;
     use super::*;
     use crate::machine::ShaperKind;
     use crate::parse::{parse, ParseOptions};
@@ -411,25 +535,13 @@ mod response_tests {
         let whole = measure_held(&plan, &traj, &shaping, hw, Some(&plants));
         let command = measure_in(&plan, &traj, &shaping, hw);
         let tl = Timeline::new(&plan, 1e3);
-        let fastest = fastest_feed(&plan.path);
-        let overlap = crate::stream::assemble::overlap(filter.as_ref(), &shaping, fastest);
-        let margin_s = shaping.settle_s() + shaping.tau_s + (overlap + 4) as f64 * period;
+        let search = windowed_search(&planner, &shaping, filter.as_ref(), &plan);
         let mut worst = [0.0f64; 2];
         for (k, worst) in worst.iter_mut().enumerate() {
-            let w = Windowing {
-                shaping: &shaping,
-                filter: filter.as_ref(),
-                period_s: period,
-                margin_s,
-                half_window_mm: hw,
-                s_mm: Polyline::of_plan(&plan).s_mm,
-                plants: Some(&plants),
-                lead_s: if k == 0 {
-                    margin_s + plants.memory_s()
-                } else {
-                    margin_s
-                },
-            };
+            let mut w = search.windowing(Polyline::of_plan(&plan).s_mm);
+            if k == 1 {
+                w.lead_s = w.margin_s;
+            }
             for (ja, jb) in [(300, 320), (1000, 1000), (1500, 1540), (1990, 2000)] {
                 let (first, last) = w.blocks_for(&tl, ja, jb);
                 assert!(

@@ -290,7 +290,7 @@ impl Windowing<'_> {
 /// (at the block's start, at its entry speed) and a pause that puts the block's start at
 /// its run-local time `local_start_s` modulo the sample period. Returns the plan and the
 /// number of junctions put in front (sub-plan junction k is junction `first − shift + k`).
-fn window_plan(
+pub(crate) fn window_plan(
     plan: &Plan,
     local_start_s: f64,
     first: usize,
@@ -414,16 +414,7 @@ impl Search<'_> {
             ),
         };
         let can_pause = can_pause(path, fixed);
-        let windowing = Windowing {
-            shaping: self.shaping,
-            filter: self.filter,
-            period_s: self.period_s,
-            margin_s: self.margin_s,
-            half_window_mm: self.half_window_mm,
-            s_mm: Polyline::of_plan_path(path).s_mm,
-            plants: self.plants.as_ref(),
-            lead_s: self.lead_s(),
-        };
+        let windowing = self.windowing(Polyline::of_plan_path(path).s_mm);
         let gap_s = self.gap_s();
         let mut state = vec![State::default(); n_j];
         let (mut passes, mut rendered, mut held_back) = (0, 0u64, 0);
@@ -493,6 +484,21 @@ impl Search<'_> {
                 not_held,
                 held_back,
             };
+        }
+    }
+
+    /// What a windowed re-measure of a path whose junctions lie at path lengths `s_mm`
+    /// needs: this search's shaping, margins and plants.
+    pub(crate) fn windowing(&self, s_mm: Vec<f64>) -> Windowing<'_> {
+        Windowing {
+            shaping: self.shaping,
+            filter: self.filter,
+            period_s: self.period_s,
+            margin_s: self.margin_s,
+            half_window_mm: self.half_window_mm,
+            s_mm,
+            plants: self.plants.as_ref(),
+            lead_s: self.lead_s(),
         }
     }
 
