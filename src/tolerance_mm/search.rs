@@ -401,18 +401,7 @@ impl Search<'_> {
         let tolerance: Vec<Option<f64>> = (0..n_j)
             .map(|j| path.junctions[j].tolerance_mm.filter(|_| j >= fixed))
             .collect();
-        let mut options = PlanOptions {
-            extra_caps: Some(
-                (0..n_j)
-                    .map(|j| w.fixed.get(j).copied().unwrap_or(f64::INFINITY))
-                    .collect(),
-            ),
-            regulated: Some(
-                (0..n_j)
-                    .map(|j| j >= fixed && tolerance[j].is_none())
-                    .collect(),
-            ),
-        };
+        let mut options = first_options(w.fixed, &tolerance);
         let can_pause = can_pause(path, fixed);
         let windowing = self.windowing(Polyline::of_plan_path(path).s_mm);
         let gap_s = self.gap_s();
@@ -459,19 +448,7 @@ impl Search<'_> {
                     (j, warning)
                 })
                 .collect();
-            // Both deviations apart (the search held their maximum with plants).
-            let (measured, response) = match &self.plants {
-                Some(p) => (
-                    measure_in(&plan, &trajectory, self.shaping, self.half_window_mm),
-                    Some(measure_in(
-                        &plan,
-                        &p.respond(&trajectory),
-                        self.shaping,
-                        self.half_window_mm,
-                    )),
-                ),
-                None => (measured, None),
-            };
+            let (measured, response) = self.apart(&plan, &trajectory, measured);
             return Settled {
                 plan,
                 trajectory,
@@ -485,6 +462,24 @@ impl Search<'_> {
                 held_back,
             };
         }
+    }
+
+    /// The command's deviation and, with plants, their response's, apart (`held`: the
+    /// larger of both, which the search held).
+    fn apart(
+        &self,
+        plan: &Plan,
+        trajectory: &Trajectory,
+        held: Vec<f64>,
+    ) -> (Vec<f64>, Option<Vec<f64>>) {
+        let Some(p) = &self.plants else {
+            return (held, None);
+        };
+        let hw = self.half_window_mm;
+        (
+            measure_in(plan, trajectory, self.shaping, hw),
+            Some(measure_in(plan, &p.respond(trajectory), self.shaping, hw)),
+        )
     }
 
     /// What a windowed re-measure of a path whose junctions lie at path lengths `s_mm`
@@ -603,6 +598,24 @@ impl Search<'_> {
             }
         }
         lower
+    }
+}
+
+/// The first pass's options: the fixed junctions capped at their speeds, the others
+/// free; the Eq. 17 regulation only at the open junctions without a tolerance.
+fn first_options(fixed: &[f64], tolerance: &[Option<f64>]) -> PlanOptions {
+    let n_j = tolerance.len();
+    PlanOptions {
+        extra_caps: Some(
+            (0..n_j)
+                .map(|j| fixed.get(j).copied().unwrap_or(f64::INFINITY))
+                .collect(),
+        ),
+        regulated: Some(
+            (0..n_j)
+                .map(|j| j >= fixed.len() && tolerance[j].is_none())
+                .collect(),
+        ),
     }
 }
 

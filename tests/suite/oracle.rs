@@ -161,31 +161,12 @@ fn compensate_run_rests(
 ) -> Vec<[f64; 3]> {
     let n_end = shaped.len() - 1;
     let rests = rest_intervals(run);
-    let window: Vec<f64> = (0..=n_end)
-        .map(|m| {
-            let t = m as f64 * period_s;
-            let r = rests
-                .iter()
-                .map(|&(a, b)| (a - t).max(t - b).max(0.0))
-                .fold(f64::INFINITY, f64::min);
-            let x = (r / rest.ramp_s).clamp(0.0, 1.0);
-            x * x * x * (x * (6.0 * x - 15.0) + 10.0)
-        })
-        .collect();
-    let moment_window: Vec<f64> = (0..=n_end)
-        .map(|m| {
-            if rest.moment_ramp_s <= 0.0 {
-                return 0.0;
-            }
-            let t = m as f64 * period_s;
-            let r = rests
-                .iter()
-                .map(|&(a, b)| (a - t).max(t - b).max(0.0))
-                .fold(f64::INFINITY, f64::min);
-            let x = (r / rest.moment_ramp_s).clamp(0.0, 1.0);
-            x * x * x * (x * (6.0 * x - 15.0) + 10.0)
-        })
-        .collect();
+    let window = rest_window(&rests, rest.ramp_s, n_end, period_s);
+    let moment_window = if rest.moment_ramp_s > 0.0 {
+        rest_window(&rests, rest.moment_ramp_s, n_end, period_s)
+    } else {
+        vec![0.0; n_end + 1]
+    };
     let moments: Vec<[f64; 3]> = (0..=n_end)
         .map(|m| moment_correction(run, blocks, shaping, m as f64 * period_s))
         .collect();
@@ -221,6 +202,23 @@ fn compensate_run_rests(
     rows[0] = run.start_mm;
     rows[n_end] = run.end_mm;
     rows
+}
+
+/// The rest window on samples 0..=n_end: 0 inside the rests, 1 from `ramp_s` away from
+/// every rest, between them the smootherstep 6x⁵ − 15x⁴ + 10x³ of the distance x (in
+/// units of `ramp_s`) to the nearest rest.
+fn rest_window(rests: &[(f64, f64)], ramp_s: f64, n_end: usize, period_s: f64) -> Vec<f64> {
+    (0..=n_end)
+        .map(|m| {
+            let t = m as f64 * period_s;
+            let r = rests
+                .iter()
+                .map(|&(a, b)| (a - t).max(t - b).max(0.0))
+                .fold(f64::INFINITY, f64::min);
+            let x = (r / ramp_s).clamp(0.0, 1.0);
+            x * x * x * (x * (6.0 * x - 15.0) + 10.0)
+        })
+        .collect()
 }
 
 /// The moment correction at run time t: inside a phase of constant acceleration A along
