@@ -543,6 +543,35 @@ pub fn compact(value: f64) -> String {
     }
 }
 
+/// What is wrong with a custom shaper of amplitudes `a` at times `t` (None: nothing).
+fn custom_shaper_problem(a: &[f64], t: &[f64]) -> Option<String> {
+    Some(if a.is_empty() || a.len() != t.len() {
+        "needs as many amplitudes as times, at least one".to_string()
+    } else if a.iter().chain(t).any(|v| !v.is_finite()) {
+        "every amplitude and time must be a finite number".to_string()
+    } else if (a.iter().sum::<f64>() - 1.0).abs() > 1e-9 {
+        format!(
+            "amplitudes must sum to 1 (they sum to {})",
+            a.iter().sum::<f64>()
+        )
+    } else if t[0] != 0.0 || t.windows(2).any(|w| w[1] <= w[0]) {
+        "times must start at 0 and increase".to_string()
+    } else if *t.last().unwrap() > 1.0 {
+        "the shaper must end within 1 s".to_string()
+    } else {
+        return None;
+    })
+}
+
+/// `v` must be finite and above 0.
+fn positive(field: &str, v: f64) -> Result<(), MachineError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(bad(field, v, "must be a finite number greater than 0"))
+    }
+}
+
 fn bad(field: &str, value: f64, problem: &str) -> MachineError {
     MachineError {
         field: field.into(),
@@ -762,19 +791,22 @@ impl Machine {
     /// first of them that is in `given` (the fields the user just set, e.g. by a flag),
     /// with the bound that field would have to meet; otherwise the rule's first field.
     pub fn validate_blaming(&self, given: &[&str]) -> Result<(), MachineError> {
-        let positive = |field: &str, v: f64| -> Result<(), MachineError> {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(bad(field, v, "must be a finite number greater than 0"))
-            }
-        };
         let t = self.sample_period_s;
         positive("sample_period_s", t)?;
         if t > 0.1 {
             return Err(bad("sample_period_s", t, "must be at most 0.1 s"));
         }
-        let rule = |r: Rule| r.check(given);
+        self.validate_axes(given)?;
+        self.validate_speeds(given)?;
+        self.validate_planning()?;
+        self.validate_shapers()?;
+        self.validate_compensation()?;
+        self.validate_filter(given)
+    }
+
+    /// Every axis's dynamics, and against the sample period.
+    fn validate_axes(&self, given: &[&str]) -> Result<(), MachineError> {
+        let t = self.sample_period_s;
         for (name, axis) in ["x", "y", "z"].iter().zip(self.axes.as_array()) {
             let Some(a) = axis else { continue };
             let f0_field = format!("axes.{name}.f0_hz");
@@ -787,7 +819,7 @@ impl Machine {
                 ));
             }
             // The sampled command cannot carry content near Nyquist: f0·T < 1/4.
-            rule(Rule {
+            Rule {
                 why: format!(
                     "axis {name}'s resonance, f0 = {} Hz, must stay below a quarter of the \
                      sample rate 1/T, T = {}",
@@ -798,12 +830,13 @@ impl Machine {
                     Term::below("sample_period_s", t, 0.25 / a.f0_hz, seconds),
                     Term::below(&f0_field, a.f0_hz, 0.25 / t, hertz),
                 ],
-            })?;
+            }
+            .check(given)?;
             // The longest shapers (ZVDDD, EI3, three grid ZVs) last about two damped
             // periods: 2/(f0·√(1−ζ²)) ≤ SAMPLE_BUDGET·T.
             let fd_min = 2.0 / (SAMPLE_BUDGET * t);
             let damped = (1.0 - a.zeta * a.zeta).sqrt();
-            rule(Rule {
+            Rule {
                 why: format!(
                     "the shapers of axis {name} last up to two damped periods, \
                      2/(f0·√(1−ζ²)), which must span at most {SAMPLE_BUDGET:e} samples of T"
@@ -817,12 +850,53 @@ impl Machine {
                         seconds,
                     ),
                 ],
-            })?;
+            }
+            .check(given)?;
         }
+        Ok(())
+    }
+
+    /// Feeds, accelerations and the axis limits, each within the sample budget.
+    fn validate_speeds(&self, given: &[&str]) -> Result<(), MachineError> {
         positive("max_feed_mm_s", self.max_feed_mm_s)?;
         positive("accel_mm_s2", self.accel_mm_s2)?;
-        // A millimetre at full speed within the sample budget: Vmax·T·budget ≥ 1 mm.
-        let mm_at = |field: &str, v: f64| Rule {
+        let rule = |r: Rule| r.check(given);
+        rule(self.mm_at("max_feed_mm_s", self.max_feed_mm_s))?;
+        rule(self.ramp("accel_mm_s2", self.accel_mm_s2, self.max_feed_mm_s))?;
+        if let Some(v) = self.normal_accel_mm_s2 {
+            positive("normal_accel_mm_s2", v)?;
+            rule(self.ramp("normal_accel_mm_s2", v, self.max_feed_mm_s))?;
+        }
+        for (name, l) in ["x", "y", "z"].iter().zip(self.axis_limits.as_array()) {
+            let field = |key: &str| format!("axis_limits.{name}.{key}");
+            if let Some(v) = l.max_speed_mm_s {
+                positive(&field("max_speed_mm_s"), v)?;
+                rule(self.mm_at(&field("max_speed_mm_s"), v))?;
+            }
+            if let Some(v) = l.max_accel_mm_s2 {
+                positive(&field("max_accel_mm_s2"), v)?;
+                let top = l
+                    .max_speed_mm_s
+                    .unwrap_or(f64::INFINITY)
+                    .min(self.max_feed_mm_s);
+                rule(self.ramp(&field("max_accel_mm_s2"), v, top))?;
+            }
+            if let Some(v) = l.max_velocity_step_mm_s {
+                positive(&field("max_velocity_step_mm_s"), v)?;
+            }
+        }
+        if let Some(v) = self.rapid_mm_s {
+            positive("rapid_mm_s", v)?;
+            rule(self.mm_at("rapid_mm_s", v))?;
+        }
+        Ok(())
+    }
+
+    /// A millimetre at speed `v` (of `field`) within the sample budget:
+    /// v·T·budget ≥ 1 mm.
+    fn mm_at(&self, field: &str, v: f64) -> Rule {
+        let t = self.sample_period_s;
+        Rule {
             why: format!(
                 "a millimetre at {field} must take at most {SAMPLE_BUDGET:e} samples of T = {}",
                 fmt_t(t)
@@ -831,10 +905,14 @@ impl Machine {
                 Term::above(field, v, 1.0 / (SAMPLE_BUDGET * t), mm_s),
                 Term::above("sample_period_s", t, 1.0 / (SAMPLE_BUDGET * v), seconds),
             ],
-        };
-        rule(mm_at("max_feed_mm_s", self.max_feed_mm_s))?;
-        // The ramp from rest to full speed within the budget: Vmax/(A·T) ≤ budget.
-        let ramp = |field: &str, a: f64, v: f64| Rule {
+        }
+    }
+
+    /// The ramp from rest to `v` at acceleration `a` (of `field`) within the budget:
+    /// v/(a·T) ≤ budget.
+    fn ramp(&self, field: &str, a: f64, v: f64) -> Rule {
+        let t = self.sample_period_s;
+        Rule {
             why: format!(
                 "the ramp from rest to {} mm/s at {field} = {} must take at most \
                  {SAMPLE_BUDGET:e} samples of T = {}",
@@ -852,34 +930,11 @@ impl Machine {
                 ),
                 Term::above("sample_period_s", t, v / (SAMPLE_BUDGET * a), seconds),
             ],
-        };
-        rule(ramp("accel_mm_s2", self.accel_mm_s2, self.max_feed_mm_s))?;
-        if let Some(v) = self.normal_accel_mm_s2 {
-            positive("normal_accel_mm_s2", v)?;
-            rule(ramp("normal_accel_mm_s2", v, self.max_feed_mm_s))?;
         }
-        for (name, l) in ["x", "y", "z"].iter().zip(self.axis_limits.as_array()) {
-            let field = |key: &str| format!("axis_limits.{name}.{key}");
-            if let Some(v) = l.max_speed_mm_s {
-                positive(&field("max_speed_mm_s"), v)?;
-                rule(mm_at(&field("max_speed_mm_s"), v))?;
-            }
-            if let Some(v) = l.max_accel_mm_s2 {
-                positive(&field("max_accel_mm_s2"), v)?;
-                let top = l
-                    .max_speed_mm_s
-                    .unwrap_or(f64::INFINITY)
-                    .min(self.max_feed_mm_s);
-                rule(ramp(&field("max_accel_mm_s2"), v, top))?;
-            }
-            if let Some(v) = l.max_velocity_step_mm_s {
-                positive(&field("max_velocity_step_mm_s"), v)?;
-            }
-        }
-        if let Some(v) = self.rapid_mm_s {
-            positive("rapid_mm_s", v)?;
-            rule(mm_at("rapid_mm_s", v))?;
-        }
+    }
+
+    /// The planner's constants and the corner tolerances.
+    fn validate_planning(&self) -> Result<(), MachineError> {
         positive("eta_c", self.eta_c)?;
         positive("k_step", self.k_step)?;
         if self.k_step > 1.0 {
@@ -902,7 +957,11 @@ impl Machine {
                 line_column: None,
             });
         }
-        self.validate_shapers()?;
+        Ok(())
+    }
+
+    /// The compensation's own fields.
+    fn validate_compensation(&self) -> Result<(), MachineError> {
         let c = &self.compensation;
         if !(1..=12).contains(&c.order) {
             return Err(bad(
@@ -936,70 +995,78 @@ impl Machine {
                 "must be at most 20 (3 bring the correction within microns)",
             ));
         }
-        let compensated = c.enabled && self.shaper != ShaperKind::None;
-        if let (true, Some(fc)) = (compensated, self.compensation_cutoff_hz()) {
-            let field = if c.cutoff_hz.is_some() {
-                "compensation.cutoff_hz"
-            } else {
-                if c.method == CompensationMethod::Paper {
-                    "compensation.cutoff_hz (null: the lowest f0 / 5)"
-                } else {
-                    "compensation.cutoff_hz (null: the lowest f0 / 2)"
-                }
-            };
-            // with the default cutoff, the lowest f0 is what sets it
-            let lowest = ["x", "y", "z"]
-                .iter()
-                .zip(self.axes.as_array())
-                .filter_map(|(n, a)| a.map(|a| (format!("axes.{n}.f0_hz"), a.f0_hz)))
-                .min_by(|a, b| a.1.total_cmp(&b.1))
-                .filter(|_| c.cutoff_hz.is_none());
-            let terms = |bound: f64, fc_term: Term, t_term: Term| {
-                let mut v = Vec::new();
-                if let Some((f, f0)) = &lowest {
-                    v.push(if fc_term.below {
-                        Term::below(f, *f0, c.cutoff_divisor() * bound, hertz)
-                    } else {
-                        Term::above(f, *f0, c.cutoff_divisor() * bound, hertz)
-                    });
-                }
-                v.push(fc_term);
-                v.push(t_term);
-                v
-            };
-            rule(Rule {
-                why: format!(
-                    "the compensation's Butterworth filter must stay below the Nyquist \
-                     frequency 1/(2T), T = {}",
-                    fmt_t(t)
-                ),
-                terms: terms(
-                    0.5 / t,
-                    Term::below(field, fc, 0.5 / t, hertz),
-                    Term::below("sample_period_s", t, 0.5 / fc, seconds),
-                ),
-            })?;
-            // Its slowest pole, at ωc·sin(π/2n) from the imaginary axis, must decay by
-            // 1e-300 (where the filter's runs stop) within the sample budget.
-            let n = c.order as f64;
-            let rate = 2.0 * PI * (PI / (2.0 * n)).sin();
-            let r_min = 1e300f64.ln() / (rate * SAMPLE_BUDGET);
-            rule(Rule {
-                why: format!(
-                    "the compensation's order-{} Butterworth filter at {fc} Hz must settle \
-                     within {SAMPLE_BUDGET:e} samples of T = {} (fc·T ≥ {r_min:.3e}); \
-                     or turn the compensation off",
-                    c.order,
-                    fmt_t(t)
-                ),
-                terms: terms(
-                    r_min / t,
-                    Term::above(field, fc, r_min / t, hertz),
-                    Term::above("sample_period_s", t, r_min / fc, seconds),
-                ),
-            })?;
-        }
         Ok(())
+    }
+
+    /// With compensation on, its Butterworth filter against the sample period: below
+    /// Nyquist, and settled within the sample budget.
+    fn validate_filter(&self, given: &[&str]) -> Result<(), MachineError> {
+        let c = &self.compensation;
+        let t = self.sample_period_s;
+        let compensated = c.enabled && self.shaper != ShaperKind::None;
+        let (true, Some(fc)) = (compensated, self.compensation_cutoff_hz()) else {
+            return Ok(());
+        };
+        let field = if c.cutoff_hz.is_some() {
+            "compensation.cutoff_hz"
+        } else if c.method == CompensationMethod::Paper {
+            "compensation.cutoff_hz (null: the lowest f0 / 5)"
+        } else {
+            "compensation.cutoff_hz (null: the lowest f0 / 2)"
+        };
+        // with the default cutoff, the lowest f0 is what sets it
+        let lowest = ["x", "y", "z"]
+            .iter()
+            .zip(self.axes.as_array())
+            .filter_map(|(n, a)| a.map(|a| (format!("axes.{n}.f0_hz"), a.f0_hz)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .filter(|_| c.cutoff_hz.is_none());
+        let terms = |bound: f64, fc_term: Term, t_term: Term| {
+            let mut v = Vec::new();
+            if let Some((f, f0)) = &lowest {
+                v.push(if fc_term.below {
+                    Term::below(f, *f0, c.cutoff_divisor() * bound, hertz)
+                } else {
+                    Term::above(f, *f0, c.cutoff_divisor() * bound, hertz)
+                });
+            }
+            v.push(fc_term);
+            v.push(t_term);
+            v
+        };
+        Rule {
+            why: format!(
+                "the compensation's Butterworth filter must stay below the Nyquist \
+                 frequency 1/(2T), T = {}",
+                fmt_t(t)
+            ),
+            terms: terms(
+                0.5 / t,
+                Term::below(field, fc, 0.5 / t, hertz),
+                Term::below("sample_period_s", t, 0.5 / fc, seconds),
+            ),
+        }
+        .check(given)?;
+        // Its slowest pole, at ωc·sin(π/2n) from the imaginary axis, must decay by
+        // 1e-300 (where the filter's runs stop) within the sample budget.
+        let n = c.order as f64;
+        let rate = 2.0 * PI * (PI / (2.0 * n)).sin();
+        let r_min = 1e300f64.ln() / (rate * SAMPLE_BUDGET);
+        Rule {
+            why: format!(
+                "the compensation's order-{} Butterworth filter at {fc} Hz must settle \
+                 within {SAMPLE_BUDGET:e} samples of T = {} (fc·T ≥ {r_min:.3e}); \
+                 or turn the compensation off",
+                c.order,
+                fmt_t(t)
+            ),
+            terms: terms(
+                r_min / t,
+                Term::above(field, fc, r_min / t, hertz),
+                Term::above("sample_period_s", t, r_min / fc, seconds),
+            ),
+        }
+        .check(given)
     }
 
     /// The EI tolerance and the per-axis shaper choices.
@@ -1033,20 +1100,7 @@ impl Machine {
                 Some(ShaperSpec::Named(_)) => continue,
                 Some(ShaperSpec::Custom { custom }) => {
                     let (a, t) = (&custom.amplitudes, &custom.times_s);
-                    let problem = if a.is_empty() || a.len() != t.len() {
-                        "needs as many amplitudes as times, at least one".to_string()
-                    } else if a.iter().chain(t).any(|v| !v.is_finite()) {
-                        "every amplitude and time must be a finite number".to_string()
-                    } else if (a.iter().sum::<f64>() - 1.0).abs() > 1e-9 {
-                        format!(
-                            "amplitudes must sum to 1 (they sum to {})",
-                            a.iter().sum::<f64>()
-                        )
-                    } else if t[0] != 0.0 || t.windows(2).any(|w| w[1] <= w[0]) {
-                        "times must start at 0 and increase".to_string()
-                    } else if *t.last().unwrap() > 1.0 {
-                        "the shaper must end within 1 s".to_string()
-                    } else {
+                    let Some(problem) = custom_shaper_problem(a, t) else {
                         continue;
                     };
                     return Err(MachineError {
@@ -1064,7 +1118,18 @@ impl Machine {
                 line_column: None,
             });
         }
-        // The EI designs are solved up to EI_MAX_ZETA.
+        self.validate_ei()?;
+        if let Some(setup) = &self.setup {
+            setup.validate()?;
+        }
+        Ok(())
+    }
+
+    /// The EI designs of the axes that use one: solved up to [`EI_MAX_ZETA`], and up to
+    /// the vibration tolerance where an EI shaper of the family exists.
+    fn validate_ei(&self) -> Result<(), MachineError> {
+        let names = ["x", "y", "z"];
+        let dynamics = self.axes.as_array();
         let ei_kinds = [ShaperKind::Ei, ShaperKind::Ei2, ShaperKind::Ei3];
         for (i, axis) in dynamics.iter().enumerate() {
             let Some(a) = axis else { continue };
@@ -1100,9 +1165,6 @@ impl Machine {
                     ),
                 ));
             }
-        }
-        if let Some(setup) = &self.setup {
-            setup.validate()?;
         }
         Ok(())
     }
