@@ -590,321 +590,337 @@ impl Control {
         no: usize,
         eval: &mut dyn FnMut(usize) -> Result<(f64, usize), FlowError>,
     ) -> Result<Step, FlowError> {
-        let label = o.label();
-        let (s, e) = (o.start, o.end);
-        let values = arguments(line, o.end, eval)?;
-        let depth = self.levels.len() - 1;
-        let one = |what: &str| -> Result<f64, FlowError> {
-            match values.as_slice() {
-                [v] => Ok(*v),
-                [] => fail(s, e, format!("{label} {what} without a value: write it in brackets, e.g. {label} {what} [1]")),
-                _ => fail(s, e, format!("{label} {what} takes one [value], not {}", values.len())),
-            }
-        };
-        let skip = |until: &'static [Kw], then_run: bool| Mode::Skip {
-            name: o.name.clone(),
-            level: depth,
-            until,
-            then_run,
+        let a = OArgs {
+            o,
+            label: o.label(),
+            values: arguments(line, o.end, eval)?,
+            depth: self.levels.len() - 1,
+            no,
         };
         match o.kw {
-            Kw::Sub => {
-                if self.subs.get(&o.name).is_some_and(|sub| sub.ahead) {
-                    return fail(s, e, format!(
-                        "{label} sub is met after a call already read ahead to it: LinuxCNC refuses this; move the definition before the call, or after the program's end (M2)"
-                    ));
+            Kw::Sub => self.o_sub(&a),
+            Kw::Endsub | Kw::Return => self.o_leave(&a),
+            Kw::Call => self.o_call(a),
+            Kw::If => self.o_if(&a),
+            Kw::Elseif | Kw::Else | Kw::Endif => self.o_else(&a),
+            Kw::While | Kw::Do | Kw::Repeat => self.o_loop(&a),
+            Kw::Endwhile | Kw::Endrepeat => self.o_end_loop(&a),
+            Kw::Break | Kw::Continue => self.o_break(&a),
+        }
+    }
+
+    /// `o… sub`: the lines up to its `endsub` are a definition, not run.
+    fn o_sub(&mut self, a: &OArgs) -> Result<Step, FlowError> {
+        let (o, label, depth) = (a.o, &a.label, a.depth);
+        if self.subs.get(&o.name).is_some_and(|sub| sub.ahead) {
+            return a.fail(format!(
+                "{label} sub is met after a call already read ahead to it: LinuxCNC refuses this; move the definition before the call, or after the program's end (M2)"
+            ));
+        }
+        let file = match &self.levels[depth].sub {
+            Some(sub) => sub.file.clone(),
+            None => self.file.clone(),
+        };
+        self.mode = Mode::Define {
+            name: o.name.clone(),
+            level: depth,
+            file,
+            lines: Vec::new(),
+            ahead: false,
+        };
+        Ok(Step::Skip)
+    }
+
+    /// `o… endsub` / `o… return [value]`: back from the subroutine.
+    fn o_leave(&mut self, a: &OArgs) -> Result<Step, FlowError> {
+        let (o, label, depth) = (a.o, &a.label, a.depth);
+        let what = if o.kw == Kw::Return {
+            "return"
+        } else {
+            "endsub"
+        };
+        if depth == 0 {
+            return a.fail(format!("{label} {what} outside a subroutine: it belongs between {label} sub and {label} endsub"));
+        }
+        if self.levels[depth].name != o.name {
+            return a.fail(format!(
+                "{label} {what} inside subroutine o{}: use o{} {what}",
+                self.levels[depth].name, self.levels[depth].name
+            ));
+        }
+        if a.values.len() > 1 {
+            return a.fail(format!(
+                "{label} {what} returns one [value], not {}",
+                a.values.len()
+            ));
+        }
+        self.levels.pop();
+        Ok(Step::Leave(a.values.first().copied()))
+    }
+
+    /// `o… call [args]`: into a known subroutine (or one of a file `<name>.ngc` beside
+    /// the program), or read ahead to find its definition.
+    fn o_call(&mut self, a: OArgs) -> Result<Step, FlowError> {
+        let (o, label) = (a.o, &a.label);
+        if a.depth >= MAX_CALL_DEPTH {
+            return a.fail(format!("{label} call nests calls more than {MAX_CALL_DEPTH} deep (LinuxCNC's limit): a subroutine calls itself without end?"));
+        }
+        let sub = match self.subs.get(&o.name) {
+            Some(sub) => Some(sub.clone()),
+            None => {
+                let bare = o.name.trim_start_matches('<').trim_end_matches('>');
+                match o
+                    .name
+                    .starts_with('<')
+                    .then(|| load(&self.path, bare))
+                    .transpose()
+                {
+                    Err(m) => return a.fail(m),
+                    Ok(found) => found.flatten().map(|sub| {
+                        let sub = Arc::new(sub);
+                        self.subs.insert(o.name.clone(), sub.clone());
+                        sub
+                    }),
                 }
-                let file = match &self.levels[depth].sub {
-                    Some(sub) => sub.file.clone(),
-                    None => self.file.clone(),
-                };
-                self.mode = Mode::Define {
+            }
+        };
+        match sub {
+            Some(sub) => {
+                self.push_call(o.name.clone(), sub, a.no);
+                Ok(Step::Enter(a.values))
+            }
+            None => {
+                self.ahead = Some(Ahead {
                     name: o.name.clone(),
-                    level: depth,
-                    file,
-                    lines: Vec::new(),
-                    ahead: false,
-                };
-                let _ = no;
-                Ok(Step::Skip)
-            }
-            Kw::Endsub | Kw::Return => {
-                let what = if o.kw == Kw::Return {
-                    "return"
-                } else {
-                    "endsub"
-                };
-                if depth == 0 {
-                    return fail(s, e, format!("{label} {what} outside a subroutine: it belongs between {label} sub and {label} endsub"));
-                }
-                if self.levels[depth].name != o.name {
-                    return fail(
-                        s,
-                        e,
-                        format!(
-                            "{label} {what} inside subroutine o{}: use o{} {what}",
-                            self.levels[depth].name, self.levels[depth].name
-                        ),
-                    );
-                }
-                if values.len() > 1 {
-                    return fail(
-                        s,
-                        e,
-                        format!("{label} {what} returns one [value], not {}", values.len()),
-                    );
-                }
-                self.levels.pop();
-                Ok(Step::Leave(values.first().copied()))
-            }
-            Kw::Call => {
-                if depth >= MAX_CALL_DEPTH {
-                    return fail(s, e, format!("{label} call nests calls more than {MAX_CALL_DEPTH} deep (LinuxCNC's limit): a subroutine calls itself without end?"));
-                }
-                let sub = match self.subs.get(&o.name) {
-                    Some(sub) => Some(sub.clone()),
-                    None => {
-                        let bare = o.name.trim_start_matches('<').trim_end_matches('>');
-                        match o
-                            .name
-                            .starts_with('<')
-                            .then(|| load(&self.path, bare))
-                            .transpose()
-                        {
-                            Err(m) => return fail(s, e, m),
-                            Ok(found) => found.flatten().map(|sub| {
-                                let sub = Arc::new(sub);
-                                self.subs.insert(o.name.clone(), sub.clone());
-                                sub
-                            }),
-                        }
-                    }
-                };
-                match sub {
-                    Some(sub) => {
-                        self.push_call(o.name.clone(), sub, no);
-                        Ok(Step::Enter(values))
-                    }
-                    None => {
-                        self.ahead = Some(Ahead {
-                            name: o.name.clone(),
-                            args: values,
-                            line: no,
-                            inside: None,
-                            found: None,
-                        });
-                        Ok(Step::Skip)
-                    }
-                }
-            }
-            Kw::If => {
-                let c = one("if")?;
-                self.levels[depth].blocks.push(Block::If {
-                    name: o.name.clone(),
-                    taken: c != 0.0,
-                    line: no,
+                    args: a.values,
+                    line: a.no,
+                    inside: None,
+                    found: None,
                 });
-                if c == 0.0 {
-                    self.mode = skip(&[Kw::Elseif, Kw::Else, Kw::Endif], true);
-                }
-                Ok(Step::Skip)
-            }
-            Kw::Elseif | Kw::Else | Kw::Endif => {
-                let what = match o.kw {
-                    Kw::Elseif => "elseif",
-                    Kw::Else => "else",
-                    _ => "endif",
-                };
-                let blocks = &mut self.levels[depth].blocks;
-                let Some(Block::If { name, taken, .. }) = blocks.last_mut() else {
-                    return fail(s, e, format!("{label} {what} without {label} if"));
-                };
-                if *name != o.name {
-                    return fail(
-                        s,
-                        e,
-                        format!("{label} {what} inside o{name} if: close o{name} first"),
-                    );
-                }
-                match o.kw {
-                    Kw::Endif => {
-                        blocks.pop();
-                    }
-                    _ if *taken => self.mode = skip(&[Kw::Endif], true),
-                    Kw::Else => *taken = true,
-                    _ => {
-                        if one("elseif")? != 0.0 {
-                            if let Some(Block::If { taken, .. }) =
-                                self.levels[depth].blocks.last_mut()
-                            {
-                                *taken = true;
-                            }
-                        } else {
-                            self.mode = skip(&[Kw::Elseif, Kw::Else, Kw::Endif], true);
-                        }
-                    }
-                }
-                Ok(Step::Skip)
-            }
-            Kw::While | Kw::Do | Kw::Repeat => {
-                let here = self.levels[depth].pc - 1;
-                let max = self.max_iterations;
-                let top = self.levels[depth].blocks.last_mut();
-                if o.kw == Kw::While {
-                    if let Some(Block::Loop {
-                        name,
-                        kind,
-                        opener,
-                        line,
-                        iterations,
-                        ..
-                    }) = top
-                    {
-                        if *name == o.name && (*kind == LoopKind::Do || *opener == here) {
-                            // The test of a do-loop, or a while-loop's test again.
-                            let (l, began) = (*line, *kind == LoopKind::Do);
-                            let at = *opener;
-                            if one("while")? == 0.0 {
-                                self.levels[depth].blocks.pop();
-                                if !began {
-                                    self.mode = skip(&[Kw::Endwhile], false);
-                                }
-                                return Ok(Step::Skip);
-                            }
-                            let Some(Block::Loop { iterations, .. }) =
-                                self.levels[depth].blocks.last_mut()
-                            else {
-                                return Ok(Step::Skip);
-                            };
-                            *iterations += 1;
-                            if *iterations > max {
-                                return fail(
-                                    s,
-                                    e,
-                                    endless(&label, if began { "do" } else { "while" }, l, max),
-                                );
-                            }
-                            if began {
-                                self.levels[depth].pc = at + 1;
-                            }
-                            return Ok(Step::Skip);
-                        }
-                        let _ = iterations;
-                    }
-                }
-                let (kind, count) = match o.kw {
-                    Kw::While => (
-                        LoopKind::While,
-                        if one("while")? != 0.0 { 1.0 } else { 0.0 },
-                    ),
-                    Kw::Do => {
-                        if !values.is_empty() {
-                            return fail(s, e, format!("{label} do takes no value: the test goes on its {label} while line"));
-                        }
-                        (LoopKind::Do, 1.0)
-                    }
-                    _ => (LoopKind::Repeat, one("repeat")?.round()),
-                };
-                if count < 1.0 {
-                    let end: &'static [Kw] = if kind == LoopKind::While {
-                        &[Kw::Endwhile]
-                    } else {
-                        &[Kw::Endrepeat]
-                    };
-                    self.mode = skip(end, false);
-                    return Ok(Step::Skip);
-                }
-                if count > max as f64 {
-                    return fail(s, e, endless(&label, "repeat", no, max));
-                }
-                self.levels[depth].blocks.push(Block::Loop {
-                    name: o.name.clone(),
-                    kind,
-                    opener: here,
-                    line: no,
-                    iterations: 1,
-                    left: count as u64 - 1,
-                });
-                Ok(Step::Skip)
-            }
-            Kw::Endwhile | Kw::Endrepeat => {
-                let (want, what) = if o.kw == Kw::Endwhile {
-                    (LoopKind::While, "while")
-                } else {
-                    (LoopKind::Repeat, "repeat")
-                };
-                let level = &mut self.levels[depth];
-                match level.blocks.last_mut() {
-                    Some(Block::Loop {
-                        name,
-                        kind,
-                        opener,
-                        line,
-                        iterations,
-                        left,
-                    }) if *name == o.name && *kind == want => {
-                        if want == LoopKind::While {
-                            level.pc = *opener;
-                        } else if *left > 0 {
-                            *left -= 1;
-                            *iterations += 1;
-                            if *iterations > self.max_iterations {
-                                return fail(
-                                    s,
-                                    e,
-                                    endless(&label, what, *line, self.max_iterations),
-                                );
-                            }
-                            level.pc = *opener + 1;
-                        } else {
-                            level.blocks.pop();
-                        }
-                        Ok(Step::Skip)
-                    }
-                    _ => fail(s, e, format!("{label} end{what} without {label} {what}")),
-                }
-            }
-            Kw::Break | Kw::Continue => {
-                let what = if o.kw == Kw::Break {
-                    "break"
-                } else {
-                    "continue"
-                };
-                let level = &mut self.levels[depth];
-                let Some(k) = level.blocks.iter().rposition(|b| block_name(b) == o.name) else {
-                    return fail(s, e, format!("{label} {what} outside a loop named {label}"));
-                };
-                let Block::Loop { kind, opener, .. } = level.blocks[k] else {
-                    return fail(
-                        s,
-                        e,
-                        format!("{label} {what} names an if, not a while or do loop"),
-                    );
-                };
-                if kind == LoopKind::Repeat {
-                    return fail(s, e, format!("{label} {what} in a repeat loop: LinuxCNC allows {what} only in while and do loops"));
-                }
-                if o.kw == Kw::Break {
-                    level.blocks.truncate(k);
-                    self.mode = skip(
-                        if kind == LoopKind::While {
-                            &[Kw::Endwhile]
-                        } else {
-                            &[Kw::While]
-                        },
-                        false,
-                    );
-                } else {
-                    level.blocks.truncate(k + 1);
-                    if kind == LoopKind::While {
-                        level.pc = opener;
-                    } else {
-                        self.mode = skip(&[Kw::While], true);
-                    }
-                }
                 Ok(Step::Skip)
             }
         }
+    }
+
+    /// `o… if [c]`: runs on, or skips to its `elseif`, `else` or `endif`.
+    fn o_if(&mut self, a: &OArgs) -> Result<Step, FlowError> {
+        let c = a.one("if")?;
+        self.levels[a.depth].blocks.push(Block::If {
+            name: a.o.name.clone(),
+            taken: c != 0.0,
+            line: a.no,
+        });
+        if c == 0.0 {
+            self.mode = a.skip(&[Kw::Elseif, Kw::Else, Kw::Endif], true);
+        }
+        Ok(Step::Skip)
+    }
+
+    /// `o… elseif [c]`, `o… else`, `o… endif`.
+    fn o_else(&mut self, a: &OArgs) -> Result<Step, FlowError> {
+        let (o, label, depth) = (a.o, &a.label, a.depth);
+        let what = match o.kw {
+            Kw::Elseif => "elseif",
+            Kw::Else => "else",
+            _ => "endif",
+        };
+        let blocks = &mut self.levels[depth].blocks;
+        let Some(Block::If { name, taken, .. }) = blocks.last_mut() else {
+            return a.fail(format!("{label} {what} without {label} if"));
+        };
+        if *name != o.name {
+            return a.fail(format!(
+                "{label} {what} inside o{name} if: close o{name} first"
+            ));
+        }
+        match o.kw {
+            Kw::Endif => {
+                blocks.pop();
+            }
+            _ if *taken => self.mode = a.skip(&[Kw::Endif], true),
+            Kw::Else => *taken = true,
+            _ => {
+                if a.one("elseif")? != 0.0 {
+                    if let Some(Block::If { taken, .. }) = self.levels[depth].blocks.last_mut() {
+                        *taken = true;
+                    }
+                } else {
+                    self.mode = a.skip(&[Kw::Elseif, Kw::Else, Kw::Endif], true);
+                }
+            }
+        }
+        Ok(Step::Skip)
+    }
+
+    /// `o… while [c]`, `o… do`, `o… repeat [n]`: a loop opens (or, for `while`, a
+    /// do-loop's test or a while-loop's test again).
+    fn o_loop(&mut self, a: &OArgs) -> Result<Step, FlowError> {
+        let (o, label, depth) = (a.o, &a.label, a.depth);
+        let here = self.levels[depth].pc - 1;
+        let max = self.max_iterations;
+        if o.kw == Kw::While {
+            if let Some(step) = self.o_while_again(a, here)? {
+                return Ok(step);
+            }
+        }
+        let (kind, count) = match o.kw {
+            Kw::While => (
+                LoopKind::While,
+                if a.one("while")? != 0.0 { 1.0 } else { 0.0 },
+            ),
+            Kw::Do => {
+                if !a.values.is_empty() {
+                    return a.fail(format!(
+                        "{label} do takes no value: the test goes on its {label} while line"
+                    ));
+                }
+                (LoopKind::Do, 1.0)
+            }
+            _ => (LoopKind::Repeat, a.one("repeat")?.round()),
+        };
+        if count < 1.0 {
+            let end: &'static [Kw] = if kind == LoopKind::While {
+                &[Kw::Endwhile]
+            } else {
+                &[Kw::Endrepeat]
+            };
+            self.mode = a.skip(end, false);
+            return Ok(Step::Skip);
+        }
+        if count > max as f64 {
+            return a.fail(endless(label, "repeat", a.no, max));
+        }
+        self.levels[depth].blocks.push(Block::Loop {
+            name: o.name.clone(),
+            kind,
+            opener: here,
+            line: a.no,
+            iterations: 1,
+            left: count as u64 - 1,
+        });
+        Ok(Step::Skip)
+    }
+
+    /// A `while` line (at `here`) that tests an open loop of its name: a do-loop's test,
+    /// or a while-loop's test again. None: it opens a new loop.
+    fn o_while_again(&mut self, a: &OArgs, here: usize) -> Result<Option<Step>, FlowError> {
+        let depth = a.depth;
+        let max = self.max_iterations;
+        let Some(Block::Loop {
+            name,
+            kind,
+            opener,
+            line,
+            ..
+        }) = self.levels[depth].blocks.last()
+        else {
+            return Ok(None);
+        };
+        if !(*name == a.o.name && (*kind == LoopKind::Do || *opener == here)) {
+            return Ok(None);
+        }
+        let (l, began, at) = (*line, *kind == LoopKind::Do, *opener);
+        if a.one("while")? == 0.0 {
+            self.levels[depth].blocks.pop();
+            if !began {
+                self.mode = a.skip(&[Kw::Endwhile], false);
+            }
+            return Ok(Some(Step::Skip));
+        }
+        let Some(Block::Loop { iterations, .. }) = self.levels[depth].blocks.last_mut() else {
+            return Ok(Some(Step::Skip));
+        };
+        *iterations += 1;
+        if *iterations > max {
+            return a.fail(endless(
+                &a.label,
+                if began { "do" } else { "while" },
+                l,
+                max,
+            ));
+        }
+        if began {
+            self.levels[depth].pc = at + 1;
+        }
+        Ok(Some(Step::Skip))
+    }
+
+    /// `o… endwhile`, `o… endrepeat`: back to the loop's top, or out of it.
+    fn o_end_loop(&mut self, a: &OArgs) -> Result<Step, FlowError> {
+        let (o, label) = (a.o, &a.label);
+        let (want, what) = if o.kw == Kw::Endwhile {
+            (LoopKind::While, "while")
+        } else {
+            (LoopKind::Repeat, "repeat")
+        };
+        let max = self.max_iterations;
+        let level = &mut self.levels[a.depth];
+        match level.blocks.last_mut() {
+            Some(Block::Loop {
+                name,
+                kind,
+                opener,
+                line,
+                iterations,
+                left,
+            }) if *name == o.name && *kind == want => {
+                if want == LoopKind::While {
+                    level.pc = *opener;
+                } else if *left > 0 {
+                    *left -= 1;
+                    *iterations += 1;
+                    if *iterations > max {
+                        return a.fail(endless(label, what, *line, max));
+                    }
+                    level.pc = *opener + 1;
+                } else {
+                    level.blocks.pop();
+                }
+                Ok(Step::Skip)
+            }
+            _ => a.fail(format!("{label} end{what} without {label} {what}")),
+        }
+    }
+
+    /// `o… break`, `o… continue` in a while or do loop.
+    fn o_break(&mut self, a: &OArgs) -> Result<Step, FlowError> {
+        let (o, label) = (a.o, &a.label);
+        let what = if o.kw == Kw::Break {
+            "break"
+        } else {
+            "continue"
+        };
+        let level = &mut self.levels[a.depth];
+        let Some(k) = level.blocks.iter().rposition(|b| block_name(b) == o.name) else {
+            return a.fail(format!("{label} {what} outside a loop named {label}"));
+        };
+        let Block::Loop { kind, opener, .. } = level.blocks[k] else {
+            return a.fail(format!(
+                "{label} {what} names an if, not a while or do loop"
+            ));
+        };
+        if kind == LoopKind::Repeat {
+            return a.fail(format!("{label} {what} in a repeat loop: LinuxCNC allows {what} only in while and do loops"));
+        }
+        if o.kw == Kw::Break {
+            level.blocks.truncate(k);
+            self.mode = a.skip(
+                if kind == LoopKind::While {
+                    &[Kw::Endwhile]
+                } else {
+                    &[Kw::While]
+                },
+                false,
+            );
+        } else {
+            level.blocks.truncate(k + 1);
+            if kind == LoopKind::While {
+                level.pc = opener;
+            } else {
+                self.mode = a.skip(&[Kw::While], true);
+            }
+        }
+        Ok(Step::Skip)
     }
 
     /// At the end of the input: what is still open is an error (its line and message).
@@ -963,6 +979,50 @@ impl Control {
 }
 
 /// The message for a loop over the iteration cap.
+/// An O-word line being run: its words, its `[values]`, the level it runs at.
+struct OArgs<'a> {
+    o: &'a OLine,
+    /// `o<name>` or `o123`, as messages name it.
+    label: String,
+    values: Vec<f64>,
+    depth: usize,
+    /// Its line number.
+    no: usize,
+}
+
+impl OArgs<'_> {
+    /// The line's one value (`what`: the keyword, for the message).
+    fn one(&self, what: &str) -> Result<f64, FlowError> {
+        let label = &self.label;
+        match self.values.as_slice() {
+            [v] => Ok(*v),
+            [] => self.fail(format!(
+                "{label} {what} without a value: write it in brackets, e.g. {label} {what} [1]"
+            )),
+            _ => self.fail(format!(
+                "{label} {what} takes one [value], not {}",
+                self.values.len()
+            )),
+        }
+    }
+
+    /// Skip the lines up to one of `until` of this name at this level (`then_run`: and
+    /// run that one).
+    fn skip(&self, until: &'static [Kw], then_run: bool) -> Mode {
+        Mode::Skip {
+            name: self.o.name.clone(),
+            level: self.depth,
+            until,
+            then_run,
+        }
+    }
+
+    /// An error at the O word.
+    fn fail<T>(&self, message: impl Into<String>) -> Result<T, FlowError> {
+        fail(self.o.start, self.o.end, message)
+    }
+}
+
 fn endless(label: &str, what: &str, line: usize, max: u64) -> String {
     format!(
         "{label} {what} (line {line}) ran more than {max} iterations: it looks endless; fix its condition, or raise the cap with --max-loop-iterations"
