@@ -822,7 +822,22 @@ struct LineWords<'a> {
     unit: f64,
 }
 
-impl LineWords<'_> {
+impl<'a> LineWords<'a> {
+    fn new(line: &'a [u8], no: usize, words: &'a [Word], slot: &'a [usize; 26], unit: f64) -> Self {
+        LineWords {
+            line,
+            no,
+            words,
+            slot,
+            axis_slots: [
+                slot[slot_of(b'X')],
+                slot[slot_of(b'Y')],
+                slot[slot_of(b'Z')],
+            ],
+            unit,
+        }
+    }
+
     fn word_at(&self, letter: u8) -> Option<Word> {
         let s = self.slot[slot_of(letter)];
         (s != NONE).then(|| self.words[s])
@@ -846,6 +861,34 @@ struct LineCodes {
     arc_line: bool,
     spline_line: bool,
     cycle_line: bool,
+}
+
+/// A canned cycle's Z, R, Q and P words in force (mm; P in s).
+struct CycleValues {
+    z: f64,
+    r: f64,
+    q: f64,
+    p: f64,
+}
+
+/// What every hole of a canned cycle is drilled with.
+struct Holes {
+    c: Cycle,
+    lv: cycles::Levels,
+    /// The level the first hole is reached at, when the tool starts above R.
+    first_level: Option<f64>,
+    repeats: usize,
+    feed: f64,
+}
+
+/// A canned cycle's sticky word: as given (times `scale`), else the last cycle's when
+/// the cycle goes on (`same`); None when neither.
+fn sticky(word: Option<Word>, scale: f64, same: bool, last: f64) -> Option<f64> {
+    match (word, same) {
+        (Some(w), _) => Some(w.value * scale),
+        (None, true) => Some(last),
+        _ => None,
+    }
 }
 
 /// The word index of the line's first G code that `pred` accepts.
@@ -1787,18 +1830,8 @@ impl<'a> Interp<'a> {
                 self.m.inch = inch;
             }
         }
-        let l = LineWords {
-            line,
-            no,
-            words,
-            slot: &slot,
-            axis_slots: [
-                slot[slot_of(b'X')],
-                slot[slot_of(b'Y')],
-                slot[slot_of(b'Z')],
-            ],
-            unit: if self.m.inch { 25.4 } else { 1.0 },
-        };
+        let unit = if self.m.inch { 25.4 } else { 1.0 };
+        let l = LineWords::new(line, no, words, &slot, unit);
         let codes = self.line_codes(&l, gs)?;
         self.check_word_use(&l, &codes, gs, ms)?;
         self.feed_speed_tool(&l, gs)?;
@@ -2240,7 +2273,7 @@ impl<'a> Interp<'a> {
         for &(g, k) in gs.iter() {
             let w = l.words[k];
             match g {
-                G::SetData => self.g10(l.line, l.no, l.words, l.slot, l.axis_slots, k, l.unit)?,
+                G::SetData => self.g10(l, k)?,
                 G::Offset92 => self.offset92(l, &w, dropped_extra)?,
                 G::Offset92Off { clear } => {
                     if clear {
@@ -2499,23 +2532,10 @@ impl<'a> Interp<'a> {
     }
 
     /// G10: L2 / L20 set a work offset (P0 = the active system), L1 / L10 a tool's offsets.
-    #[allow(clippy::too_many_arguments)]
-    fn g10(
-        &mut self,
-        line: &[u8],
-        no: usize,
-        words: &[Word],
-        slot: &[usize; 26],
-        axis_slots: [usize; 3],
-        k: usize,
-        unit: f64,
-    ) -> Result<(), ParseError> {
-        let g = &words[k];
-        let get = |letter: u8| {
-            let s = slot[slot_of(letter)];
-            (s != NONE).then(|| words[s])
-        };
-        let Some(l) = get(b'L') else {
+    fn g10(&mut self, l: &LineWords, k: usize) -> Result<(), ParseError> {
+        let (line, no) = (l.line, l.no);
+        let g = &l.words[k];
+        let Some(lw) = l.word_at(b'L') else {
             return Err(self.error_word(
                 line,
                 no,
@@ -2524,7 +2544,7 @@ impl<'a> Interp<'a> {
                     .to_string(),
             ));
         };
-        let Some(p) = get(b'P') else {
+        let Some(p) = l.word_at(b'P') else {
             return Err(self.error_word(
                 line,
                 no,
@@ -2532,83 +2552,99 @@ impl<'a> Interp<'a> {
                 "G10 without P: write the coordinate system (P1 = G54 … P9 = G59.3, P0 = the active one) or the tool number".to_string(),
             ));
         };
+        match lw.value {
+            v if v == 2.0 || v == 20.0 => self.g10_work_offset(l, v == 2.0, &p),
+            v if v == 1.0 || v == 10.0 => self.g10_tool(l, v == 1.0, &p),
+            _ => Err(self.error_word(
+                line,
+                no,
+                &lw,
+                "G10 L must be 1 or 10 (tool table) or 2 or 20 (work offsets); L11 and the lathe forms are not supported".to_string(),
+            )),
+        }
+    }
+
+    /// G10 L2 (`given`: the offset as written) / L20 (the offset that makes the current
+    /// position the axis words): work system P's offsets.
+    fn g10_work_offset(&mut self, l: &LineWords, given: bool, p: &Word) -> Result<(), ParseError> {
         let whole = p.value >= 0.0 && p.value.fract() == 0.0;
-        match l.value {
-            v if v == 2.0 || v == 20.0 => {
-                if !whole || p.value > 9.0 {
-                    return Err(self.error_word(
-                        line,
-                        no,
-                        &p,
-                        "G10 L2/L20 P must be a coordinate system number from 0 (the active one) to 9 (G59.3)".to_string(),
-                    ));
-                }
-                if let Some(r) = get(b'R').filter(|r| r.value != 0.0) {
-                    return Err(self.error_word(
-                        line,
-                        no,
-                        &r,
-                        "G10 L2 R (coordinate system rotation) is not supported: cornerplan keeps the axes unrotated; remove R or post-process the rotation".to_string(),
-                    ));
-                }
-                let sys = if p.value == 0.0 {
-                    self.off.active
+        if !whole || p.value > 9.0 {
+            return Err(self.error_word(
+                l.line,
+                l.no,
+                p,
+                "G10 L2/L20 P must be a coordinate system number from 0 (the active one) to 9 (G59.3)".to_string(),
+            ));
+        }
+        if let Some(r) = l.word_at(b'R').filter(|r| r.value != 0.0) {
+            return Err(self.error_word(
+                l.line,
+                l.no,
+                &r,
+                "G10 L2 R (coordinate system rotation) is not supported: cornerplan keeps the axes unrotated; remove R or post-process the rotation".to_string(),
+            ));
+        }
+        let sys = if p.value == 0.0 {
+            self.off.active
+        } else {
+            p.value as usize - 1
+        };
+        for (axis, &s) in l.axis_slots.iter().enumerate() {
+            if s == NONE {
+                continue;
+            }
+            let v = l.words[s].value * l.unit;
+            self.off.g5x[sys][axis] = if given {
+                v
+            } else {
+                let g92 = if self.off.g92_on {
+                    self.off.g92[axis]
                 } else {
-                    p.value as usize - 1
+                    0.0
                 };
-                for (axis, &s) in axis_slots.iter().enumerate() {
-                    if s == NONE {
-                        continue;
-                    }
-                    let v = words[s].value * unit;
-                    self.off.g5x[sys][axis] = if l.value == 2.0 {
-                        v
-                    } else {
-                        let g92 = if self.off.g92_on { self.off.g92[axis] } else { 0.0 };
-                        self.pos[axis] - g92 - self.off.tool[axis] - v
-                    };
-                }
-                self.known_g5x[sys] = true;
+                self.pos[axis] - g92 - self.off.tool[axis] - v
+            };
+        }
+        self.known_g5x[sys] = true;
+        Ok(())
+    }
+
+    /// G10 L1 (`given`: the offsets as written) / L10 (those that make the current
+    /// position the axis words): tool P's X and Z offsets in the tool table.
+    fn g10_tool(&mut self, l: &LineWords, given: bool, p: &Word) -> Result<(), ParseError> {
+        let whole = p.value >= 0.0 && p.value.fract() == 0.0;
+        if !whole || p.value == 0.0 || p.value > 1e6 {
+            return Err(self.error_word(
+                l.line,
+                l.no,
+                p,
+                "G10 L1/L10 P must be a tool number, 1 or more".to_string(),
+            ));
+        }
+        let t = p.value as u32;
+        let i = match self.tools.iter().position(|(n, _)| *n == t) {
+            Some(i) => i,
+            None => {
+                self.tools.push((t, [0.0; 2]));
+                self.tools.len() - 1
             }
-            v if v == 1.0 || v == 10.0 => {
-                if !whole || p.value == 0.0 || p.value > 1e6 {
-                    return Err(self.error_word(
-                        line,
-                        no,
-                        &p,
-                        "G10 L1/L10 P must be a tool number, 1 or more".to_string(),
-                    ));
-                }
-                let t = p.value as u32;
-                let i = match self.tools.iter().position(|(n, _)| *n == t) {
-                    Some(i) => i,
-                    None => {
-                        self.tools.push((t, [0.0; 2]));
-                        self.tools.len() - 1
-                    }
+        };
+        for (axis, col) in [(0, 0), (2, 1)] {
+            let s = l.axis_slots[axis];
+            if s == NONE {
+                continue;
+            }
+            let v = l.words[s].value * l.unit;
+            self.tools[i].1[col] = if given {
+                v
+            } else {
+                let g92 = if self.off.g92_on {
+                    self.off.g92[axis]
+                } else {
+                    0.0
                 };
-                for (axis, col) in [(0, 0), (2, 1)] {
-                    let s = axis_slots[axis];
-                    if s == NONE {
-                        continue;
-                    }
-                    let v = words[s].value * unit;
-                    self.tools[i].1[col] = if l.value == 1.0 {
-                        v
-                    } else {
-                        let g92 = if self.off.g92_on { self.off.g92[axis] } else { 0.0 };
-                        self.pos[axis] - self.off.g5x[self.off.active][axis] - g92 - v
-                    };
-                }
-            }
-            _ => {
-                return Err(self.error_word(
-                    line,
-                    no,
-                    &l,
-                    "G10 L must be 1 or 10 (tool table) or 2 or 20 (work offsets); L11 and the lathe forms are not supported".to_string(),
-                ))
-            }
+                self.pos[axis] - self.off.g5x[self.off.active][axis] - g92 - v
+            };
         }
         Ok(())
     }
@@ -2664,7 +2700,6 @@ impl<'a> Interp<'a> {
                 no,
                 words,
                 slot,
-                axis_slots,
                 blame,
                 c,
                 prev_motion == Some(motion),
@@ -2738,78 +2773,19 @@ impl<'a> Interp<'a> {
         unit: f64,
         out: &mut Vec<Command>,
     ) -> Result<(), ParseError> {
-        let name = motion.name();
-        let (a, b, nrm) = self.m.plane.axes();
-        let letter_of = |axis: usize| b"IJK"[axis];
-        let off_word = slot[slot_of(letter_of(nrm))];
-        if off_word != NONE {
-            return Err(self.error_word(
-                line,
-                no,
-                &words[off_word],
-                format!(
-                    "{} word in a {} arc: this plane's centre words are {} and {}",
-                    letter_of(nrm) as char,
-                    self.m.plane.name(),
-                    letter_of(a) as char,
-                    letter_of(b) as char
-                ),
-            ));
-        }
-        let r_word = slot[slot_of(b'R')];
-        let (ia, ib) = (slot[slot_of(letter_of(a))], slot[slot_of(letter_of(b))]);
-        let centre = if r_word != NONE {
-            if ia != NONE || ib != NONE {
+        let l = LineWords::new(line, no, words, slot, unit);
+        let centre = self.arc_centre(&l, blame, motion.name())?;
+        let turns = match l.word_at(b'P') {
+            None => 1,
+            Some(w) if w.value < 1.0 || w.value.fract() != 0.0 || w.value > 1000.0 => {
                 return Err(self.error_word(
                     line,
                     no,
-                    &words[r_word],
-                    "arc with both R and centre words: use either R or I J K".to_string(),
-                ));
-            }
-            Centre::Radius(words[r_word].value * unit)
-        } else {
-            if ia == NONE && ib == NONE {
-                return Err(self.error_word(
-                    line,
-                    no,
-                    &words[blame],
-                    format!(
-                        "{name} arc without a centre: add {} {} (centre offset) or R (radius)",
-                        letter_of(a) as char,
-                        letter_of(b) as char
-                    ),
-                ));
-            }
-            let mut c = [0.0; 3];
-            for (axis, s) in [(a, ia), (b, ib)] {
-                let v = if s == NONE {
-                    0.0
-                } else {
-                    words[s].value * unit
-                };
-                c[axis] = if self.m.arc_incremental {
-                    self.pos[axis] + v
-                } else {
-                    v + self.off.origin(axis)
-                };
-            }
-            Centre::Point(c)
-        };
-        let p = slot[slot_of(b'P')];
-        let turns = if p == NONE {
-            1
-        } else {
-            let v = words[p].value;
-            if v < 1.0 || v.fract() != 0.0 || v > 1000.0 {
-                return Err(self.error_word(
-                    line,
-                    no,
-                    &words[p],
+                    &w,
                     "arc P (number of turns) must be a whole number from 1 to 1000".to_string(),
                 ));
             }
-            v as u32
+            Some(w) => w.value as u32,
         };
         let spec = Arc {
             start: self.pos,
@@ -2853,6 +2829,68 @@ impl<'a> Interp<'a> {
         Ok(())
     }
 
+    /// An arc's centre: R (a radius), or the plane's two centre words (offsets from the
+    /// start, or a point in G90.1); never the normal axis's centre word.
+    fn arc_centre(&self, l: &LineWords, blame: usize, name: &str) -> Result<Centre, ParseError> {
+        let (line, no, words, slot) = (l.line, l.no, l.words, l.slot);
+        let (a, b, nrm) = self.m.plane.axes();
+        let letter_of = |axis: usize| b"IJK"[axis];
+        let off_word = slot[slot_of(letter_of(nrm))];
+        if off_word != NONE {
+            return Err(self.error_word(
+                line,
+                no,
+                &words[off_word],
+                format!(
+                    "{} word in a {} arc: this plane's centre words are {} and {}",
+                    letter_of(nrm) as char,
+                    self.m.plane.name(),
+                    letter_of(a) as char,
+                    letter_of(b) as char
+                ),
+            ));
+        }
+        let r_word = slot[slot_of(b'R')];
+        let (ia, ib) = (slot[slot_of(letter_of(a))], slot[slot_of(letter_of(b))]);
+        if r_word != NONE {
+            if ia != NONE || ib != NONE {
+                return Err(self.error_word(
+                    line,
+                    no,
+                    &words[r_word],
+                    "arc with both R and centre words: use either R or I J K".to_string(),
+                ));
+            }
+            return Ok(Centre::Radius(words[r_word].value * l.unit));
+        }
+        if ia == NONE && ib == NONE {
+            return Err(self.error_word(
+                line,
+                no,
+                &words[blame],
+                format!(
+                    "{name} arc without a centre: add {} {} (centre offset) or R (radius)",
+                    letter_of(a) as char,
+                    letter_of(b) as char
+                ),
+            ));
+        }
+        let mut c = [0.0; 3];
+        for (axis, s) in [(a, ia), (b, ib)] {
+            let v = if s == NONE {
+                0.0
+            } else {
+                words[s].value * l.unit
+            };
+            c[axis] = if self.m.arc_incremental {
+                self.pos[axis] + v
+            } else {
+                v + self.off.origin(axis)
+            };
+        }
+        Ok(Centre::Point(c))
+    }
+
     /// G5 / G5.1 to `end` (machine coordinates) in the XY plane.
     #[allow(clippy::too_many_arguments)]
     fn spline_block(
@@ -2888,60 +2926,10 @@ impl<'a> Interp<'a> {
                 format!("{name} with Z motion: splines stay in the XY plane (LinuxCNC refuses Z on them); move Z on its own line"),
             ));
         }
-        let get = |letter: u8| {
-            let s = slot[slot_of(letter)];
-            (s != NONE).then(|| words[s].value * unit)
-        };
-        let (i, j, pw, qw) = (get(b'I'), get(b'J'), get(b'P'), get(b'Q'));
-        let s0 = [self.pos[0], self.pos[1]];
-        let e = [end[0], end[1]];
-        let ctrl: Vec<[f64; 2]> = if motion == Motion::Cubic {
-            let (Some(pp), Some(qq)) = (pw, qw) else {
-                return Err(self.error_word(
-                    line,
-                    no,
-                    &words[blame],
-                    "G5 needs both P and Q (the second control point, as an offset from the end point)".to_string(),
-                ));
-            };
-            let first = match (i, j, self.last_g5) {
-                (Some(i), Some(j), _) => [s0[0] + i, s0[1] + j],
-                (None, None, Some(prev)) => [s0[0] - prev[0], s0[1] - prev[1]],
-                _ => {
-                    return Err(self.error_word(
-                        line,
-                        no,
-                        &words[blame],
-                        "G5 needs both I and J (the first control point, as an offset from the start), unless it follows another G5".to_string(),
-                    ))
-                }
-            };
-            self.last_g5 = Some([pp, qq]);
-            vec![s0, first, [e[0] + pp, e[1] + qq], e]
-        } else {
-            if i.is_none() && j.is_none() {
-                return Err(self.error_word(
-                    line,
-                    no,
-                    &words[blame],
-                    "G5.1 needs I and J (the control point, as an offset from the start)"
-                        .to_string(),
-                ));
-            }
-            if pw.is_some() || qw.is_some() {
-                let s = [slot[slot_of(b'P')], slot[slot_of(b'Q')]]
-                    .into_iter()
-                    .find(|&s| s != NONE)
-                    .unwrap_or(blame);
-                return Err(self.error_word(
-                    line,
-                    no,
-                    &words[s],
-                    "G5.1 takes I and J only: P and Q belong to G5".to_string(),
-                ));
-            }
-            vec![s0, [s0[0] + i.unwrap_or(0.0), s0[1] + j.unwrap_or(0.0)], e]
-        };
+        let l = LineWords::new(line, no, words, slot, unit);
+        let ctrl = self
+            .spline_controls(&l, motion, [end[0], end[1]])
+            .map_err(|(s, m)| self.error_word(line, no, &words[s.unwrap_or(blame)], m))?;
         let z = self.pos[2];
         let mut at = self.pos;
         let result = spline::linearize(&ctrl, self.opts.arc_tolerance_mm, &mut |q| {
@@ -2962,6 +2950,52 @@ impl<'a> Interp<'a> {
         Ok(())
     }
 
+    /// The control polygon of a G5 (cubic: I J, or the last G5's second control point
+    /// mirrored, and P Q) or G5.1 (quadratic: I J) spline from the current position to
+    /// `e`; an error's word (None: the line's motion word) and message.
+    fn spline_controls(
+        &mut self,
+        l: &LineWords,
+        motion: Motion,
+        e: [f64; 2],
+    ) -> Result<Vec<[f64; 2]>, (Option<usize>, String)> {
+        let get = |letter: u8| l.word_at(letter).map(|w| w.value * l.unit);
+        let (i, j, pw, qw) = (get(b'I'), get(b'J'), get(b'P'), get(b'Q'));
+        let s0 = [self.pos[0], self.pos[1]];
+        if motion == Motion::Cubic {
+            let (Some(pp), Some(qq)) = (pw, qw) else {
+                return Err((None, "G5 needs both P and Q (the second control point, as an offset from the end point)".to_string()));
+            };
+            let first = match (i, j, self.last_g5) {
+                (Some(i), Some(j), _) => [s0[0] + i, s0[1] + j],
+                (None, None, Some(prev)) => [s0[0] - prev[0], s0[1] - prev[1]],
+                _ => return Err((None, "G5 needs both I and J (the first control point, as an offset from the start), unless it follows another G5".to_string())),
+            };
+            self.last_g5 = Some([pp, qq]);
+            return Ok(vec![s0, first, [e[0] + pp, e[1] + qq], e]);
+        }
+        if i.is_none() && j.is_none() {
+            return Err((
+                None,
+                "G5.1 needs I and J (the control point, as an offset from the start)".to_string(),
+            ));
+        }
+        if pw.is_some() || qw.is_some() {
+            let s = [l.slot[slot_of(b'P')], l.slot[slot_of(b'Q')]]
+                .into_iter()
+                .find(|&s| s != NONE);
+            return Err((
+                s,
+                "G5.1 takes I and J only: P and Q belong to G5".to_string(),
+            ));
+        }
+        Ok(vec![
+            s0,
+            [s0[0] + i.unwrap_or(0.0), s0[1] + j.unwrap_or(0.0)],
+            e,
+        ])
+    }
+
     /// One block of a canned cycle: its holes (L of them; in G91 each one the X Y
     /// increment further on), each as LinuxCNC moves (see `cycles`), under exact stop.
     #[allow(clippy::too_many_arguments)]
@@ -2971,18 +3005,14 @@ impl<'a> Interp<'a> {
         no: usize,
         words: &[Word],
         slot: &[usize; 26],
-        axis_slots: [usize; 3],
         blame: usize,
         c: Cycle,
         same: bool,
         unit: f64,
         out: &mut Vec<Command>,
     ) -> Result<(), ParseError> {
+        let l = LineWords::new(line, no, words, slot, unit);
         let name = c.name();
-        let get = |letter: u8| {
-            let s = slot[slot_of(letter)];
-            (s != NONE).then(|| words[s])
-        };
         if self.m.feed_mode == FeedMode::InverseTime {
             return Err(self.error_word(
                 line,
@@ -2991,70 +3021,9 @@ impl<'a> Interp<'a> {
                 format!("{name} in inverse-time mode (G93): canned cycles need G94 or G95"),
             ));
         }
-        let (a, b, n) = self.m.plane.axes();
-        let axis_letter = b"XYZ"[n];
         let err = |s: &Self, m: String| s.error_word(line, no, &words[blame], m);
-        let z = match (axis_slots[n], same) {
-            (s, _) if s != NONE => words[s].value * unit,
-            (_, true) => self.cycle.z,
-            _ => {
-                return Err(err(
-                    self,
-                    format!(
-                    "{name} without {}: give the hole's bottom ({} word) on the cycle's first line",
-                    axis_letter as char, axis_letter as char
-                ),
-                ))
-            }
-        };
-        let r = match (get(b'R'), same) {
-            (Some(w), _) => w.value * unit,
-            (None, true) => self.cycle.r,
-            _ => {
-                return Err(err(
-                    self,
-                    format!("{name} without R: give the retract level R on the cycle's first line"),
-                ))
-            }
-        };
-        let q = match (get(b'Q'), same) {
-            _ if !c.pecks() => 0.0,
-            (Some(w), _) => w.value * unit,
-            (None, true) => self.cycle.q,
-            _ => {
-                return Err(err(
-                    self,
-                    format!("{name} without Q: give the peck depth Q (a positive distance)"),
-                ))
-            }
-        };
-        if c.pecks() && q <= 0.0 {
-            return Err(err(
-                self,
-                format!(
-                    "{name} with Q {}: the peck depth must be positive",
-                    q / unit
-                ),
-            ));
-        }
-        let p = match (get(b'P'), same) {
-            _ if !c.dwells() => 0.0,
-            (Some(w), _) => w.value,
-            (None, true) => self.cycle.p,
-            _ => {
-                return Err(err(
-                    self,
-                    format!("{name} without P: give the dwell at the bottom in seconds, e.g. P0.5"),
-                ))
-            }
-        };
-        if p < 0.0 {
-            return Err(err(
-                self,
-                format!("{name} with a negative dwell P{p}: P is in seconds, 0 or more"),
-            ));
-        }
-        let repeats = match get(b'L') {
+        let w = self.cycle_words(&l, c, same).map_err(|m| err(self, m))?;
+        let repeats = match l.word_at(b'L') {
             None => 1,
             Some(w) if w.value >= 1.0 && w.value.fract() == 0.0 && w.value <= 10_000.0 => {
                 w.value as usize
@@ -3073,40 +3042,110 @@ impl<'a> Interp<'a> {
         }
         let name_feed = name.to_string();
         let feed = self.feed(&name_feed, 1.0, None).map_err(|m| err(self, m))?;
-        self.cycle.r = r;
-        self.cycle.z = z;
-        self.cycle.q = q;
-        self.cycle.p = p;
+        self.cycle.r = w.r;
+        self.cycle.z = w.z;
+        self.cycle.q = w.q;
+        self.cycle.p = w.p;
+        let saved_path = self.m.path;
+        let (lv, first_level) = self
+            .cycle_levels(c, &w, repeats, no, out)
+            .map_err(|m| err(self, m))?;
+        let holes = Holes {
+            c,
+            lv,
+            first_level,
+            repeats,
+            feed,
+        };
+        self.drill_holes(&l, blame, &w, &holes, out)?;
+        if !saved_path.0 {
+            self.set_path(saved_path, no, out);
+        }
+        Ok(())
+    }
 
-        // Program coordinates along the drill axis.
+    /// A canned cycle's Z (along the plane's normal), R, Q and P: as given, or (`same`:
+    /// the cycle goes on) the last cycle's; the message of what is missing or wrong.
+    fn cycle_words(&self, l: &LineWords, c: Cycle, same: bool) -> Result<CycleValues, String> {
+        let name = c.name();
+        let (_, _, n) = self.m.plane.axes();
+        let axis_letter = b"XYZ"[n] as char;
+        let unit = l.unit;
+        let z_word = (l.axis_slots[n] != NONE).then(|| l.words[l.axis_slots[n]]);
+        let z = sticky(z_word, unit, same, self.cycle.z).ok_or_else(|| {
+            format!(
+                "{name} without {axis_letter}: give the hole's bottom ({axis_letter} word) on the cycle's first line"
+            )
+        })?;
+        let r = sticky(l.word_at(b'R'), unit, same, self.cycle.r).ok_or_else(|| {
+            format!("{name} without R: give the retract level R on the cycle's first line")
+        })?;
+        let q = if c.pecks() {
+            sticky(l.word_at(b'Q'), unit, same, self.cycle.q).ok_or_else(|| {
+                format!("{name} without Q: give the peck depth Q (a positive distance)")
+            })?
+        } else {
+            0.0
+        };
+        if c.pecks() && q <= 0.0 {
+            return Err(format!(
+                "{name} with Q {}: the peck depth must be positive",
+                q / unit
+            ));
+        }
+        let p = if c.dwells() {
+            sticky(l.word_at(b'P'), 1.0, same, self.cycle.p).ok_or_else(|| {
+                format!("{name} without P: give the dwell at the bottom in seconds, e.g. P0.5")
+            })?
+        } else {
+            0.0
+        };
+        if p < 0.0 {
+            return Err(format!(
+                "{name} with a negative dwell P{p}: P is in seconds, 0 or more"
+            ));
+        }
+        Ok(CycleValues { z, r, q, p })
+    }
+
+    /// The cycle's levels along the drill axis (machine coordinates), and the level of
+    /// the current position when above R (the first hole is reached there); up to R
+    /// first when below it, exact stop in force for the cycle.
+    fn cycle_levels(
+        &mut self,
+        c: Cycle,
+        w: &CycleValues,
+        repeats: usize,
+        no: usize,
+        out: &mut Vec<Command>,
+    ) -> Result<(cycles::Levels, Option<f64>), String> {
+        let name = c.name();
+        let (_, _, n) = self.m.plane.axes();
+        let axis_letter = b"XYZ"[n] as char;
         let o = self.origin();
         let mut current = self.pos[n] - o[n];
         let initial = *self.cycle.initial.get_or_insert(current);
         let mut old = initial;
         let (r_lv, bottom) = if self.m.incremental {
-            (r + old, r + old + z)
+            (w.r + old, w.r + old + w.z)
         } else {
-            (r, z)
+            (w.r, w.z)
         };
         if r_lv < bottom {
-            return Err(err(self, format!("{name} with the bottom {} above the retract level R: the bottom must be at or below R", axis_letter as char)));
+            return Err(format!("{name} with the bottom {axis_letter} above the retract level R: the bottom must be at or below R"));
         }
         let lv = cycles::Levels {
             r: r_lv + o[n],
             bottom: bottom + o[n],
             clear: 0.0,
         };
-        if c.pecks() && cycles::pecks(&lv, q) * repeats as f64 > cycles::MAX_PECKS {
-            return Err(err(
-                self,
-                format!(
-                    "{name} would peck more than {} times: Q is too small for the depth",
-                    cycles::MAX_PECKS
-                ),
+        if c.pecks() && cycles::pecks(&lv, w.q) * repeats as f64 > cycles::MAX_PECKS {
+            return Err(format!(
+                "{name} would peck more than {} times: Q is too small for the depth",
+                cycles::MAX_PECKS
             ));
         }
-        let saved_path = self.m.path;
-        if !saved_path.0 {
+        if !self.m.path.0 {
             self.set_path((true, None), no, out);
         }
         if old < r_lv {
@@ -3121,35 +3160,48 @@ impl<'a> Interp<'a> {
             clear: clear + o[n],
             ..lv
         };
-        // Hole positions.
+        Ok((lv, (current > r_lv).then(|| current + o[n])))
+    }
+
+    /// The holes of a canned cycle: at the plane's axis words (each a step from the last
+    /// in G91), `repeats` times; to each at the clear level (the first at the current
+    /// one when above R), down to R, then the cycle's steps.
+    fn drill_holes(
+        &mut self,
+        l: &LineWords,
+        blame: usize,
+        w: &CycleValues,
+        h: &Holes,
+        out: &mut Vec<Command>,
+    ) -> Result<(), ParseError> {
+        let (a, b, n) = self.m.plane.axes();
+        let o = self.origin();
+        let (lv, no) = (h.lv, l.no);
         let mut hole = [self.pos[a], self.pos[b]];
         let mut step = [0.0; 2];
         for (k, axis) in [a, b].into_iter().enumerate() {
-            let s = axis_slots[axis];
+            let s = l.axis_slots[axis];
             if s == NONE {
                 continue;
             }
-            let v = words[s].value * unit;
+            let v = l.words[s].value * l.unit;
             if self.m.incremental {
                 step[k] = v;
             } else {
                 hole[k] = v + o[axis];
             }
         }
-        for rep in 0..repeats {
+        for rep in 0..h.repeats {
             hole = [hole[0] + step[0], hole[1] + step[1]];
             if hole
                 .iter()
                 .any(|v| !v.is_finite() || v.abs() > lex::MAX_ABS)
             {
-                return Err(self.out_of_range(line, no, &words[blame]));
+                return Err(self.out_of_range(l.line, no, &l.words[blame]));
             }
-            // The first hole is reached at the current level when above R, the others
-            // (and the first otherwise) at the clear level; then down to R.
-            let level = if rep == 0 && current > r_lv {
-                current + o[n]
-            } else {
-                lv.clear
+            let level = match h.first_level {
+                Some(level) if rep == 0 => level,
+                _ => lv.clear,
             };
             let mut p3 = self.pos;
             p3[a] = hole[0];
@@ -3161,21 +3213,20 @@ impl<'a> Interp<'a> {
                 self.push_move(p3, true, f64::INFINITY, no, out);
             }
             let mut steps = Vec::new();
-            cycles::drill(c, lv, q, p, cycles::RAPID_DELTA_MM, &mut |s| steps.push(s));
+            cycles::drill(h.c, lv, w.q, w.p, cycles::RAPID_DELTA_MM, &mut |s| {
+                steps.push(s)
+            });
             for s in steps {
                 match s {
                     cycles::Step::Rapid(z) | cycles::Step::Feed(z) => {
                         p3[n] = z;
                         let rapid = matches!(s, cycles::Step::Rapid(_));
-                        let f = if rapid { f64::INFINITY } else { feed };
+                        let f = if rapid { f64::INFINITY } else { h.feed };
                         self.push_move(p3, rapid, f, no, out);
                     }
                     cycles::Step::Dwell(seconds) => out.push(Command::Dwell { seconds, line: no }),
                 }
             }
-        }
-        if !saved_path.0 {
-            self.set_path(saved_path, no, out);
         }
         Ok(())
     }
