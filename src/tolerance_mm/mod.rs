@@ -71,6 +71,13 @@ pub fn measure(plan: &Plan, traj: &Trajectory, shaping: &AxisShaping) -> Vec<f64
     measure_in(plan, traj, shaping, half_window_mm(&plan.path, shaping))
 }
 
+/// The deviation the search holds near every junction ([`measure`] with the points
+/// where the chords between samples cross the corners' bisectors, `measure_chords`):
+/// never below [`measure`], and independent of where the sampling grid falls.
+pub fn measure_held_by_search(plan: &Plan, traj: &Trajectory, shaping: &AxisShaping) -> Vec<f64> {
+    measure_chords(plan, traj, shaping, half_window_mm(&plan.path, shaping))
+}
+
 /// Half-width of the path-length window searched for the nearest segment, mm: the
 /// command lags p(t − τ) by at most about a shaper's span (and the compensation filter's
 /// smoothing): two spans at the fastest feed, and at least 1 mm.
@@ -83,20 +90,41 @@ fn half_window_for(fastest_mm_s: f64, shaping: &AxisShaping) -> f64 {
     1.0 + 2.0 * fastest_mm_s * shaping.settle_s()
 }
 
-/// [`measure`] with the nearest-segment search over ±`half_window` mm of path.
-///
-/// Besides the samples, the chord between two successive samples is measured where it
-/// crosses a corner's bisector planes: the distance to the polyline has a kink there (the
-/// nearest segment changes), so the samples alone would miss up to half a sample's travel
-/// times the kink's slope, and that by an amount that depends on where the sampling grid
-/// happens to fall (a µm at 17 mm/s and 1 ms), so on the timing of all the motion before.
-/// With the crossings the measure is the chord polygon's, which does not depend on the
-/// grid's phase but by the chord's sagitta.
+/// [`measure`] with the nearest-segment search over ±`half_window` mm of path: the
+/// samples' deviation, as the report measures the rows (src/report.rs).
 pub(crate) fn measure_in(
     plan: &Plan,
     traj: &Trajectory,
     shaping: &AxisShaping,
     half_window: f64,
+) -> Vec<f64> {
+    measure_rows(plan, traj, shaping, half_window, false)
+}
+
+/// The deviation the search holds: [`measure_in`] and, between two successive samples,
+/// the points where their chord crosses a corner's bisector planes. The distance to the
+/// polyline has a kink there (the nearest segment changes), so the samples alone miss
+/// up to half a sample's travel times the kink's slope, and that by an amount set by
+/// where the sampling grid happens to fall (about 2 µm at 17 mm/s and 1 ms), i.e. by the
+/// timing of all the motion before: the search's verdicts would hang on it. With the
+/// crossings it is the chord polygon's deviation, which depends on the grid's phase only
+/// by a chord's sagitta; never below the samples'.
+pub(crate) fn measure_chords(
+    plan: &Plan,
+    traj: &Trajectory,
+    shaping: &AxisShaping,
+    half_window: f64,
+) -> Vec<f64> {
+    measure_rows(plan, traj, shaping, half_window, true)
+}
+
+/// [`measure_in`], with the chords' crossings when `chords` ([`measure_chords`]).
+fn measure_rows(
+    plan: &Plan,
+    traj: &Trajectory,
+    shaping: &AxisShaping,
+    half_window: f64,
+    chords: bool,
 ) -> Vec<f64> {
     let n_j = plan.path.junctions.len();
     let mut out = vec![0.0; n_j];
@@ -120,7 +148,7 @@ pub(crate) fn measure_in(
     let mut prev: Option<([f64; 3], f64)> = None;
     for (i, p) in traj.rows.iter().enumerate() {
         let (_, s_ref) = clock.at(traj.first_index + i as i64);
-        if let Some((q, s_q)) = prev {
+        if let (Some((q, s_q)), true) = (prev, chords) {
             m.crossings(q, s_q, *p, s_ref);
         }
         m.point(*p, s_ref);
@@ -129,7 +157,7 @@ pub(crate) fn measure_in(
     out
 }
 
-/// The running measurement of [`measure_in`]: the largest distance attributed to every
+/// The running measurement of [`measure_rows`]: the largest distance attributed to every
 /// junction so far.
 struct Measurer<'l, 'o> {
     line: &'l Polyline,
@@ -215,7 +243,7 @@ impl Measurer<'_, '_> {
 
 /// The deviation the search holds near every junction: the written command's and, with
 /// `plants` (`tolerance_on: machine`), the larger of it and the predicted response's
-/// (src/response.rs), both measured the same way ([`measure_in`]).
+/// (src/response.rs), both measured the same way ([`measure_chords`]).
 pub(crate) fn measure_held(
     plan: &Plan,
     traj: &Trajectory,
@@ -223,9 +251,9 @@ pub(crate) fn measure_held(
     half_window: f64,
     plants: Option<&Plants>,
 ) -> Vec<f64> {
-    let mut out = measure_in(plan, traj, shaping, half_window);
+    let mut out = measure_chords(plan, traj, shaping, half_window);
     if let Some(p) = plants {
-        let response = measure_in(plan, &p.respond(traj), shaping, half_window);
+        let response = measure_chords(plan, &p.respond(traj), shaping, half_window);
         for (o, r) in out.iter_mut().zip(response) {
             *o = o.max(r);
         }
@@ -391,7 +419,7 @@ mod tests {
         let period = machine.sample_period_s;
         let hw = half_window_mm(&plan.path, &shaping);
         let traj = render(&plan, &shaping, filter.as_ref(), period);
-        let whole = measure_in(&plan, &traj, &shaping, hw);
+        let whole = measure_chords(&plan, &traj, &shaping, hw);
         let search = windowed_search(&planner, &shaping, filter.as_ref(), &plan);
         let w = search.windowing(Polyline::of_plan(&plan).s_mm);
         let tl = Timeline::new(&plan, 1e3);
@@ -402,7 +430,7 @@ mod tests {
         for fraction in [0.25, 0.5, 0.75] {
             let (sub, shift) =
                 super::search::window_plan(&plan, start + fraction * period, first, last, period);
-            let m = measure_in(
+            let m = measure_chords(
                 &sub,
                 &render(&sub, &shaping, filter.as_ref(), period),
                 &shaping,
@@ -427,7 +455,7 @@ mod tests {
         let filter = Butterworth::for_machine(&machine, &shaping);
         let period = machine.sample_period_s;
         let hw = half_window_mm(&plan.path, &shaping);
-        let whole = measure_in(
+        let whole = measure_chords(
             &plan,
             &render(&plan, &shaping, filter.as_ref(), period),
             &shaping,
@@ -533,7 +561,7 @@ mod response_tests {
         let hw = half_window_mm(&plan.path, &shaping);
         let traj = render(&plan, &shaping, filter.as_ref(), period);
         let whole = measure_held(&plan, &traj, &shaping, hw, Some(&plants));
-        let command = measure_in(&plan, &traj, &shaping, hw);
+        let command = measure_chords(&plan, &traj, &shaping, hw);
         let tl = Timeline::new(&plan, 1e3);
         let search = windowed_search(&planner, &shaping, filter.as_ref(), &plan);
         let mut worst = [0.0f64; 2];

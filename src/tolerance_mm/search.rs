@@ -448,7 +448,7 @@ impl Search<'_> {
                     (j, warning)
                 })
                 .collect();
-            let (measured, response) = self.apart(&plan, &trajectory, measured);
+            let (measured, response) = self.figures(&plan, &trajectory);
             return Settled {
                 plan,
                 trajectory,
@@ -464,22 +464,16 @@ impl Search<'_> {
         }
     }
 
-    /// The command's deviation and, with plants, their response's, apart (`held`: the
-    /// larger of both, which the search held).
-    fn apart(
-        &self,
-        plan: &Plan,
-        trajectory: &Trajectory,
-        held: Vec<f64>,
-    ) -> (Vec<f64>, Option<Vec<f64>>) {
-        let Some(p) = &self.plants else {
-            return (held, None);
-        };
+    /// The figures of a settled window: the command's deviation and, with plants, their
+    /// response's, each of the samples as the report measures the rows ([`measure_in`];
+    /// the search held the chords', [`super::measure_chords`], never below).
+    fn figures(&self, plan: &Plan, trajectory: &Trajectory) -> (Vec<f64>, Option<Vec<f64>>) {
         let hw = self.half_window_mm;
-        (
-            measure_in(plan, trajectory, self.shaping, hw),
-            Some(measure_in(plan, &p.respond(trajectory), self.shaping, hw)),
-        )
+        let response = self
+            .plants
+            .as_ref()
+            .map(|p| measure_in(plan, &p.respond(trajectory), self.shaping, hw));
+        (measure_in(plan, trajectory, self.shaping, hw), response)
     }
 
     /// What a windowed re-measure of a path whose junctions lie at path lengths `s_mm`

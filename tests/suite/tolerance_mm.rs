@@ -245,7 +245,7 @@ fn largest_that_hold(method: CompensationMethod, quarters_broken_at_5: usize) {
         // The search's own criterion: the distance to the path near the corner (the star
         // closes on itself and its G0 lead crosses it, so the distance to the whole path
         // can be smaller than to the corner's own stretch).
-        let measured = tolerance_mm::measure(&plan, &traj, &shaping);
+        let measured = tolerance_mm::measure_held_by_search(&plan, &traj, &shaping);
         let worst = measured.iter().copied().fold(0.0, f64::max);
         if factor < 1.08 {
             broken_at_5 += usize::from(worst > d);
