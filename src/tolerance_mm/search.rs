@@ -290,7 +290,7 @@ impl Windowing<'_> {
 /// (at the block's start, at its entry speed) and a pause that puts the block's start at
 /// its run-local time `local_start_s` modulo the sample period. Returns the plan and the
 /// number of junctions put in front (sub-plan junction k is junction `first − shift + k`).
-fn window_plan(
+pub(crate) fn window_plan(
     plan: &Plan,
     local_start_s: f64,
     first: usize,
@@ -401,29 +401,9 @@ impl Search<'_> {
         let tolerance: Vec<Option<f64>> = (0..n_j)
             .map(|j| path.junctions[j].tolerance_mm.filter(|_| j >= fixed))
             .collect();
-        let mut options = PlanOptions {
-            extra_caps: Some(
-                (0..n_j)
-                    .map(|j| w.fixed.get(j).copied().unwrap_or(f64::INFINITY))
-                    .collect(),
-            ),
-            regulated: Some(
-                (0..n_j)
-                    .map(|j| j >= fixed && tolerance[j].is_none())
-                    .collect(),
-            ),
-        };
+        let mut options = first_options(w.fixed, &tolerance);
         let can_pause = can_pause(path, fixed);
-        let windowing = Windowing {
-            shaping: self.shaping,
-            filter: self.filter,
-            period_s: self.period_s,
-            margin_s: self.margin_s,
-            half_window_mm: self.half_window_mm,
-            s_mm: Polyline::of_plan_path(path).s_mm,
-            plants: self.plants.as_ref(),
-            lead_s: self.lead_s(),
-        };
+        let windowing = self.windowing(Polyline::of_plan_path(path).s_mm);
         let gap_s = self.gap_s();
         let mut state = vec![State::default(); n_j];
         let (mut passes, mut rendered, mut held_back) = (0, 0u64, 0);
@@ -468,19 +448,7 @@ impl Search<'_> {
                     (j, warning)
                 })
                 .collect();
-            // Both deviations apart (the search held their maximum with plants).
-            let (measured, response) = match &self.plants {
-                Some(p) => (
-                    measure_in(&plan, &trajectory, self.shaping, self.half_window_mm),
-                    Some(measure_in(
-                        &plan,
-                        &p.respond(&trajectory),
-                        self.shaping,
-                        self.half_window_mm,
-                    )),
-                ),
-                None => (measured, None),
-            };
+            let (measured, response) = self.figures(&plan, &trajectory);
             return Settled {
                 plan,
                 trajectory,
@@ -493,6 +461,33 @@ impl Search<'_> {
                 not_held,
                 held_back,
             };
+        }
+    }
+
+    /// The figures of a settled window: the command's deviation and, with plants, their
+    /// response's, each of the samples as the report measures the rows ([`measure_in`];
+    /// the search held the chords', [`super::measure_chords`], never below).
+    fn figures(&self, plan: &Plan, trajectory: &Trajectory) -> (Vec<f64>, Option<Vec<f64>>) {
+        let hw = self.half_window_mm;
+        let response = self
+            .plants
+            .as_ref()
+            .map(|p| measure_in(plan, &p.respond(trajectory), self.shaping, hw));
+        (measure_in(plan, trajectory, self.shaping, hw), response)
+    }
+
+    /// What a windowed re-measure of a path whose junctions lie at path lengths `s_mm`
+    /// needs: this search's shaping, margins and plants.
+    pub(crate) fn windowing(&self, s_mm: Vec<f64>) -> Windowing<'_> {
+        Windowing {
+            shaping: self.shaping,
+            filter: self.filter,
+            period_s: self.period_s,
+            margin_s: self.margin_s,
+            half_window_mm: self.half_window_mm,
+            s_mm,
+            plants: self.plants.as_ref(),
+            lead_s: self.lead_s(),
         }
     }
 
@@ -597,6 +592,24 @@ impl Search<'_> {
             }
         }
         lower
+    }
+}
+
+/// The first pass's options: the fixed junctions capped at their speeds, the others
+/// free; the Eq. 17 regulation only at the open junctions without a tolerance.
+fn first_options(fixed: &[f64], tolerance: &[Option<f64>]) -> PlanOptions {
+    let n_j = tolerance.len();
+    PlanOptions {
+        extra_caps: Some(
+            (0..n_j)
+                .map(|j| fixed.get(j).copied().unwrap_or(f64::INFINITY))
+                .collect(),
+        ),
+        regulated: Some(
+            (0..n_j)
+                .map(|j| j >= fixed.len() && tolerance[j].is_none())
+                .collect(),
+        ),
     }
 }
 
