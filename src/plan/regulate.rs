@@ -42,6 +42,25 @@
 //!   at every take-in. Every run of the tree such a walk takes lies inside the window (it
 //!   fits in the estimate window, so it ends within Vf·t_last of the junction), so the walk
 //!   is the whole program's, bit for bit. With no lowering, each junction is estimated once.
+//!
+//! **The window's cap.** Where more than [`WINDOW_CAP_BLOCKS`] blocks lie inside one
+//! braking distance or one δ̂ window (a million 1 nm segments), no junction is final until
+//! the dense stretch ends, and the window would hold all of it. Instead, once it holds the
+//! cap, [`Regulator::force_out`] hands out its older half as a finite planner buffer does:
+//! the speeds were planned with the window's end a stop (W = 0 there), so from every
+//! speed handed out the machine can still stop within the blocks held. The violators
+//! among them are lowered first; then their speeds are *pinned*: the forward pass keeps
+//! them, so later blocks (which only raise W) and later ops cannot change a speed handed
+//! out. An op whose lowered W the last pinned speed could not brake to is refused and its
+//! junction no longer regulated (its δ̂ is then reported above the tolerance): the
+//! acceleration is never exceeded. What is *not* exact there: a δ̂ handed out by force is
+//! the estimate on the speeds held at that moment; its walk reads speeds of the held half
+//! that later blocks may still raise (in a window this dense, one shaper window reaches
+//! past the held blocks, so they cannot all be pinned without stopping). The tests check
+//! the δ̂ on the final speeds against the tolerance on every class of dense program. The
+//! cap costs speed only where the pieces are that dense (the first such corner is warned
+//! about, with its speed and its caps); the work and the memory per piece no longer grow
+//! with them. Below the cap the pin is never set and the plan is the exact one above.
 
 use super::deviation::SumTree;
 use super::{eta, turning_angle, Block, Junction, Leg, Planner, Segments};
@@ -110,7 +129,26 @@ pub struct Regulator<'p> {
     reach_mm: f64,
     /// Extra caps and the regulated junctions, by global index (in-memory use only).
     options: super::PlanOptions,
+    /// Most blocks the window holds before it hands junctions out by force (see the
+    /// module notes, *The window's cap*).
+    cap_blocks: usize,
+    /// Local junctions `..pin` were handed out by force: their speeds are fixed (0: none;
+    /// the exact mode).
+    pin: usize,
+    /// Local junctions `..forced` were handed out by force.
+    forced: usize,
+    /// Per junction: a lowering was refused because the pinned speeds could not brake to
+    /// it; the junction is no longer regulated.
+    stuck: Vec<bool>,
+    /// The cap's warning, once, when it first slowed the plan.
+    warnings: Vec<super::PlanWarning>,
+    warned: bool,
 }
+
+/// The window's cap on the blocks it holds ([`Regulator::extend`] and
+/// [`Regulator::settle`]; see the module notes): past it the planner hands out the older
+/// half of the window as a finite planner buffer would.
+pub const WINDOW_CAP_BLOCKS: usize = 1 << 16;
 
 /// A handed-out junction also lies at least this many junctions behind the lowest one
 /// that can still change: on long blocks a walk back of a few ops covers few millimetres
@@ -216,7 +254,23 @@ impl<'p> Regulator<'p> {
                 + 1e-3,
             reach_mm: vmax * window,
             options: super::PlanOptions::default(),
+            cap_blocks: WINDOW_CAP_BLOCKS,
+            pin: 0,
+            forced: 0,
+            stuck: Vec::new(),
+            warnings: Vec::new(),
+            warned: false,
         }
+    }
+
+    /// Sets the window's cap on the blocks it holds (at least 64; for the tests).
+    pub fn set_window_cap(&mut self, blocks: usize) {
+        self.cap_blocks = blocks.max(64);
+    }
+
+    /// The cap's warning (at most one), taken.
+    pub fn take_warnings(&mut self) -> Vec<super::PlanWarning> {
+        std::mem::take(&mut self.warnings)
     }
 
     /// S of the module notes: the braking distance from Vmax and a margin, mm.
@@ -320,6 +374,9 @@ impl<'p> Regulator<'p> {
         if j == 0 {
             // The program start, or the last handed-out junction: fixed.
             return if self.base == 0 { 0.0 } else { self.v[0] };
+        }
+        if j < self.pin {
+            return self.v[j];
         }
         let reach = (self.v[j - 1] * self.v[j - 1]
             + 2.0 * self.blocks[j - 1].accel_mm_s2 * self.blocks[j - 1].length_mm)
@@ -437,8 +494,17 @@ impl<'p> Regulator<'p> {
         self.max_visits = self.max_visits.max(walk.visits);
         let g = self.base + j;
         let regulated = self.options.regulated.as_ref().is_none_or(|r| r[g]);
-        let on = d > tol && regulated && !self.is_stop(j) && self.steps[j] < self.k_steps_max;
+        let free = j >= self.pin && !self.stuck[j];
+        let on =
+            d > tol && regulated && free && !self.is_stop(j) && self.steps[j] < self.k_steps_max;
         self.set_violator(j, on);
+    }
+
+    /// Whether speeds changed only past the pin while the last junctions handed out were
+    /// handed out by force: their speeds cannot change, and their δ̂ is the estimate at
+    /// hand-out (module notes), so the change is no overrun.
+    fn behind_pin(&self, changed: Option<(usize, usize)>) -> bool {
+        self.pin > 0 && self.pin >= self.frozen && changed.is_none_or(|(a, _)| a >= self.pin)
     }
 
     /// The first junction whose δ̂ window can see a speed at `lo`.
@@ -455,7 +521,7 @@ impl<'p> Regulator<'p> {
     /// see it.
     fn after_change(&mut self, lo: usize, hi: usize, changed: Option<(usize, usize)>) {
         let first = self.reach_back(lo);
-        if self.frozen > 0 && first < self.frozen {
+        if self.frozen > 0 && first < self.frozen && !self.behind_pin(changed) {
             self.overrun = true;
         }
         self.estimate_seeing(first.max(self.frozen), hi + 1, changed);
@@ -469,7 +535,8 @@ impl<'p> Regulator<'p> {
     pub fn extend(&mut self, blocks: Vec<Block>, junctions: Vec<Junction>, ended: bool) {
         self.pending_blocks.extend(blocks);
         self.pending_junctions.extend(junctions);
-        if !ended && self.pending_blocks.len() < self.tail() {
+        let held = self.nb() + self.pending_blocks.len();
+        if !ended && self.pending_blocks.len() < self.tail() && held < self.cap_blocks {
             return;
         }
         let blocks = std::mem::take(&mut self.pending_blocks);
@@ -524,6 +591,7 @@ impl<'p> Regulator<'p> {
         self.tree.resize(n + 1);
         self.reads.resize(n + 1, 0);
         self.violator.resize(n + 1, false);
+        self.stuck.resize(n + 1, false);
         if added == 0 && old == n && !ended {
             return;
         }
@@ -541,7 +609,7 @@ impl<'p> Regulator<'p> {
         // The old end's flags changed too: every walk that read it, or a renewed leg, is
         // re-estimated (a walk that stopped short of `lo_v` reads what it read before).
         let first = self.reach_back(lo_v);
-        if self.frozen > 0 && first < self.frozen {
+        if self.frozen > 0 && first < self.frozen && !self.behind_pin(Some((lo_v, n))) {
             self.overrun = true;
         }
         if self.planner.estimator.is_some() && n > 0 {
@@ -563,9 +631,17 @@ impl<'p> Regulator<'p> {
 
     /// Lowers junctions, lowest violator first, while the op is inside the exact prefix.
     /// Returns the lowest local junction that can still change (None: no junction left
-    /// that may change).
+    /// that may change). A window past its cap then hands out its older half by force
+    /// ([`Regulator::force_out`]).
     pub fn settle(&mut self) -> Option<usize> {
-        let k_step = self.planner.machine.k_step;
+        let open = self.settle_exact();
+        if !self.ended && self.nb() >= self.cap_blocks {
+            self.force_out();
+        }
+        open
+    }
+
+    fn settle_exact(&mut self) -> Option<usize> {
         let cs = self.exact_speeds();
         let ok_until = if self.ended {
             f64::INFINITY
@@ -575,12 +651,7 @@ impl<'p> Regulator<'p> {
         // every junction an op may be made at reads exact speeds only: estimate those not
         // yet estimated (a violator past them is past `ok_until` too)
         let upto = self.first_uncertain(ok_until);
-        if self.planner.estimator.is_some() {
-            for j in self.fresh..upto {
-                self.estimate_at(j);
-            }
-        }
-        self.fresh = self.fresh.max(upto);
+        self.estimate_upto(upto);
         loop {
             let Some(j) = self.first_violator() else {
                 return (!self.ended).then(|| self.first_uncertain(ok_until));
@@ -588,37 +659,126 @@ impl<'p> Regulator<'p> {
             if self.pos[j] > ok_until {
                 return Some(self.first_uncertain(ok_until).min(j));
             }
-            // k may jump to the largest grid value whose V3 falls below the speed.
-            let mut s = self.steps[j] + 1;
-            let v3 = self.v3_unit[j];
-            if self.k_of(s) * v3 >= self.v[j] && v3 > 0.0 {
-                let x = (1.0 - self.v[j] / v3) / k_step;
-                s = s.max((x.floor() as u32).saturating_add(1));
-                // rounding in x can land exactly on the speed: step on until V3 is below it
-                while s < self.k_steps_max && self.k_of(s) * v3 >= self.v[j] {
-                    s += 1;
-                }
-            }
-            self.steps[j] = s.min(self.k_steps_max);
-            self.cap[j] = self.static_cap[j].min(self.k_of(self.steps[j]) * v3);
-            self.ops += 1;
-            let mut lo = j;
-            let mut hi = j;
-            let mut changed = None;
-            if let Some(l) = self.backward_from(j, j) {
-                lo = l;
-                changed = self.forward_from(l, j);
-                if let Some((a, b)) = changed {
-                    lo = lo.min(a);
-                    hi = b;
-                    self.renew_segments(a.saturating_sub(1), b + 1);
-                }
-            }
-            self.after_change(lo, hi, changed);
-            if self.steps[j] >= self.k_steps_max {
-                self.set_violator(j, false);
+            self.lower(j);
+        }
+    }
+
+    /// Estimates the junctions `fresh .. upto` not estimated yet.
+    fn estimate_upto(&mut self, upto: usize) {
+        if self.planner.estimator.is_some() {
+            for j in self.fresh..upto {
+                self.estimate_at(j);
             }
         }
+        self.fresh = self.fresh.max(upto);
+    }
+
+    /// One op: lowers the k of violator j by a step (or the jump), then the look-ahead and
+    /// the estimates that can see it. Refused (and j no longer regulated) when the speeds
+    /// pinned by a forced hand-out could not brake to the lowered W.
+    fn lower(&mut self, j: usize) {
+        let k_step = self.planner.machine.k_step;
+        // k may jump to the largest grid value whose V3 falls below the speed.
+        let mut s = self.steps[j] + 1;
+        let v3 = self.v3_unit[j];
+        if self.k_of(s) * v3 >= self.v[j] && v3 > 0.0 {
+            let x = (1.0 - self.v[j] / v3) / k_step;
+            s = s.max((x.floor() as u32).saturating_add(1));
+            // rounding in x can land exactly on the speed: step on until V3 is below it
+            while s < self.k_steps_max && self.k_of(s) * v3 >= self.v[j] {
+                s += 1;
+            }
+        }
+        let (steps, cap) = (self.steps[j], self.cap[j]);
+        self.steps[j] = s.min(self.k_steps_max);
+        self.cap[j] = self.static_cap[j].min(self.k_of(self.steps[j]) * v3);
+        let lowest = self.backward_from(j, j);
+        if lowest.is_some_and(|l| l <= self.pin) && !self.brakes_from_pin() {
+            self.steps[j] = steps;
+            self.cap[j] = cap;
+            self.backward_from(j, j);
+            self.stuck[j] = true;
+            self.set_violator(j, false);
+            return;
+        }
+        self.ops += 1;
+        let mut lo = j;
+        let mut hi = j;
+        let mut changed = None;
+        if let Some(l) = lowest {
+            lo = l;
+            changed = self.forward_from(l, j);
+            if let Some((a, b)) = changed {
+                lo = lo.min(a);
+                hi = b;
+                self.renew_segments(a.saturating_sub(1), b + 1);
+            }
+        }
+        self.after_change(lo, hi, changed);
+        if self.steps[j] >= self.k_steps_max {
+            self.set_violator(j, false);
+        }
+    }
+
+    /// Whether the last pinned speed can brake to W at the first free junction along the
+    /// block between them (always, when nothing is pinned).
+    fn brakes_from_pin(&self) -> bool {
+        let p = self.pin;
+        if p == 0 || p > self.nb() {
+            return true;
+        }
+        let b = &self.blocks[p - 1];
+        let reach = (self.w[p] * self.w[p] + 2.0 * b.accel_mm_s2 * b.length_mm).sqrt();
+        reach >= self.v[p - 1]
+    }
+
+    /// The window's cap (module notes): hands out the older half of a window that holds
+    /// `cap_blocks` blocks or more, as a finite planner buffer does. Its speeds were
+    /// planned with the window's end a stop, so the machine can stop within the blocks
+    /// held; the violators among them are lowered first, then their speeds are pinned, so
+    /// that no later block or op changes what was handed out.
+    fn force_out(&mut self) {
+        let n = self.nb();
+        let f = n - self.cap_blocks / 2;
+        if f <= self.frozen.max(self.forced) {
+            return;
+        }
+        self.estimate_upto(f);
+        while let Some(j) = self.first_violator() {
+            if j >= f {
+                break;
+            }
+            self.lower(j);
+        }
+        if !self.warned {
+            self.warn_slowed(f);
+        }
+        self.pin = f;
+        self.forced = f;
+    }
+
+    /// The cap's warning, at the last junction handed out by force (`f − 1`) when its
+    /// speed is the backward pass's W below its caps with no stop between it and the
+    /// window's end: the held end is what holds it back.
+    fn warn_slowed(&mut self, f: usize) {
+        let j = f - 1;
+        let (v, cap) = (self.v[j], self.cap[j]);
+        let held_back = v >= self.w[j] && v < cap * (1.0 - 1e-9);
+        if !held_back || (f..self.nb()).any(|i| self.junctions[i].stop.is_some()) {
+            return;
+        }
+        self.warned = true;
+        self.warnings.push(super::PlanWarning {
+            line: self.junctions[j].line,
+            message: format!(
+                "{} blocks lie within one braking distance here, as many as the look-ahead \
+                 window holds: like a finite planner buffer it plans the speeds it hands out \
+                 so that the machine can stop within the blocks it holds, {v:.3} mm/s at this \
+                 corner where its caps allow {cap:.3} mm/s; the program is slowed wherever \
+                 its pieces are this dense (fewer, longer pieces avoid it)",
+                self.nb()
+            ),
+        });
     }
 
     fn first_uncertain(&self, ok_until: f64) -> usize {
@@ -638,15 +798,18 @@ impl<'p> Regulator<'p> {
                     .min(l.saturating_sub(LAG_JUNCTIONS))
             }
         };
-        self.base + local.max(self.frozen)
+        self.base + local.max(self.frozen).max(self.forced)
     }
 
     /// Marks the first `count` junctions (global) handed out, and drops what no later op
     /// can need.
     pub fn freeze(&mut self, count: usize) {
         self.frozen = self.frozen.max(count - self.base);
+        if self.pin < self.frozen {
+            self.pin = 0;
+        }
         let drop = self.frozen.saturating_sub(1);
-        if drop > 4096 && drop * 2 > self.nb() {
+        if drop > 4096 && (drop * 2 > self.nb() || self.forced > 0) {
             self.drain(drop);
         }
     }
@@ -674,6 +837,9 @@ impl<'p> Regulator<'p> {
         self.base += k;
         self.frozen -= k;
         self.fresh -= k;
+        self.stuck.drain(..k);
+        self.pin = self.pin.saturating_sub(k);
+        self.forced = self.forced.saturating_sub(k);
     }
 
     /// Global junction g's figures as the report lists them (it must still be in the
@@ -856,7 +1022,20 @@ mod tests {
         path: &crate::plan::Path,
         chunk: usize,
     ) -> (Regulator<'p>, Vec<(f64, f64)>) {
+        let (reg, speeds, _) = capped(planner, path, chunk, WINDOW_CAP_BLOCKS);
+        (reg, speeds)
+    }
+
+    /// [`streamed`] with the window's cap at `cap` blocks; also the most blocks held.
+    fn capped<'p>(
+        planner: &'p Planner,
+        path: &crate::plan::Path,
+        chunk: usize,
+        cap: usize,
+    ) -> (Regulator<'p>, Vec<(f64, f64)>, usize) {
         let mut reg = Regulator::new(planner);
+        reg.set_window_cap(cap);
+        let mut held = 0;
         let n = path.blocks.len();
         let mut speeds = Vec::new();
         let mut at = 0;
@@ -865,6 +1044,7 @@ mod tests {
             let done = end == n;
             let junctions = path.junctions[at..if done { end + 1 } else { end }].to_vec();
             reg.extend(path.blocks[at..end].to_vec(), junctions, done);
+            held = held.max(reg.window_blocks());
             at = end;
             let open = reg.settle();
             assert!(!reg.overrun);
@@ -878,7 +1058,7 @@ mod tests {
             }
         }
         assert_eq!(speeds.len(), n + 1);
-        (reg, speeds)
+        (reg, speeds, held)
     }
 
     /// The streamed speeds and δ̂ are the whole program's, bit for bit, after as many
@@ -1134,6 +1314,94 @@ mod tests {
             let whole = settled(&planner, &text, true);
             let (reg, speeds) = streamed(&planner, &path, 97);
             same_as_whole(&reg, &speeds, &whole);
+        }
+    }
+
+    /// Every block of the streamed plan is feasible between its end speeds (the change of
+    /// V² within 2·A·L: the acceleration is never exceeded) and no speed is above its
+    /// junction's caps (the cap at the last junction is 0: it ends at rest).
+    fn assert_feasible(path: &crate::plan::Path, speeds: &[(f64, f64)], reg: &Regulator) {
+        for (b, block) in path.blocks.iter().enumerate() {
+            let (vi, vo) = (speeds[b].0, speeds[b + 1].0);
+            let room = 2.0 * block.accel_mm_s2 * block.length_mm;
+            assert!(
+                (vo * vo - vi * vi).abs() <= room * (1.0 + 1e-9) + 1e-12,
+                "block {b}: {vi} → {vo} over {} mm",
+                block.length_mm
+            );
+            assert!(vi <= block.feed_mm_s * (1.0 + 1e-12), "junction {b}: {vi}");
+        }
+        assert_eq!(speeds.last().unwrap().0, 0.0);
+        assert_eq!(reg.v[reg.nb()], 0.0);
+    }
+
+    /// The window's cap holds what the window keeps (at most the cap and one chunk of
+    /// blocks, where uncapped it holds the whole program) on 30 000 collinear 1 nm segments
+    /// (class 0) and on dense windows with corners and lowerings: the streamed plan stays
+    /// feasible (acceleration within A on every block, speeds within their caps), the δ̂ of
+    /// the reference walk over the final speeds stays within the tolerance, and the cap's
+    /// warning names a corner once.
+    #[test]
+    fn window_cap_bounds_the_blocks_held_and_keeps_the_limits() {
+        let mut m = Machine::paper();
+        m.tolerance_mm2 = 0.02;
+        let shaping = AxisShaping::for_machine(&m);
+        let planner = Planner::new(&m, &shaping);
+        let pause = shaping.safety_pause_s();
+        let (cap, chunk) = (2048, 500);
+        for text in [class_program(0, 30000), dense_program(6, 9000)] {
+            let prog = parse(text.as_bytes(), "t.nc", &ParseOptions::default()).unwrap();
+            let path = build_path(&prog.commands, [0.0; 3], &m, pause);
+            let (mut reg, speeds, held) = capped(&planner, &path, chunk, cap);
+            assert!(held <= cap + chunk, "held {held}");
+            let (_, _, uncapped) = capped(&planner, &path, chunk, 1 << 30);
+            assert!(uncapped > 3 * cap, "the program is not dense: {uncapped}");
+            assert_feasible(&path, &speeds, &reg);
+            let warnings = reg.take_warnings();
+            assert_eq!(warnings.len(), 1, "{warnings:?}");
+            assert!(
+                warnings[0].message.contains("as many as the look-ahead"),
+                "{warnings:?}"
+            );
+            let v: Vec<f64> = speeds.iter().map(|s| s.0).collect();
+            let mut buf = Vec::new();
+            for j in (1..path.blocks.len()).step_by(37) {
+                let (d, _) = planner.delta(&path.blocks, &path.junctions, &v, j, &mut buf);
+                assert!(d <= m.tolerance_mm2, "δ̂ at {j}: {d}");
+            }
+        }
+    }
+
+    /// Past the cap the counted work is linear in the pieces of every class of dense
+    /// program (×4 pieces: at most ×4.2 δ̂ estimates, look-ahead steps and walk visits),
+    /// where uncapped the visits of a walk grow with the junctions inside its window.
+    #[test]
+    fn capped_work_grows_linearly_with_the_pieces() {
+        let m = Machine::paper();
+        let shaping = AxisShaping::for_machine(&m);
+        let planner = Planner::new(&m, &shaping);
+        let pause = shaping.safety_pause_s();
+        for class in 0..4 {
+            let mut work = Vec::new();
+            for n in [20000, 80000] {
+                let text = class_program(class, n);
+                let prog = parse(text.as_bytes(), "t.nc", &ParseOptions::default()).unwrap();
+                let path = build_path(&prog.commands, [0.0; 3], &m, pause);
+                let (reg, speeds, held) = capped(&planner, &path, 2048, 4096);
+                assert!(held <= 4096 + 2048, "class {class}: held {held}");
+                assert_feasible(&path, &speeds, &reg);
+                work.push((path.blocks.len() + 1, reg.work()));
+            }
+            let (small, large) = (work[0], work[1]);
+            let pieces = large.0 as f64 / small.0 as f64;
+            let ratio = |f: fn(&Work) -> usize| f(&large.1) as f64 / f(&small.1) as f64;
+            for (what, r) in [
+                ("estimates", ratio(|w| w.estimates)),
+                ("pass steps", ratio(|w| w.pass_steps)),
+                ("visits", ratio(|w| w.visits)),
+            ] {
+                assert!(r <= 1.05 * pieces, "class {class}, {what}: ×{r}, {work:?}");
+            }
         }
     }
 }

@@ -371,6 +371,7 @@ fn plan_chunks(
     totals.blocks = builder.len();
     totals.moves_z = builder.moves_z();
     totals.regulation_ops = reg.ops();
+    warnings.extend(reg.take_warnings());
     totals.warnings = all_warnings(reader, &mut builder, warnings);
     Ok(totals)
 }
