@@ -380,3 +380,58 @@ fn end_pause_and_z_only_reversal_keep_their_rules() {
     assert_eq!(j.stop, Some(StopReason::ZReversal));
     assert!((j.pause_s - out.shaping.safety_pause_s()).abs() < 1e-15 && j.pause_s > 0.04);
 }
+
+/// The look-ahead window's cap (issue 14): 80 000 collinear 1 nm segments at F3000 lie
+/// inside one braking distance (16.8 mm on the paper machine), more than the window holds
+/// (`plan::regulate::WINDOW_CAP_BLOCKS`). The stream holds at most the cap and one chunk
+/// of 2 048 commands, warns once (naming a line), and the written command never exceeds
+/// the machine's acceleration: its second differences over the sample period stay within
+/// A, unshaped (the profile itself) and ZVD-shaped (a convex sum of delayed profiles),
+/// compensation off; the speed stays within F and the end point is reached.
+#[test]
+fn capped_window_keeps_the_acceleration_limit() {
+    use cornerplan::parse::ParseOptions;
+    use cornerplan::plan::regulate::WINDOW_CAP_BLOCKS;
+    use cornerplan::sink::Collect;
+    let n = 80_000;
+    let mut text = String::from("G21 G90 G94\nG1 F3000\n");
+    for i in 1..=n {
+        text.push_str(&format!("G1 X{:.6}\n", i as f64 * 1e-6));
+    }
+    text.push_str("M2\n");
+    for shaper in [ShaperKind::None, Machine::paper().shaper] {
+        let mut m = Machine::paper();
+        m.shaper = shaper;
+        m.compensation.enabled = false;
+        let mut sink = Collect::default();
+        let opts = ParseOptions::default();
+        let summary = cornerplan::stream::run(text.as_bytes(), "dense.nc", &m, &opts, &mut sink)
+            .expect("streams");
+        assert_eq!(summary.blocks, n);
+        assert!(
+            summary.max_window_blocks <= WINDOW_CAP_BLOCKS + 2048,
+            "{}",
+            summary.max_window_blocks
+        );
+        let cap: Vec<_> = summary
+            .warnings
+            .iter()
+            .filter(|w| w.message.contains("look-ahead window holds"))
+            .collect();
+        assert_eq!(cap.len(), 1, "{:?}", summary.warnings);
+        let t = m.sample_period_s;
+        let rows = &sink.rows;
+        let a = m.accel_mm_s2;
+        for w in rows.windows(3) {
+            let acc = (w[2][0] - 2.0 * w[1][0] + w[0][0]) / (t * t);
+            assert!(acc.abs() <= a * (1.0 + 1e-6) + 1e-6, "{shaper:?}: {acc} mm/s²");
+            assert!(w[1][1].abs() < 1e-12);
+        }
+        for w in rows.windows(2) {
+            let v = (w[1][0] - w[0][0]) / t;
+            assert!(v <= 50.0 * (1.0 + 1e-9) && v >= -1e-9, "{shaper:?}: {v} mm/s");
+        }
+        let end = rows.last().unwrap();
+        assert!((end[0] - n as f64 * 1e-6).abs() < 1e-9, "{end:?}");
+    }
+}
