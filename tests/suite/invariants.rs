@@ -381,7 +381,7 @@ fn end_pause_and_z_only_reversal_keep_their_rules() {
     assert!((j.pause_s - out.shaping.safety_pause_s()).abs() < 1e-15 && j.pause_s > 0.04);
 }
 
-/// The look-ahead window's cap (issue 14): 80 000 collinear 1 nm segments at F3000 lie
+/// The look-ahead window's cap (issue 14): 200 000 collinear 1 nm segments at F3000 lie
 /// inside one braking distance (16.8 mm on the paper machine), more than the window holds
 /// (`plan::regulate::WINDOW_CAP_BLOCKS`). The stream holds at most the cap and one chunk
 /// of 2 048 commands, warns once (naming a line), and the written command never exceeds
@@ -393,7 +393,7 @@ fn capped_window_keeps_the_acceleration_limit() {
     use cornerplan::parse::ParseOptions;
     use cornerplan::plan::regulate::WINDOW_CAP_BLOCKS;
     use cornerplan::sink::Collect;
-    let n = 80_000;
+    let n = 200_000;
     let mut text = String::from("G21 G90 G94\nG1 F3000\n");
     for i in 1..=n {
         text.push_str(&format!("G1 X{:.6}\n", i as f64 * 1e-6));
