@@ -424,12 +424,18 @@ fn capped_window_keeps_the_acceleration_limit() {
         let a = m.accel_mm_s2;
         for w in rows.windows(3) {
             let acc = (w[2][0] - 2.0 * w[1][0] + w[0][0]) / (t * t);
-            assert!(acc.abs() <= a * (1.0 + 1e-6) + 1e-6, "{shaper:?}: {acc} mm/s²");
+            assert!(
+                acc.abs() <= a * (1.0 + 1e-6) + 1e-6,
+                "{shaper:?}: {acc} mm/s²"
+            );
             assert!(w[1][1].abs() < 1e-12);
         }
         for w in rows.windows(2) {
             let v = (w[1][0] - w[0][0]) / t;
-            assert!(v <= 50.0 * (1.0 + 1e-9) && v >= -1e-9, "{shaper:?}: {v} mm/s");
+            assert!(
+                v <= 50.0 * (1.0 + 1e-9) && v >= -1e-9,
+                "{shaper:?}: {v} mm/s"
+            );
         }
         let end = rows.last().unwrap();
         assert!((end[0] - n as f64 * 1e-6).abs() < 1e-9, "{end:?}");
