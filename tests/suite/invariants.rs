@@ -433,7 +433,7 @@ fn capped_window_keeps_the_acceleration_limit() {
         for w in rows.windows(2) {
             let v = (w[1][0] - w[0][0]) / t;
             assert!(
-                v <= 50.0 * (1.0 + 1e-9) && v >= -1e-9,
+                (-1e-9..=50.0 * (1.0 + 1e-9)).contains(&v),
                 "{shaper:?}: {v} mm/s"
             );
         }
