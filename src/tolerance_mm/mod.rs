@@ -144,6 +144,11 @@ fn measure_rows(
         search: NearSearch::new(&line, half_window),
         b: 0,
         out: &mut out,
+        bisectors: if chords {
+            bisector_normals(&line)
+        } else {
+            Vec::new()
+        },
     };
     let mut prev: Option<([f64; 3], f64)> = None;
     for (i, p) in traj.rows.iter().enumerate() {
@@ -165,6 +170,33 @@ struct Measurer<'l, 'o> {
     /// The segment at the last programmed position.
     b: usize,
     out: &'o mut [f64],
+    /// Per vertex, the normals of its two bisector planes ([`bisector_normals`]; empty
+    /// without the chords' crossings).
+    bisectors: Vec<[Option<Vector3<f64>>; 2]>,
+}
+
+/// Per vertex V between unit directions a and c, the normals a − c and a + c of the two
+/// planes of points equidistant from both lines (None where a normal vanishes, at a
+/// straight or reversing vertex, or a direction is undefined); the path's ends have none.
+fn bisector_normals(line: &Polyline) -> Vec<[Option<Vector3<f64>>; 2]> {
+    let pts = &line.points;
+    let unit = |from: [f64; 3], to: [f64; 3]| {
+        let d = Vector3::from(to) - Vector3::from(from);
+        let n = d.norm();
+        (n > 0.0).then(|| d / n)
+    };
+    let normal = |n: Vector3<f64>| (n.norm() >= 1e-9).then_some(n);
+    (0..pts.len())
+        .map(|v| {
+            if v == 0 || v + 1 == pts.len() {
+                return [None, None];
+            }
+            match (unit(pts[v - 1], pts[v]), unit(pts[v], pts[v + 1])) {
+                (Some(a), Some(c)) => [normal(a - c), normal(a + c)],
+                _ => [None, None],
+            }
+        })
+        .collect()
 }
 
 impl Measurer<'_, '_> {
@@ -211,30 +243,23 @@ impl Measurer<'_, '_> {
             b += 1;
         }
         let pts = &self.line.points;
-        let unit = |from: [f64; 3], to: [f64; 3]| {
-            let d = Vector3::from(to) - Vector3::from(from);
-            let n = d.norm();
-            (n > 0.0).then(|| d / n)
-        };
         let (vq, vp) = (Vector3::from(q), Vector3::from(p));
-        let mut hits: Vec<f64> = Vec::new();
+        // At most two vertices with two planes each.
+        let mut hits = [f64::INFINITY; 4];
+        let mut n_hits = 0;
         for v in b.max(1)..=(b + 1).min(n_seg - 1) {
-            let (Some(a), Some(c)) = (unit(pts[v - 1], pts[v]), unit(pts[v], pts[v + 1])) else {
-                continue;
-            };
             let vertex = Vector3::from(pts[v]);
-            for n in [a - c, a + c] {
-                if n.norm() < 1e-9 {
-                    continue;
-                }
-                let (g0, g1) = ((vq - vertex).dot(&n), (vp - vertex).dot(&n));
+            for n in self.bisectors[v].iter().flatten() {
+                let (g0, g1) = ((vq - vertex).dot(n), (vp - vertex).dot(n));
                 if g0 * g1 < 0.0 {
-                    hits.push(g0 / (g0 - g1));
+                    hits[n_hits] = g0 / (g0 - g1);
+                    n_hits += 1;
                 }
             }
         }
+        let hits = &mut hits[..n_hits];
         hits.sort_by(f64::total_cmp);
-        for u in hits {
+        for &u in hits.iter() {
             let x = vq + (vp - vq) * u;
             self.point([x.x, x.y, x.z], s_q + (s_p - s_q) * u);
         }
