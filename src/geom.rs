@@ -194,6 +194,23 @@ impl<'a> NearSearch<'a> {
         }
         self.line.nearest_in(p, self.lo, self.hi, s_ref_mm)
     }
+
+    /// [`NearSearch::nearest`] for a point in any order: the same window of segments,
+    /// found by bisection instead of by sliding (the segments whose start lies before
+    /// `s_ref − half window`, but the last of them, are left out; those whose end lies
+    /// past `s_ref + half window` too).
+    pub fn nearest_at(&self, p: [f64; 3], s_ref_mm: f64) -> Nearest {
+        let s = &self.line.s_mm;
+        let n = self.line.segments();
+        let (from, to) = (
+            s_ref_mm - self.half_window_mm,
+            s_ref_mm + self.half_window_mm,
+        );
+        let inner = &s[1..n];
+        let lo = inner.partition_point(|&x| x < from);
+        let hi = inner.partition_point(|&x| x <= to).max(lo);
+        self.line.nearest_in(p, lo, hi, s_ref_mm)
+    }
 }
 
 /// Programmed position and path length at the samples of one variant's clock.

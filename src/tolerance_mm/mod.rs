@@ -149,6 +149,7 @@ fn measure_rows(
         } else {
             Vec::new()
         },
+        pending: Vec::new(),
     };
     let mut prev: Option<([f64; 3], f64)> = None;
     for (i, p) in traj.rows.iter().enumerate() {
@@ -159,6 +160,7 @@ fn measure_rows(
         m.point(*p, s_ref);
         prev = Some((*p, s_ref));
     }
+    m.finish();
     out
 }
 
@@ -173,6 +175,16 @@ struct Measurer<'l, 'o> {
     /// Per vertex, the normals of its two bisector planes ([`bisector_normals`]; empty
     /// without the chords' crossings).
     bisectors: Vec<[Option<Vector3<f64>>; 2]>,
+    /// Points whose wider search may matter ([`Measurer::finish`]).
+    pending: Vec<Pending>,
+}
+
+/// A point above the floor whose near distance exceeded its junction's maximum so far.
+struct Pending {
+    j: usize,
+    d0: f64,
+    p: [f64; 3],
+    s_ref: f64,
 }
 
 /// Per vertex V between unit directions a and c, the normals a − c and a + c of the two
@@ -220,14 +232,32 @@ impl Measurer<'_, '_> {
             d0 = d0.min(point_segment_distance(p, pts[k], pts[k + 1]).0);
         }
         // The wider search can only lower the distance: it matters only when it could
-        // raise the junction's maximum.
-        let d = if d0 > self.out[j] && d0 > FLOOR_MM {
-            self.search.nearest(p, s_ref).distance_mm.min(d0)
-        } else {
-            d0
-        };
-        if d > self.out[j] {
-            self.out[j] = d;
+        // raise the junction's maximum, so it waits ([`Measurer::finish`]).
+        if d0 <= FLOOR_MM {
+            if d0 > self.out[j] {
+                self.out[j] = d0;
+            }
+        } else if d0 > self.out[j] {
+            self.pending.push(Pending { j, d0, p, s_ref });
+        }
+    }
+
+    /// The junctions' maxima: each is the largest over its points of the near distance
+    /// d₀, or of min(d₀, the wider search's) above [`FLOOR_MM`]. That maximum does not
+    /// depend on the order of the points, so the wider search runs on a junction's points
+    /// from the largest d₀ down, and stops where d₀ is no longer above the maximum found:
+    /// usually after one or two, not at every point that rises toward the corner.
+    fn finish(mut self) {
+        let mut pending = std::mem::take(&mut self.pending);
+        pending.sort_by(|a, b| a.j.cmp(&b.j).then(b.d0.total_cmp(&a.d0)));
+        for c in pending {
+            if c.d0 <= self.out[c.j] {
+                continue;
+            }
+            let d = self.search.nearest_at(c.p, c.s_ref).distance_mm.min(c.d0);
+            if d > self.out[c.j] {
+                self.out[c.j] = d;
+            }
         }
     }
 
