@@ -277,9 +277,10 @@ impl Measurer<'_, '_> {
         // At most two vertices with two planes each.
         let mut hits = [f64::INFINITY; 4];
         let mut n_hits = 0;
-        for v in b.max(1)..=(b + 1).min(n_seg - 1) {
-            let vertex = Vector3::from(pts[v]);
-            for n in self.bisectors[v].iter().flatten() {
+        let vertices = b.max(1)..=(b + 1).min(n_seg - 1);
+        for (&point, normals) in pts[vertices.clone()].iter().zip(&self.bisectors[vertices]) {
+            let vertex = Vector3::from(point);
+            for n in normals.iter().flatten() {
                 let (g0, g1) = ((vq - vertex).dot(n), (vp - vertex).dot(n));
                 if g0 * g1 < 0.0 {
                     hits[n_hits] = g0 / (g0 - g1);
