@@ -4,6 +4,7 @@
 use crate::compensate::Butterworth;
 use crate::plan::Plan;
 use crate::shape::AxisShaping;
+use crate::sink::{BlockInfo, JunctionRecord};
 use crate::stream::{self, Event, Final, Renderer, RowSink};
 pub use crate::stream::{RunInfo, StopInfo};
 use serde::Serialize;
@@ -61,6 +62,36 @@ pub fn render(
     filter: Option<&Butterworth>,
     period_s: f64,
 ) -> Trajectory {
+    let mut traj = Trajectory {
+        first_index: 0,
+        rows: Vec::new(),
+        period_s,
+        runs: Vec::new(),
+        stops: Vec::new(),
+        carried_axes: plan
+            .path
+            .blocks
+            .iter()
+            .filter_map(|b| b.carry.as_ref())
+            .fold(0, |m, c| m | c.axes),
+        carried: Vec::new(),
+    };
+    let feed = feed_plan(plan, shaping, filter, period_s, &mut traj, false);
+    feed.expect("a trajectory takes every row");
+    traj
+}
+
+/// Hands a plan's blocks to the one renderer and its rows and events to `sink`, in the
+/// stream's order of calls; with `records`, each block after its junction's record (the
+/// report's and simulate's meters read them; a trajectory does not).
+pub fn feed_plan<S: RowSink>(
+    plan: &Plan,
+    shaping: &AxisShaping,
+    filter: Option<&Butterworth>,
+    period_s: f64,
+    sink: &mut S,
+    records: bool,
+) -> io::Result<()> {
     let blocks = &plan.path.blocks;
     let junctions = &plan.path.junctions;
     let phases: Vec<_> = (0..blocks.len())
@@ -68,37 +99,49 @@ pub fn render(
         .collect();
     let v_max = phases.iter().fold(0.0f64, |v, p| v.max(p.v_peak));
     let overlap = stream::assemble::overlap(filter, shaping, v_max);
-    let mut traj = Trajectory {
-        first_index: 0,
-        rows: Vec::new(),
-        period_s,
-        runs: Vec::new(),
-        stops: Vec::new(),
-        carried_axes: blocks
-            .iter()
-            .filter_map(|b| b.carry.as_ref())
-            .fold(0, |m, c| m | c.axes),
-        carried: Vec::new(),
+    let record = |j: usize, block: Option<BlockInfo>| {
+        let jn = &junctions[j];
+        Event::Junction(Box::new(JunctionRecord {
+            index: j,
+            line: jn.line,
+            plan: plan.junctions[j],
+            tolerance_mm: jn.tolerance_mm,
+            pause_s: jn.pause_s,
+            stop: jn.stop,
+            block,
+            response_mm: None,
+        }))
     };
-    let mut renderer = Renderer::new(&mut traj, shaping, filter, period_s, overlap);
-    let feed = (|| -> io::Result<()> {
-        for (b, ph) in phases.into_iter().enumerate() {
-            let start = &junctions[b];
-            let new_run = b == 0 || start.run_break;
-            renderer.push(Final {
-                block: blocks[b].clone(),
-                phases: ph,
-                new_run,
-                pause_s: if new_run { 0.0 } else { start.pause_s },
-                dwell_s: start.dwell_s,
-                stop: stream::stop_at(b + 1, &junctions[b + 1]),
-            })?;
+    let mut renderer = Renderer::new(sink, shaping, filter, period_s, overlap);
+    for (b, ph) in phases.into_iter().enumerate() {
+        let start = &junctions[b];
+        let new_run = b == 0 || start.run_break;
+        let pause_s = if new_run { 0.0 } else { start.pause_s };
+        let info = BlockInfo {
+            start_mm: blocks[b].start_mm,
+            end_mm: blocks[b].end_mm,
+            feed_mm_s: blocks[b].feed_mm_s,
+            phases: ph,
+            new_run,
+            pause_s,
+        };
+        if records {
+            renderer.sink_mut().event(&record(b, Some(info)))?;
         }
-        renderer.finish(junctions[blocks.len()].dwell_s)?;
-        Ok(())
-    })();
-    feed.expect("a trajectory takes every row");
-    traj
+        renderer.push(Final {
+            block: blocks[b].clone(),
+            phases: ph,
+            new_run,
+            pause_s,
+            dwell_s: start.dwell_s,
+            stop: stream::stop_at(b + 1, &junctions[b + 1]),
+        })?;
+    }
+    if records {
+        renderer.sink_mut().event(&record(blocks.len(), None))?;
+    }
+    renderer.finish(junctions[blocks.len()].dwell_s)?;
+    Ok(())
 }
 
 /// Figures of the written command beside the machine's limits.

@@ -170,6 +170,26 @@ pub struct AxisVariantReport {
     pub at_rest_s: f64,
 }
 
+impl AxisVariantReport {
+    /// Variant `v`'s figures (resonance peak, band peak, residual at settle, at rest),
+    /// each also in dB against the unshaped variant's `base`.
+    pub(crate) fn new(v: usize, figures: [f64; 4], base: [f64; 4], at_rest_s: f64) -> Self {
+        let [rp, bp, rs, rr] = figures;
+        AxisVariantReport {
+            variant: VARIANT_NAMES[v],
+            resonance_peak_mm_s2: rp,
+            band_peak_mm_s2: bp,
+            resonance_reduction_db: db(rp, base[0]),
+            band_reduction_db: db(bp, base[1]),
+            residual_at_settle_mm: rs,
+            residual_at_settle_db: db(rs, base[2]),
+            residual_at_rest_mm: rr,
+            residual_at_rest_db: db(rr, base[3]),
+            at_rest_s,
+        }
+    }
+}
+
 /// Distortion p(t − τ) − p_out(t) of one command on one axis.
 #[derive(Debug, Clone, Serialize)]
 pub struct DistortionReport {
@@ -489,22 +509,12 @@ fn held_axis_reports(
         let rest_index = |v: usize| ((last_index(&h.trajectories[v]) - n_lo) as usize).min(len - 2);
         let at_rest =
             |v: usize| free_amplitude(&ax.responses[v], &u(v), rest_index(v), f0, z, period);
-        let base = (res_peak(0), band_peak(0), at_settle(0), at_rest(0));
+        let figures = |v: usize| [res_peak(v), band_peak(v), at_settle(v), at_rest(v)];
+        let base = figures(0);
         let variants = (0..3)
             .map(|v| {
-                let (rp, bp, rs, rr) = (res_peak(v), band_peak(v), at_settle(v), at_rest(v));
-                AxisVariantReport {
-                    variant: VARIANT_NAMES[v],
-                    resonance_peak_mm_s2: rp,
-                    band_peak_mm_s2: bp,
-                    resonance_reduction_db: db(rp, base.0),
-                    band_reduction_db: db(bp, base.1),
-                    residual_at_settle_mm: rs,
-                    residual_at_settle_db: db(rs, base.2),
-                    residual_at_rest_mm: rr,
-                    residual_at_rest_db: db(rr, base.3),
-                    at_rest_s: (n_lo + rest_index(v) as i64) as f64 * period,
-                }
+                let at_rest_s = (n_lo + rest_index(v) as i64) as f64 * period;
+                AxisVariantReport::new(v, figures(v), base, at_rest_s)
             })
             .collect();
         let rows = ((n_rows_hi - n_lo + 1) as usize).min(len);

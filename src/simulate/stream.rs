@@ -10,8 +10,9 @@ use crate::machine::Machine;
 use crate::parse::ParseOptions;
 use crate::plan::{Plan, PlanWarning};
 use crate::sim::AxisModel;
-use crate::sink::{BlockInfo, Event, JunctionRecord, Sink, Totals};
-use crate::stream::{self, Assume, Broken, Final, Renderer};
+use crate::sink::{Event, Sink, Totals};
+use crate::stream::{self, Assume, Broken};
+use crate::trajectory::feed_plan;
 use std::io::{self, BufRead};
 
 /// Signals of at most this many samples (17.5 min at 1 kHz) are held whole: the spectrum
@@ -289,6 +290,7 @@ pub fn simulate_plan_with(
             filter.as_ref(),
             machine.sample_period_s,
             &mut meter,
+            true,
         )
         .and_then(|_| meter.finish(&Totals::default()))
         .expect("a meter takes every row");
@@ -301,63 +303,6 @@ pub fn simulate_plan_with(
     }
     let meters = meters.map(|m| m.expect("every variant measured"));
     report_of(meters, machine, shaping, file, limits)
-}
-
-/// Hands a plan's blocks, each after its junction's record, to the one renderer and its
-/// rows and events to `sink` (the stream's order of calls).
-fn feed_plan<S: Sink>(
-    plan: &Plan,
-    shaping: &AxisShaping,
-    filter: Option<&Butterworth>,
-    period_s: f64,
-    sink: &mut S,
-) -> io::Result<()> {
-    let blocks = &plan.path.blocks;
-    let junctions = &plan.path.junctions;
-    let phases: Vec<_> = (0..blocks.len())
-        .map(|b| blocks[b].phases(plan.speeds[b], plan.speeds[b + 1]))
-        .collect();
-    let v_max = phases.iter().fold(0.0f64, |v, p| v.max(p.v_peak));
-    let overlap = stream::assemble::overlap(filter, shaping, v_max);
-    let record = |j: usize, block: Option<BlockInfo>| {
-        let jn = &junctions[j];
-        Event::Junction(Box::new(JunctionRecord {
-            index: j,
-            line: jn.line,
-            plan: plan.junctions[j],
-            tolerance_mm: jn.tolerance_mm,
-            pause_s: jn.pause_s,
-            stop: jn.stop,
-            block,
-            response_mm: None,
-        }))
-    };
-    let mut renderer = Renderer::new(sink, shaping, filter, period_s, overlap);
-    for (b, ph) in phases.into_iter().enumerate() {
-        let start = &junctions[b];
-        let new_run = b == 0 || start.run_break;
-        let pause_s = if new_run { 0.0 } else { start.pause_s };
-        let info = BlockInfo {
-            start_mm: blocks[b].start_mm,
-            end_mm: blocks[b].end_mm,
-            feed_mm_s: blocks[b].feed_mm_s,
-            phases: ph,
-            new_run,
-            pause_s,
-        };
-        renderer.sink_mut().event(&record(b, Some(info)))?;
-        renderer.push(Final {
-            block: blocks[b].clone(),
-            phases: ph,
-            new_run,
-            pause_s,
-            dwell_s: start.dwell_s,
-            stop: stream::stop_at(b + 1, &junctions[b + 1]),
-        })?;
-    }
-    renderer.sink_mut().event(&record(blocks.len(), None))?;
-    renderer.finish(junctions[blocks.len()].dwell_s)?;
-    Ok(())
 }
 
 /// The report from the three meters (unshaped, shaped, compensated).
@@ -488,29 +433,18 @@ fn axis_reports(
                     .band_peak(RESONANCE_BAND.0 * f0, RESONANCE_BAND.1 * f0)
             };
             let band_peak = |v: usize| ax(v).spectrum.band_peak(WIDE_BAND.0 * f0, WIDE_BAND.1 * f0);
-            let base = (
-                res_peak(0),
-                band_peak(0),
-                ax(0).residual_at_settle_mm,
-                ax(0).residual_at_rest_mm,
-            );
+            let figures = |v: usize| {
+                let a = ax(v);
+                [
+                    res_peak(v),
+                    band_peak(v),
+                    a.residual_at_settle_mm,
+                    a.residual_at_rest_mm,
+                ]
+            };
+            let base = figures(0);
             let variants = (0..3)
-                .map(|v| {
-                    let (rp, bp) = (res_peak(v), band_peak(v));
-                    let (rs, rr) = (ax(v).residual_at_settle_mm, ax(v).residual_at_rest_mm);
-                    AxisVariantReport {
-                        variant: VARIANT_NAMES[v],
-                        resonance_peak_mm_s2: rp,
-                        band_peak_mm_s2: bp,
-                        resonance_reduction_db: db(rp, base.0),
-                        band_reduction_db: db(bp, base.1),
-                        residual_at_settle_mm: rs,
-                        residual_at_settle_db: db(rs, base.2),
-                        residual_at_rest_mm: rr,
-                        residual_at_rest_db: db(rr, base.3),
-                        at_rest_s: figs[v].last as f64 * period,
-                    }
-                })
+                .map(|v| AxisVariantReport::new(v, figures(v), base, figs[v].last as f64 * period))
                 .collect();
             let distortion = [SHAPED, COMPENSATED]
                 .iter()
