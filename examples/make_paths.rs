@@ -1,6 +1,8 @@
 //! Generates the G-code test tool paths in `data/paths/` (std only, no crates).
 //!
 //! Run:  cargo run --release --example make_paths -- data/paths
+//!   or: cargo run --release --example make_paths -- --dense collinear|nearly|zigzag|arcs N FILE
+//!       (the dense programs of docs/performance.md, "Many pieces inside one window")
 //!   or: rustc --edition 2021 -O examples/make_paths.rs -o /tmp/make_paths && /tmp/make_paths data/paths
 //!
 //! Writes:
@@ -495,7 +497,46 @@ fn mu() -> Vec<P> {
     s.pts
 }
 
+/// The dense programs of docs/performance.md ("Many pieces inside one window"): `n`
+/// pieces at F3000 of one kind: `collinear` (1 nm), `nearly` (1 µm, each turning 1e-7 rad
+/// more), `zigzag` (1 µm) or `arcs` (1 µm half circles).
+fn dense_program(kind: &str, n: usize) -> Option<String> {
+    let mut s = String::from("G21 G90 G94\nG1 F3000\n");
+    let (mut x, mut y, mut h) = (0.0f64, 0.0f64, 0.0f64);
+    for i in 1..=n {
+        let line = match kind {
+            "collinear" => format!("G1 X{:.6}\n", i as f64 * 1e-6),
+            "nearly" => {
+                h += 1e-7;
+                x += 1e-3 * h.cos();
+                y += 1e-3 * h.sin();
+                format!("G1 X{x:.12} Y{y:.15}\n")
+            }
+            "zigzag" => format!("G1 X{:.6} Y{:.6}\n", i as f64 * 1e-3, (i % 2) as f64 * 1e-3),
+            "arcs" => format!("G2 X{:.6} Y0 I0.001 J0\n", i as f64 * 2e-3),
+            _ => return None,
+        };
+        s.push_str(&line);
+    }
+    Some(s + "M2\n")
+}
+
 fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    if args.get(1).map(String::as_str) == Some("--dense") {
+        let usage = "usage: make_paths --dense collinear|nearly|zigzag|arcs N FILE";
+        let (Some(kind), Some(n), Some(out)) = (args.get(2), args.get(3), args.get(4)) else {
+            eprintln!("{usage}");
+            std::process::exit(2);
+        };
+        let text = n.parse().ok().and_then(|n| dense_program(kind, n));
+        let Some(text) = text else {
+            eprintln!("{usage}");
+            std::process::exit(2);
+        };
+        fs::write(out, text).unwrap_or_else(|e| panic!("cannot write {out}: {e}"));
+        return;
+    }
     let dir = PathBuf::from(
         std::env::args()
             .nth(1)
